@@ -1,0 +1,20 @@
+# Seed Sec. 4.1 (Fig. 4-6): vehicle 2 holds l12 = 2 m, psi12 = pi/2 to a virtual vehicle 1 that moves on
+# a circle of radius 15 m at 9.42 m/s with its heading tangent to the path (seed Eq. 15).
+name: seed-4.1-lpsi-circle
+description: l-psi follower of a virtual leader on a circle (seed Sec. 4.1)
+duration: 40
+defaults:
+  d: 1.0
+  lambda: [0.4, 0.4]
+boats:
+  - id: 1
+    law: virtual
+    trajectory: {kind: circle, center: [0, 0], radius: 15, speed: 9.42, phase_deg: -90}
+  - id: 2
+    law: lpsi
+    neighbours: [1]
+    initial: {x: -5, y: -20, heading_deg: 0, u: 5}
+shapes:
+  follow: {2: {l: 2.0, psi_deg: 90}}
+schedule:
+  - {at: 0, shape: follow}

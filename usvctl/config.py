@@ -1,0 +1,316 @@
+"""Scenario / fleet YAML -> validated objects. Every error names the file and the field.
+
+Structure is checked against ``usvctl.schema`` with jsonschema; then what needs the whole file:
+unique ids, each law's neighbours and values, unknown or missing neighbours, cycles, shapes and the
+schedule, l-l places that do not exist or are singular. Angles are degrees in YAML, radians inside.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jsonschema
+import yaml
+
+from . import schema
+from .formation import LAWS_ROOT, Formation, FormationError, Member, ShapeChange
+from .model import VesselParams
+from .trajectory import Trajectory, from_config as trajectory_from_config
+
+DEFAULT_D = 1.0
+DEFAULT_LAMBDA = (0.4, 0.4)
+AUTO_OVER_FACTOR = 4.0   # over = factor * largest slot move / leader speed (see formation docs, check)
+AUTO_OVER_MIN = 5.0
+
+
+class ConfigError(ValueError):
+    """A configuration problem: ``file``, ``field`` (dotted path) and what is wrong."""
+
+    def __init__(self, file: str, field: str, message: str):
+        where = f"{file}: {field}" if field else file
+        super().__init__(f"{where}: {message}")
+        self.file, self.field, self.message = file, field, message
+
+
+@dataclass
+class BoatConfig:
+    id: int
+    law: str
+    neighbours: tuple[int, ...]
+    d: float
+    lam: tuple[float, float]
+    vessel: VesselParams
+    actuators: dict | None
+    side: str | None = None
+    trajectory: Trajectory | None = None
+    initial: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass
+class Scenario:
+    name: str
+    source: str
+    duration: float
+    boats: list[BoatConfig]
+    formation: Formation
+    raw: dict                                       # the resolved configuration (defaults filled in)
+    dt: float = 0.05
+    controller_rate_hz: float = 20.0
+    evaluation: str = "zoh"
+    record_every: int = 1
+    tolerance_l: float = 0.01
+    tolerance_angle: float = 0.001
+    origin: tuple[float, float, float] | None = None
+    check_limits: dict = field(default_factory=dict)
+
+    def boat(self, boat_id: int) -> BoatConfig:
+        return next(b for b in self.boats if b.id == boat_id)
+
+
+def _path_str(path) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _schema_message(err: jsonschema.ValidationError) -> tuple[str, str]:
+    """A short, field-named message for the most specific schema error."""
+    if err.context:  # oneOf / anyOf: report the branch that went deepest
+        err = max(err.context, key=lambda e: len(e.absolute_path))
+    where = _path_str(err.absolute_path)
+    if err.validator == "additionalProperties":
+        extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
+        return where, f"unknown key{'s' if len(extra) > 1 else ''} {', '.join(map(repr, extra))}"
+    if err.validator == "required":
+        return where, err.message.replace("is a required property", "is missing")
+    if err.validator == "exclusiveMinimum":
+        return where, f"must be > {err.validator_value}, got {err.instance!r}"
+    return where, err.message
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read, validate and resolve a scenario file; raises ConfigError naming file and field."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(str(path), "", f"cannot read: {exc.strerror or exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(str(path), where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    return scenario_from_dict(data, str(path))
+
+
+def scenario_from_dict(data, source: str = "<scenario>") -> Scenario:
+    """Validate and resolve an already parsed scenario mapping."""
+    if not isinstance(data, dict):
+        raise ConfigError(source, "", "must be a mapping (key: value) at the top level")
+    data = copy.deepcopy(data)
+    if isinstance(data.get("shapes"), dict):  # YAML reads `2: {...}` with an integer key; JSON Schema wants text
+        data["shapes"] = {name: {str(k): v for k, v in entries.items()} if isinstance(entries, dict) else entries
+                          for name, entries in data["shapes"].items()}
+    validator = jsonschema.Draft202012Validator(schema.SCENARIO)
+    errors = sorted(validator.iter_errors(data), key=lambda e: (list(map(str, e.absolute_path)), e.message))
+    if errors:
+        where, message = _schema_message(jsonschema.exceptions.best_match(errors))
+        raise ConfigError(source, where, message)
+    try:
+        return _resolve(data, source)
+    except FormationError as exc:
+        raise ConfigError(source, exc.field, exc.message) from None
+
+
+def _resolve(data: dict, source: str) -> Scenario:
+    fail = lambda where, msg: ConfigError(source, where, msg)  # noqa: E731
+    defaults = data.get("defaults", {})
+    base_vessel = defaults.get("vessel", {})
+    boats_raw = data["boats"]
+    ids = [b["id"] for b in boats_raw]
+    for k, b in enumerate(boats_raw):
+        if ids.count(b["id"]) > 1:
+            raise fail(f"boats[{k}].id", f"boat id {b['id']} appears more than once")
+
+    members: dict[int, Member] = {}
+    for k, b in enumerate(boats_raw):
+        where = f"boats[{k}]"
+        law, nbs = b["law"], tuple(b.get("neighbours", ()))
+        want = {"virtual": 0, "track": 0, "lpsi": 1, "ll": 2}[law]
+        if len(nbs) != want:
+            raise fail(f"{where}.neighbours", f"law {law} needs {want} neighbour(s), got {len(nbs)}")
+        for j in nbs:
+            if j == b["id"]:
+                raise fail(f"{where}.neighbours", f"boat {j} cannot follow itself")
+            if j not in ids:
+                raise fail(f"{where}.neighbours", f"unknown neighbour {j} (boats are {sorted(ids)})")
+        if len(set(nbs)) != len(nbs):
+            raise fail(f"{where}.neighbours", "the two neighbours of l-l must differ")
+        if law in LAWS_ROOT and "trajectory" not in b:
+            raise fail(f"{where}.trajectory", f"law {law} needs a trajectory")
+        if law not in LAWS_ROOT and "trajectory" in b:
+            raise fail(f"{where}.trajectory", f"law {law} follows neighbours and takes no trajectory")
+        if law == "ll" and "side" not in b:
+            raise fail(f"{where}.side", "law ll needs the mirror side: left or right of the line from its "
+                                        "first to its second neighbour")
+        if law != "ll" and "side" in b:
+            raise fail(f"{where}.side", f"side is for law ll only, not {law}")
+        d = 0.0 if law == "virtual" else float(b.get("d", defaults.get("d", DEFAULT_D)))
+        members[b["id"]] = Member(b["id"], law, nbs, d, b.get("side"))
+
+    followers = [i for i, m in members.items() if m.law not in LAWS_ROOT]
+    if not any(m.law in LAWS_ROOT for m in members.values()):
+        raise fail("boats", "no boat has law virtual or track: someone must lead")
+    shapes_raw = data.get("shapes", {})
+    schedule_raw = data.get("schedule", [])
+    if followers and not shapes_raw:
+        raise fail("shapes", "followers need at least one shape with their desired values")
+    if followers and not schedule_raw:
+        raise fail("schedule", "needs at least one entry naming the starting shape (at: 0)")
+    shapes: dict[str, dict[int, dict]] = {}
+    for name, entries in shapes_raw.items():
+        shapes[name] = {}
+        for key, v in entries.items():
+            i, where = int(key), f"shapes.{name}.{key}"
+            if i not in members:
+                raise fail(where, f"unknown boat {i}")
+            law = members[i].law
+            if law in LAWS_ROOT:
+                raise fail(where, f"boat {i} is a {law} leader and has no desired values")
+            if "l" not in v:
+                raise fail(f"{where}.l", "is missing")
+            if law == "lpsi":
+                if isinstance(v["l"], list) or "psi_deg" not in v:
+                    raise fail(where, "an l-psi boat takes l: DISTANCE and psi_deg: ANGLE")
+                shapes[name][i] = {"l": float(v["l"]), "psi": math.radians(v["psi_deg"])}
+            else:
+                if not isinstance(v["l"], list) or "psi_deg" in v:
+                    raise fail(where, "an l-l boat takes l: [DISTANCE_TO_FIRST, DISTANCE_TO_SECOND] and no psi_deg")
+                shapes[name][i] = {"l": (float(v["l"][0]), float(v["l"][1]))}
+        for i in followers:
+            if i not in shapes[name]:
+                raise fail(f"shapes.{name}", f"boat {i} ({members[i].law}) has no desired values")
+
+    schedule = []
+    for k, entry in enumerate(schedule_raw):
+        if entry["shape"] not in shapes:
+            raise fail(f"schedule[{k}].shape", f"unknown shape {entry['shape']!r} (shapes are {sorted(shapes)})")
+        schedule.append(ShapeChange(float(entry["at"]), entry["shape"], entry.get("over", 0.0),
+                                    entry.get("profile", "slots")))
+    if schedule and schedule[0].at != 0.0:
+        raise fail("schedule[0].at", "the first entry must be at: 0 (the starting shape)")
+    for k in range(1, len(schedule)):
+        if schedule[k].at <= schedule[k - 1].at:
+            raise fail(f"schedule[{k}].at", "entries must be in strictly increasing time")
+    if not schedule:  # leaders only
+        shapes, schedule = {"none": {}}, [ShapeChange(0.0, "none")]
+
+    trajectories = {b["id"]: trajectory_from_config(b["trajectory"]) for b in boats_raw if "trajectory" in b}
+    roots = _root_places(members, trajectories)
+    provisional = [ShapeChange(c.at, c.shape, 0.0 if c.over == "auto" else float(c.over), c.profile)
+                   for c in schedule]
+    formation = Formation(members, shapes, provisional, roots)
+    formation.schedule = _resolve_auto_over(formation, schedule, trajectories)
+    for k, c in enumerate(data.get("schedule", [])):
+        c["over"] = formation.schedule[k].over if "over" in c else 0.0
+        c.setdefault("profile", formation.schedule[k].profile)
+
+    boats = []
+    for k, b in enumerate(boats_raw):
+        m = members[b["id"]]
+        vessel = VesselParams(**{**base_vessel, **b.get("vessel", {})})
+        lam = tuple(b.get("lambda", defaults.get("lambda", DEFAULT_LAMBDA)))
+        actuators = b.get("actuators", defaults.get("actuators"))
+        boats.append(BoatConfig(m.id, m.law, m.neighbours, m.d, lam, vessel, actuators, m.side,
+                                trajectories.get(m.id)))
+        b.update({"d": m.d, "lambda": list(lam), "vessel": vessel.__dict__.copy(), "actuators": actuators})
+    _place_initial(boats, boats_raw, formation, trajectories, fail)
+
+    sim = data.get("sim", {})
+    tol = data.get("tolerance", {})
+    origin = data.get("origin")
+    return Scenario(
+        name=data["name"], source=source, duration=float(data["duration"]), boats=boats, formation=formation,
+        raw=data, dt=float(sim.get("dt", 0.05)), controller_rate_hz=float(sim.get("controller_rate_hz", 20.0)),
+        evaluation=sim.get("evaluation", "zoh"), record_every=int(sim.get("record_every", 1)),
+        tolerance_l=float(tol.get("l", 0.01)), tolerance_angle=float(tol.get("angle", 0.001)),
+        origin=(origin["lat"], origin["lon"], origin.get("alt", 0.0)) if origin else None,
+        check_limits=data.get("check", {}),
+    )
+
+
+def _root_places(members, trajectories) -> dict[int, tuple[float, float]]:
+    """Formation-frame places of the leaders at t = 0: the first at the origin, frame along its heading."""
+    roots = [i for i, m in members.items() if m.law in LAWS_ROOT]
+    first = trajectories[roots[0]].at(0.0)
+    theta, _, _ = first.heading()
+    c, s = math.cos(theta), math.sin(theta)
+    places = {}
+    for i in roots:
+        q = trajectories[i].at(0.0)
+        dx, dy = q.x - first.x, q.y - first.y
+        # a tracking leader's path is that of its point p; its centre of mass sits d behind
+        off = members[i].d
+        places[i] = (c * dx + s * dy - off, -s * dx + c * dy)
+    return places
+
+
+def _resolve_auto_over(formation: Formation, schedule: list[ShapeChange], trajectories) -> list[ShapeChange]:
+    """Turn ``over: auto`` into seconds: AUTO_OVER_FACTOR * (largest slot move) / (leader speed at the change)."""
+    out = []
+    root = next(i for i in formation.order if formation.members[i].law in LAWS_ROOT)
+    for k, c in enumerate(schedule):
+        over = c.over
+        if over == "auto":
+            if k == 0:
+                over = 0.0
+            else:
+                a = formation.slot_places(schedule[k - 1].shape)
+                b = formation.slot_places(c.shape)
+                move = max(math.hypot(b[i][0] - a[i][0], b[i][1] - a[i][1]) for i in a)
+                q = trajectories[root].at(c.at)
+                speed = max(math.hypot(q.vx, q.vy), 1e-3)
+                over = max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / speed)
+        out.append(ShapeChange(c.at, c.shape, float(over), c.profile))
+    return out
+
+
+def _place_initial(boats, boats_raw, formation, trajectories, fail) -> None:
+    """Initial states: absolute (x, y, heading_deg, u, v, r), or slot_offset from the first shape's place."""
+    root = next(i for i in formation.order if formation.members[i].law in LAWS_ROOT)
+    q0 = trajectories[root].at(0.0)
+    th0, _, _ = q0.heading()
+    c, s = math.cos(th0), math.sin(th0)
+    speed0 = math.hypot(q0.vx, q0.vy)
+    places = formation.slot_places(formation.schedule[0].shape)
+    root_com = places[root]
+    for b, raw in zip(boats, boats_raw):
+        init = raw.get("initial", {})
+        where = f"boats[{boats_raw.index(raw)}].initial"
+        if b.law == "virtual":
+            if init:
+                raise fail(where, "a virtual leader starts on its trajectory; it takes no initial state")
+            continue
+        absolute = {"x", "y", "heading_deg"} & set(init)
+        if absolute and "slot_offset" in init:
+            raise fail(where, "give either x, y, heading_deg or slot_offset, not both")
+        if absolute:
+            if absolute != {"x", "y", "heading_deg"}:
+                raise fail(where, "an absolute initial state needs x, y and heading_deg")
+            x, y, th = init["x"], init["y"], math.radians(init["heading_deg"])
+        else:
+            fx, fy = places[b.id][0] - root_com[0], places[b.id][1] - root_com[1]
+            off = init.get("slot_offset", (0.0, 0.0))
+            fx, fy = fx + off[0], fy + off[1]
+            base_x, base_y = (q0.x - b.d * c, q0.y - b.d * s) if formation.members[root].law == "track" else (q0.x, q0.y)
+            x, y = base_x + c * fx - s * fy, base_y + s * fx + c * fy
+            th = th0 + math.radians(init.get("heading_offset_deg", 0.0))
+        b.initial = (float(x), float(y), float(th), float(init.get("u", speed0)), float(init.get("v", 0.0)),
+                     float(init.get("r", 0.0)))
+        raw["initial"] = {"x": b.initial[0], "y": b.initial[1], "heading_deg": math.degrees(b.initial[2]),
+                          "u": b.initial[3], "v": b.initial[4], "r": b.initial[5]}

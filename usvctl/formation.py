@@ -1,0 +1,229 @@
+"""The formation: who follows whom with which law, the named shapes, and the schedule of shape changes.
+
+A shape gives each follower its desired values (seed Table 1 structure, Sec. 4.3):
+- l-psi: distance l and view angle psi of point p seen from its neighbour (Eq. 9);
+- l-l: distances l1, l2 of point p from its two neighbours (Eq. 30), and the mirror side.
+
+A shape change at time ``at`` over ``over`` seconds is one of three profiles:
+- ``step``: the desired values jump at ``at`` (for comparison; harsh on the actuators);
+- ``values``: each desired value moves from old to new along the quintic smoothstep
+  s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (zero rate and acceleration at both ends);
+- ``slots`` (default): the places of the points p in the formation frame (heading 0, all boats
+  parallel, as in steady straight motion where the zero dynamics settle to delta = 0, Eq. 24, 39)
+  move along straight lines with the same smoothstep, and the desired values with their first and
+  second derivatives are computed from those moving places. Interpolating the places, not the
+  numbers, keeps the desired values of all boats consistent with one geometry at every instant: an
+  l-l boat is never asked for two distances that no point satisfies, nor for one that makes it cut
+  through its neighbour. How long ``over`` must be is a zero-dynamics question: see ``usvctl check``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .frames import wrap_pi
+from .laws import Desired
+
+LAWS_FOLLOWER = ("lpsi", "ll")
+LAWS_ROOT = ("virtual", "track")
+PROFILES = ("step", "values", "slots")
+SIN_MIN_GEOMETRY = 0.2   # an l-l slot closer than this to collinear with its neighbours is refused
+
+
+class FormationError(ValueError):
+    """A formation that cannot be flown; ``field`` names where in the config."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.message = message
+
+
+@dataclass(frozen=True)
+class Member:
+    id: int
+    law: str                     # virtual | track | lpsi | ll
+    neighbours: tuple[int, ...]  # () for roots, (j,) for lpsi, (a, b) for ll
+    d: float                     # offset of p ahead of the centre of mass (0 for a virtual vehicle)
+    side: str | None = None      # ll only: "left" | "right" of the directed line a -> b
+
+
+@dataclass(frozen=True)
+class ShapeChange:
+    at: float
+    shape: str
+    over: float = 0.0
+    profile: str = "slots"
+
+
+def smoothstep5(tau: float) -> tuple[float, float, float]:
+    """Quintic smoothstep s(tau) and its derivatives ds/dtau, d2s/dtau2, clamped outside [0, 1]."""
+    if tau <= 0.0:
+        return 0.0, 0.0, 0.0
+    if tau >= 1.0:
+        return 1.0, 0.0, 0.0
+    t2 = tau * tau
+    return t2 * tau * (10 - 15 * tau + 6 * t2), 30 * t2 * (1 - tau) ** 2, 60 * tau * (1 - tau) * (1 - 2 * tau)
+
+
+def topological_order(members: dict[int, Member]) -> list[int]:
+    """Boats ordered so that every neighbour comes before its followers; raises on unknown ids or cycles."""
+    order: list[int] = []
+    state: dict[int, int] = {}
+
+    def visit(i: int, path: tuple[int, ...]) -> None:
+        if state.get(i) == 2:
+            return
+        if state.get(i) == 1:
+            cycle = " -> ".join(str(k) for k in path[path.index(i):] + (i,))
+            raise FormationError("boats", f"the neighbour graph has a cycle: {cycle}")
+        state[i] = 1
+        for j in members[i].neighbours:
+            if j not in members:
+                raise FormationError(f"boats[id={i}].neighbours", f"unknown neighbour {j}")
+            visit(j, path + (i,))
+        state[i] = 2
+        order.append(i)
+
+    for i in members:
+        visit(i, ())
+    return order
+
+
+def _circle_intersection(ca: tuple[float, float], la: float, cb: tuple[float, float], lb: float, side: str,
+                         where: str) -> tuple[float, float]:
+    """The point at distance la from ca and lb from cb, left or right of the directed line ca -> cb."""
+    dx, dy = cb[0] - ca[0], cb[1] - ca[1]
+    D = math.hypot(dx, dy)
+    if D < 1e-9:
+        raise FormationError(where, "both neighbours sit at the same place: l-l is undefined")
+    a = (la * la - lb * lb + D * D) / (2 * D)
+    h2 = la * la - a * a
+    if h2 <= 0:
+        raise FormationError(where, f"no point is {la:g} m from one neighbour and {lb:g} m from the other "
+                                    f"({D:g} m apart)")
+    h = math.sqrt(h2)
+    sign = 1.0 if side == "left" else -1.0
+    px = ca[0] + a * dx / D - sign * h * dy / D
+    py = ca[1] + a * dy / D + sign * h * dx / D
+    # sin(alpha2 - alpha1) of the law (Eq. 32-33) at this place
+    a1 = math.atan2(py - ca[1], px - ca[0])
+    a2 = math.atan2(py - cb[1], px - cb[0])
+    if abs(math.sin(a2 - a1)) < SIN_MIN_GEOMETRY:
+        raise FormationError(where, f"p would be nearly collinear with its neighbours "
+                                    f"(|sin(alpha2 - alpha1)| = {abs(math.sin(a2 - a1)):.3f} < "
+                                    f"{SIN_MIN_GEOMETRY}): the l-l law is singular there")
+    return px, py
+
+
+@dataclass
+class Formation:
+    """Members, shapes {name: {boat id: values}} and the schedule; answers the desired values at time t.
+
+    Shape values: ``{"l": L, "psi": PSI_rad}`` for l-psi, ``{"l": (L1, L2)}`` for l-l.
+    ``roots`` gives the formation-frame place (x, y) of each root's reference point; the first root
+    is at the origin.
+    """
+
+    members: dict[int, Member]
+    shapes: dict[str, dict[int, dict]]
+    schedule: list[ShapeChange]
+    roots: dict[int, tuple[float, float]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.order = topological_order(self.members)
+        self.followers = [i for i in self.order if self.members[i].law in LAWS_FOLLOWER]
+        self.schedule = sorted(self.schedule, key=lambda c: c.at)
+        if not self.schedule:
+            raise FormationError("schedule", "needs at least one entry (the starting shape)")
+        self._slots = {name: self.slot_places(name) for name in self.shapes}
+
+    # ---- geometry -----------------------------------------------------------------------------------------
+    def slot_places(self, shape: str) -> dict[int, tuple[float, float]]:
+        """Formation-frame places of every boat's centre of mass for a shape (all headings 0)."""
+        values = self.shapes[shape]
+        com: dict[int, tuple[float, float]] = {}
+        for i in self.order:
+            m = self.members[i]
+            where = f"shapes.{shape}.{i}"
+            if m.law in LAWS_ROOT:
+                com[i] = self.roots.get(i, (0.0, 0.0))
+                continue
+            if i not in values:
+                raise FormationError(where, f"boat {i} ({m.law}) has no desired values in shape {shape!r}")
+            v = values[i]
+            if m.law == "lpsi":
+                j = m.neighbours[0]
+                px = com[j][0] + v["l"] * math.cos(v["psi"])
+                py = com[j][1] + v["l"] * math.sin(v["psi"])
+            else:
+                a, b = m.neighbours
+                px, py = _circle_intersection(com[a], v["l"][0], com[b], v["l"][1], m.side, where)
+            com[i] = (px - m.d, py)
+        return com
+
+    # ---- desired values in time ---------------------------------------------------------------------------
+    def active(self, t: float) -> tuple[ShapeChange | None, ShapeChange]:
+        """(previous change, current change) at time t."""
+        prev, cur = None, self.schedule[0]
+        for change in self.schedule[1:]:
+            if change.at <= t:
+                prev, cur = cur, change
+        return prev, cur
+
+    def desired(self, boat: int, t: float) -> tuple[Desired, Desired]:
+        """The desired values of a follower's two outputs at time t, with their rates and accelerations."""
+        prev, cur = self.active(t)
+        m = self.members[boat]
+        if prev is None or cur.profile == "step" or cur.over <= 0.0 or t >= cur.at + cur.over:
+            return self._static(m, cur.shape)
+        s, ds, dds = smoothstep5((t - cur.at) / cur.over)
+        ds, dds = ds / cur.over, dds / cur.over ** 2
+        if cur.profile == "values":
+            return self._blend_values(m, prev.shape, cur.shape, s, ds, dds)
+        return self._blend_slots(m, prev.shape, cur.shape, s, ds, dds)
+
+    def _static(self, m: Member, shape: str) -> tuple[Desired, Desired]:
+        v = self.shapes[shape][m.id]
+        if m.law == "lpsi":
+            return Desired(v["l"]), Desired(v["psi"])
+        return Desired(v["l"][0]), Desired(v["l"][1])
+
+    def _blend_values(self, m, a, b, s, ds, dds) -> tuple[Desired, Desired]:
+        va, vb = self.shapes[a][m.id], self.shapes[b][m.id]
+        if m.law == "lpsi":
+            pairs = [(va["l"], vb["l"]), (va["psi"], va["psi"] + wrap_pi(vb["psi"] - va["psi"]))]
+        else:
+            pairs = list(zip(va["l"], vb["l"]))
+        out = [Desired(x0 + s * (x1 - x0), ds * (x1 - x0), dds * (x1 - x0)) for x0, x1 in pairs]
+        return out[0], out[1]
+
+    def _blend_slots(self, m, a, b, s, ds, dds) -> tuple[Desired, Desired]:
+        sa, sb = self._slots[a], self._slots[b]
+
+        def moving(i: int, offset: float) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+            d0 = (sb[i][0] - sa[i][0], sb[i][1] - sa[i][1])
+            pos = (sa[i][0] + offset + s * d0[0], sa[i][1] + s * d0[1])
+            return pos, (ds * d0[0], ds * d0[1]), (dds * d0[0], dds * d0[1])
+
+        p = moving(m.id, m.d)
+        if m.law == "lpsi":
+            l, psi = _distance_and_angle(p, moving(m.neighbours[0], 0.0))
+            return l, psi
+        l1, _ = _distance_and_angle(p, moving(m.neighbours[0], 0.0))
+        l2, _ = _distance_and_angle(p, moving(m.neighbours[1], 0.0))
+        return l1, l2
+
+
+def _distance_and_angle(p, q) -> tuple[Desired, Desired]:
+    """Distance and direction of p seen from q with their first and second derivatives (p, q moving)."""
+    rx, ry = p[0][0] - q[0][0], p[0][1] - q[0][1]
+    vx, vy = p[1][0] - q[1][0], p[1][1] - q[1][1]
+    ax, ay = p[2][0] - q[2][0], p[2][1] - q[2][1]
+    l = math.hypot(rx, ry)
+    l_dot = (rx * vx + ry * vy) / l
+    l_dd = (vx * vx + vy * vy + rx * ax + ry * ay - l_dot * l_dot) / l
+    ang_dot = (rx * vy - ry * vx) / (l * l)
+    ang_dd = (rx * ay - ry * ax) / (l * l) - 2.0 * l_dot * ang_dot / l
+    return Desired(l, l_dot, l_dd), Desired(math.atan2(ry, rx), ang_dot, ang_dd)

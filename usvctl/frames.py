@@ -1,0 +1,68 @@
+"""Frames and angles: the core's ENU plane and body FLU against MAVLink's NED and body FRD.
+
+Core: x East, y North, heading theta counter-clockwise from East; body u forward, v left, r CCW.
+MAVLink / ArduPilot: x North, y East, z Down, yaw clockwise from North; body forward, right, down.
+Geodetic <-> local plane goes through pymap3d (WGS84), never by hand.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pymap3d
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(angle: float) -> float:
+    """The angle in [-pi, pi); the one helper every heading difference goes through."""
+    return (angle + math.pi) % TWO_PI - math.pi
+
+
+def wrap_2pi(angle: float) -> float:
+    """The angle in [0, 2 pi)."""
+    return angle % TWO_PI
+
+
+def yaw_from_theta(theta: float) -> float:
+    """NED yaw (clockwise from North, wrapped to [-pi, pi)) of a core heading theta (CCW from East)."""
+    return wrap_pi(math.pi / 2.0 - theta)
+
+
+def theta_from_yaw(yaw: float) -> float:
+    """Core heading theta (CCW from East, wrapped to [-pi, pi)) of a NED yaw (clockwise from North)."""
+    return wrap_pi(math.pi / 2.0 - yaw)
+
+
+def ned_from_enu(east: float, north: float, up: float = 0.0) -> tuple[float, float, float]:
+    """(north, east, down) of an ENU vector."""
+    return north, east, -up
+
+
+def enu_from_ned(north: float, east: float, down: float = 0.0) -> tuple[float, float, float]:
+    """(east, north, up) of a NED vector."""
+    return east, north, -down
+
+
+def frd_from_flu(forward: float, left: float, up: float = 0.0) -> tuple[float, float, float]:
+    """(forward, right, down) of a body FLU vector; also maps yaw rates: r_FRD = -r_FLU."""
+    return forward, -left, -up
+
+
+def flu_from_frd(forward: float, right: float, down: float = 0.0) -> tuple[float, float, float]:
+    """(forward, left, up) of a body FRD vector."""
+    return forward, -right, -down
+
+
+def local_from_geodetic(lat_deg: float, lon_deg: float, alt_m: float,
+                        origin: tuple[float, float, float]) -> tuple[float, float, float]:
+    """ENU (east, north, up) in metres of a WGS84 point relative to origin (lat, lon, alt), by pymap3d."""
+    e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, *origin)
+    return float(e), float(n), float(u)
+
+
+def geodetic_from_local(east: float, north: float, up: float,
+                        origin: tuple[float, float, float]) -> tuple[float, float, float]:
+    """WGS84 (lat deg, lon deg, alt m) of a local ENU point relative to origin (lat, lon, alt), by pymap3d."""
+    lat, lon, alt = pymap3d.enu2geodetic(east, north, up, *origin)
+    return float(lat), float(lon), float(alt)

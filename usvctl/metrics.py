@@ -1,0 +1,149 @@
+"""Figures of merit of a run (``metrics.json``) and the verdict on its internal dynamics (``usvctl check``).
+
+The laws make the outputs converge by construction (Eq. 8, 31); what they do not control is the zero
+dynamics, heading and sway (seed Sec. 3.2, 3.4), which are only locally stable. A boat is judged:
+- ``non_finite``: its state stopped being a number;
+- ``turned_over``: its heading left the neighbour's by more than 90 degrees more than it started with
+  (the heading difference delta of Eq. 18 / 23 escaped its equilibrium, the boat is turning round);
+- ``astern``: it moved backwards (u < -0.1 m/s) for more than 1 s: with d > 0 the zero dynamics are
+  unstable in backward motion (DESIGN.md), so this is where divergence begins;
+- ``spinning`` / ``sway``: |r| or |v| beyond the limits of the scenario's ``check`` section;
+- ``not_settled``: delta still moving (range > 0.05 rad) over the last 10 % of the run;
+- ``not_converged``: output errors at the end beyond the scenario tolerance;
+- ``saturated``: the actuators saturated more than ``max_saturated_fraction`` of the time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .sim import SimResult
+
+ASTERN_SPEED = -0.1      # m/s
+ASTERN_TIME = 1.0        # s
+TURN_OVER = math.pi / 2  # rad beyond the starting heading difference
+SETTLE_RANGE = 0.05      # rad over the last 10 % of the run
+DEFAULT_MAX_R = 3.0      # rad/s
+DEFAULT_MAX_SATURATED = 0.2
+
+
+def _delta(result: SimResult, boat_id: int) -> np.ndarray | None:
+    """Unwrapped heading difference wrap(theta_neighbour - theta_boat) against time, or None for leaders."""
+    b = result.scenario.boat(boat_id)
+    if not b.neighbours:
+        return None
+    k, j = result.column(boat_id), result.column(b.neighbours[0])
+    raw = result.states[:, j, 2] - result.states[:, k, 2]
+    return np.unwrap((raw + math.pi) % (2 * math.pi) - math.pi)
+
+
+def _tolerances(result: SimResult, law: str) -> tuple[float, float]:
+    sc = result.scenario
+    return (sc.tolerance_l, sc.tolerance_angle if law == "lpsi" else sc.tolerance_l)
+
+
+def settling_time(t: np.ndarray, errors: np.ndarray, tol: tuple[float, float]) -> float | None:
+    """Earliest time after which both |e_i| <= tol_i until the end; None if the end is outside."""
+    inside = (np.abs(errors[:, 0]) <= tol[0]) & (np.abs(errors[:, 1]) <= tol[1])
+    if not inside.size or not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    return float(t[0] if not outside.size else t[min(outside[-1] + 1, len(t) - 1)])
+
+
+def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
+    """Problems of one boat as (time, kind, explanation), earliest first; empty when it is sound."""
+    sc = result.scenario
+    b = sc.boat(boat_id)
+    if b.law == "virtual":
+        return []
+    k = result.column(boat_id)
+    t, x = result.t, result.states[:, k, :]
+    limits = sc.check_limits
+    found: list[tuple[float, str, str]] = []
+    bad = ~np.all(np.isfinite(x), axis=1)
+    if bad.any():
+        return [(float(t[np.argmax(bad)]), "non_finite", "the state stopped being finite")]
+    delta = _delta(result, boat_id)
+    if delta is not None:
+        off = np.abs(delta - delta[0]) > abs(delta[0]) + TURN_OVER
+        if off.any():
+            i = int(np.argmax(off))
+            found.append((float(t[i]), "turned_over", f"heading {math.degrees(delta[i]):.0f} deg off its neighbour's "
+                                                      "(zero dynamics left their equilibrium)"))
+        tail = delta[int(0.9 * len(delta)):]
+        if tail.size and np.ptp(tail) > SETTLE_RANGE:
+            found.append((float(t[-1]), "not_settled", f"heading difference still moving over the last 10 % "
+                                                       f"({math.degrees(np.ptp(tail)):.1f} deg)"))
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    astern = x[:, 3] < ASTERN_SPEED
+    run = _longest_run(astern)
+    if run[1] * dt > ASTERN_TIME:
+        found.append((float(t[run[0]]), "astern", f"moves astern for {run[1] * dt:.1f} s (min u "
+                                                  f"{x[:, 3].min():.2f} m/s): unstable zero dynamics"))
+    max_r = limits.get("max_abs_r", DEFAULT_MAX_R)
+    if np.abs(x[:, 5]).max() > max_r:
+        i = int(np.argmax(np.abs(x[:, 5]) > max_r))
+        found.append((float(t[i]), "spinning", f"|r| = {abs(x[i, 5]):.2f} rad/s > {max_r} rad/s"))
+    if "max_sway" in limits and np.abs(x[:, 4]).max() > limits["max_sway"]:
+        i = int(np.argmax(np.abs(x[:, 4]) > limits["max_sway"]))
+        found.append((float(t[i]), "sway", f"|v| = {abs(x[i, 4]):.2f} m/s > {limits['max_sway']} m/s"))
+    if b.law in ("lpsi", "ll"):
+        e = np.asarray(result.boats[boat_id].errors)[-1]
+        tol = _tolerances(result, b.law)
+        if not (abs(e[0]) <= tol[0] and abs(e[1]) <= tol[1]):
+            found.append((float(t[-1]), "not_converged", f"final errors {e[0]:.3g}, {e[1]:.3g} beyond "
+                                                         f"tolerance {tol[0]:g}, {tol[1]:g}"))
+    sat = float(np.mean(result.boats[boat_id].saturated))
+    max_sat = limits.get("max_saturated_fraction", DEFAULT_MAX_SATURATED)
+    if sat > max_sat:
+        i = int(np.argmax(result.boats[boat_id].saturated))
+        found.append((float(t[i]), "saturated", f"actuators saturated {100 * sat:.0f} % of the time "
+                                                f"(limit {100 * max_sat:.0f} %)"))
+    return sorted(found)
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """(start index, length) of the longest run of True."""
+    best, start, cur = (0, 0), 0, 0
+    for i, m in enumerate(mask):
+        if m:
+            if cur == 0:
+                start = i
+            cur += 1
+            if cur > best[1]:
+                best = (start, cur)
+        else:
+            cur = 0
+    return best
+
+
+def compute(result: SimResult) -> dict:
+    """The metrics.json document of a run."""
+    sc = result.scenario
+    boats = {}
+    for b in sc.boats:
+        k = result.column(b.id)
+        tr = result.boats[b.id]
+        entry = {"law": b.law, "neighbours": list(b.neighbours), "d": b.d, "lambda": list(b.lam)}
+        if b.law == "virtual":
+            entry.update(final_errors=[], rms_errors_after_settling=[], settling_time_s=None, max_abs_F=0.0,
+                         max_abs_T=0.0, saturated_fraction=0.0, diverged=False)
+        else:
+            e = np.asarray(tr.errors, dtype=float)
+            tol = _tolerances(result, b.law) if b.law != "track" else (sc.tolerance_l, sc.tolerance_l)
+            ts = settling_time(result.t, e, tol)
+            rms = (np.sqrt(np.mean(e[result.t >= ts] ** 2, axis=0)).tolist() if ts is not None else None)
+            problems = judge(result, b.id)
+            entry.update(
+                final_errors=[float(v) for v in e[-1]], rms_errors_after_settling=rms, settling_time_s=ts,
+                max_abs_F=float(np.nanmax(np.abs(result.F[:, k]))), max_abs_T=float(np.nanmax(np.abs(result.T[:, k]))),
+                saturated_fraction=float(np.mean(tr.saturated)),
+                guards={g: int(sum(1 for x in tr.guards if x == g)) for g in set(tr.guards) if g},
+                diverged=any(p[1] in ("non_finite", "turned_over", "astern", "spinning", "sway") for p in problems),
+                problems=[{"t": p[0], "kind": p[1], "why": p[2]} for p in problems],
+            )
+        boats[str(b.id)] = entry
+    return {"scenario": sc.name, "duration_s": float(result.t[-1]) if len(result.t) else 0.0, "boats": boats}
