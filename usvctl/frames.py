@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import math
 
-import pymap3d
-
 TWO_PI = 2.0 * math.pi
 
 
@@ -57,6 +55,8 @@ def flu_from_frd(forward: float, right: float, down: float = 0.0) -> tuple[float
 def local_from_geodetic(lat_deg: float, lon_deg: float, alt_m: float,
                         origin: tuple[float, float, float]) -> tuple[float, float, float]:
     """ENU (east, north, up) in metres of a WGS84 point relative to origin (lat, lon, alt), by pymap3d."""
+    import pymap3d  # imported on first use: the core's hot paths need only the plane
+
     e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, *origin)
     return float(e), float(n), float(u)
 
@@ -64,5 +64,7 @@ def local_from_geodetic(lat_deg: float, lon_deg: float, alt_m: float,
 def geodetic_from_local(east: float, north: float, up: float,
                         origin: tuple[float, float, float]) -> tuple[float, float, float]:
     """WGS84 (lat deg, lon deg, alt m) of a local ENU point relative to origin (lat, lon, alt), by pymap3d."""
+    import pymap3d
+
     lat, lon, alt = pymap3d.enu2geodetic(east, north, up, *origin)
     return float(lat), float(lon), float(alt)
