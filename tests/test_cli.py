@@ -59,19 +59,24 @@ def test_check_passes_the_shipped_maneuver():
 
 
 def test_check_flags_a_maneuver_that_diverges(tmp_path):
-    """The same triangle -> rectangle change with the desired *values* ramped instead of the slots: boat 6's
-    heading turns over during the change although its distances look smooth. check must say so."""
+    """The triangle -> rectangle change over 30 s with the desired *values* ramped instead of the slots moved:
+    boat 6's heading turns over during the change although its distances look smooth. check must say so,
+    and must pass the same change over the same 30 s with the slot profile."""
     data = yaml.safe_load((SCENARIOS / "seed-4.3b-triangle-to-rect.yaml").read_text())
-    data["schedule"][1]["profile"] = "values"
-    bad = tmp_path / "values-ramp.yaml"
-    bad.write_text(yaml.safe_dump(data))
-    p = usvctl("check", bad)
+    verdicts = {}
+    for profile in ("values", "slots"):
+        data["schedule"][1].update(profile=profile, over=30.0)
+        path = tmp_path / f"{profile}.yaml"
+        path.write_text(yaml.safe_dump(data))
+        verdicts[profile] = usvctl("check", path)
+    p = verdicts["values"]
     assert p.returncode == 1, p.stdout
     lines = [ln for ln in p.stdout.splitlines() if "FAIL" in ln]
     assert any(ln.startswith("boat 6 (ll): FAIL at t = ") and "turned_over" in ln for ln in lines), p.stdout
     t_fail = float(lines[0].split("t = ")[1].split(" s")[0])
-    assert 30.0 <= t_fail <= 30.0 + 45.0  # during the change, which starts at 30 s
+    assert 30.0 <= t_fail <= 60.0  # during the change, which runs from 30 s to 60 s
     assert "predicted failure" in p.stdout
+    assert verdicts["slots"].returncode == 0, verdicts["slots"].stdout
 
 
 def test_bad_config_exits_2_naming_file_and_field(tmp_path):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +23,8 @@ from .trajectory import Trajectory, from_config as trajectory_from_config
 
 DEFAULT_D = 1.0
 DEFAULT_LAMBDA = (0.4, 0.4)
-AUTO_OVER_FACTOR = 4.0   # over = factor * largest slot move / leader speed (see formation docs, check)
+AUTO_OVER_FACTOR = 4.0   # over = factor * longest slot path / leader speed: peak slot speed (1.875 x mean
+#                          for the quintic smoothstep) stays below half the leader's, so no boat backs up
 AUTO_OVER_MIN = 5.0
 
 
@@ -83,7 +85,9 @@ def _schema_message(err: jsonschema.ValidationError) -> tuple[str, str]:
         err = max(err.context, key=lambda e: len(e.absolute_path))
     where = _path_str(err.absolute_path)
     if err.validator == "additionalProperties":
-        extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
+        patterns = err.schema.get("patternProperties", {})
+        extra = sorted(k for k in err.instance if k not in err.schema.get("properties", {})
+                       and not any(re.search(p, k) for p in patterns))
         return where, f"unknown key{'s' if len(extra) > 1 else ''} {', '.join(map(repr, extra))}"
     if err.validator == "required":
         return where, err.message.replace("is a required property", "is missing")
@@ -92,15 +96,52 @@ def _schema_message(err: jsonschema.ValidationError) -> tuple[str, str]:
     return where, err.message
 
 
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, where: str, message: str):
+        super().__init__(message)
+        self.where, self.message = where, message
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping (YAML 1.2 forbids it; PyYAML
+    would silently keep the last, so a boat's second entry in a shape would replace the first)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                mark = key_node.start_mark
+                raise _DuplicateKey(f"line {mark.line + 1}, column {mark.column + 1}", f"key {key!r} given twice")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def _non_finite_path(data, path=()) -> tuple | None:
+    """Path of the first NaN or infinity in a parsed document (YAML's .nan / .inf), or None."""
+    if isinstance(data, float) and not math.isfinite(data):
+        return path
+    items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(data, list) else ()
+    for k, v in items:
+        found = _non_finite_path(v, path + (k,))
+        if found is not None:
+            return found
+    return None
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read, validate and resolve a scenario file; raises ConfigError naming file and field."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(str(path), "", f"cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(str(path), "", f"not UTF-8 text (byte {exc.start})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
+    except _DuplicateKey as exc:
+        raise ConfigError(str(path), exc.where, exc.message) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -116,6 +157,9 @@ def scenario_from_dict(data, source: str = "<scenario>") -> Scenario:
     if isinstance(data.get("shapes"), dict):  # YAML reads `2: {...}` with an integer key; JSON Schema wants text
         data["shapes"] = {name: {str(k): v for k, v in entries.items()} if isinstance(entries, dict) else entries
                           for name, entries in data["shapes"].items()}
+    bad = _non_finite_path(data)
+    if bad is not None:
+        raise ConfigError(source, _path_str(bad), "must be a finite number")
     validator = jsonschema.Draft202012Validator(schema.SCENARIO)
     errors = sorted(validator.iter_errors(data), key=lambda e: (list(map(str, e.absolute_path)), e.message))
     if errors:
@@ -210,7 +254,13 @@ def _resolve(data: dict, source: str) -> Scenario:
     if not schedule:  # leaders only
         shapes, schedule = {"none": {}}, [ShapeChange(0.0, "none")]
 
-    trajectories = {b["id"]: trajectory_from_config(b["trajectory"]) for b in boats_raw if "trajectory" in b}
+    trajectories = {}
+    for k, b in enumerate(boats_raw):
+        if "trajectory" in b:
+            try:
+                trajectories[b["id"]] = trajectory_from_config(b["trajectory"])
+            except ValueError as exc:
+                raise fail(f"boats[{k}].trajectory", str(exc)) from None
     roots = _root_places(members, trajectories)
     provisional = [ShapeChange(c.at, c.shape, 0.0 if c.over == "auto" else float(c.over), c.profile)
                    for c in schedule]
@@ -270,9 +320,7 @@ def _resolve_auto_over(formation: Formation, schedule: list[ShapeChange], trajec
             if k == 0:
                 over = 0.0
             else:
-                a = formation.slot_places(schedule[k - 1].shape)
-                b = formation.slot_places(c.shape)
-                move = max(math.hypot(b[i][0] - a[i][0], b[i][1] - a[i][1]) for i in a)
+                move = formation.transition_path_length(schedule[k - 1].shape, c.shape)
                 q = trajectories[root].at(c.at)
                 speed = max(math.hypot(q.vx, q.vy), 1e-3)
                 over = max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / speed)

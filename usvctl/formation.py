@@ -10,11 +10,13 @@ A shape change at time ``at`` over ``over`` seconds is one of three profiles:
   s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (zero rate and acceleration at both ends);
 - ``slots`` (default): the places of the points p in the formation frame (heading 0, all boats
   parallel, as in steady straight motion where the zero dynamics settle to delta = 0, Eq. 24, 39)
-  move along straight lines with the same smoothstep, and the desired values with their first and
-  second derivatives are computed from those moving places. Interpolating the places, not the
-  numbers, keeps the desired values of all boats consistent with one geometry at every instant: an
-  l-l boat is never asked for two distances that no point satisfies, nor for one that makes it cut
-  through its neighbour. How long ``over`` must be is a zero-dynamics question: see ``usvctl check``.
+  move with the same smoothstep: an l-psi boat's on an arc about its neighbour's moving place
+  (distance and bearing blended, so it swings round its neighbour instead of cutting past it), an
+  l-l boat's on a straight line; the l-l distances with their first and second derivatives are
+  computed from those moving places. Deriving the distances from places, not blending the numbers,
+  keeps the desired values of all boats consistent with one geometry at every instant: an l-l boat
+  is never asked for two distances that no point satisfies. How long ``over`` must be is a
+  zero-dynamics question: see ``usvctl check``.
 """
 
 from __future__ import annotations
@@ -138,6 +140,7 @@ class Formation:
         if not self.schedule:
             raise FormationError("schedule", "needs at least one entry (the starting shape)")
         self._slots = {name: self.slot_places(name) for name in self.shapes}
+        self._cache_key, self._cache = None, {}
 
     # ---- geometry -----------------------------------------------------------------------------------------
     def slot_places(self, shape: str) -> dict[int, tuple[float, float]]:
@@ -162,6 +165,20 @@ class Formation:
                 px, py = _circle_intersection(com[a], v["l"][0], com[b], v["l"][1], m.side, where)
             com[i] = (px - m.d, py)
         return com
+
+    def transition_path_length(self, a: str, b: str, samples: int = 64) -> float:
+        """Longest path, in the formation frame, that any boat's place travels in a slot change a -> b."""
+        longest = 0.0
+        prev = None
+        lengths: dict[int, float] = {}
+        for k in range(samples + 1):
+            places = self._moving_places(a, b, k / samples, 0.0, 0.0)
+            if prev is not None:
+                for i, (p, _, _) in places.items():
+                    lengths[i] = lengths.get(i, 0.0) + math.dist(p[0], prev[i][0][0])
+            prev = places
+        longest = max(lengths.values(), default=0.0)
+        return longest
 
     # ---- desired values in time ---------------------------------------------------------------------------
     def active(self, t: float) -> tuple[ShapeChange | None, ShapeChange]:
@@ -200,20 +217,55 @@ class Formation:
         return out[0], out[1]
 
     def _blend_slots(self, m, a, b, s, ds, dds) -> tuple[Desired, Desired]:
-        sa, sb = self._slots[a], self._slots[b]
-
-        def moving(i: int, offset: float) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
-            d0 = (sb[i][0] - sa[i][0], sb[i][1] - sa[i][1])
-            pos = (sa[i][0] + offset + s * d0[0], sa[i][1] + s * d0[1])
-            return pos, (ds * d0[0], ds * d0[1]), (dds * d0[0], dds * d0[1])
-
-        p = moving(m.id, m.d)
+        places = self._moving_places(a, b, s, ds, dds)
         if m.law == "lpsi":
-            l, psi = _distance_and_angle(p, moving(m.neighbours[0], 0.0))
-            return l, psi
-        l1, _ = _distance_and_angle(p, moving(m.neighbours[0], 0.0))
-        l2, _ = _distance_and_angle(p, moving(m.neighbours[1], 0.0))
+            return places[m.id][2]
+        p = places[m.id][0]
+        l1, _ = _distance_and_angle(p, places[m.neighbours[0]][1])
+        l2, _ = _distance_and_angle(p, places[m.neighbours[1]][1])
         return l1, l2
+
+    def _moving_places(self, a: str, b: str, s: float, ds: float, dds: float) -> dict:
+        """Every boat's moving place between shapes a and b at smoothstep value s (with s', s'').
+
+        Per boat: (p motion, centre-of-mass motion, None or the l-psi desired pair), each motion a
+        (position, velocity, acceleration) triple in the formation frame. Leaders stay; an l-psi boat
+        swings on an arc about its neighbour (distance and bearing blended, so it never cuts through
+        it); an l-l boat slides on a straight line. One call per instant serves every boat (cached).
+        """
+        key = (a, b, s, ds, dds)
+        if self._cache_key == key:
+            return self._cache
+        sa, sb = self._slots[a], self._slots[b]
+        out: dict[int, tuple] = {}
+        for i in self.order:
+            m = self.members[i]
+            if m.law in LAWS_ROOT:
+                still = (sa[i], (0.0, 0.0), (0.0, 0.0))
+                out[i] = (still, still, None)
+                continue
+            if m.law == "lpsi":
+                va, vb = self.shapes[a][i], self.shapes[b][i]
+                dl, dpsi = vb["l"] - va["l"], wrap_pi(vb["psi"] - va["psi"])
+                want_l = Desired(va["l"] + s * dl, ds * dl, dds * dl)
+                want_psi = Desired(va["psi"] + s * dpsi, ds * dpsi, dds * dpsi)
+                q, qv, qa = out[m.neighbours[0]][1]
+                c, sn = math.cos(want_psi.value), math.sin(want_psi.value)
+                L, Ld, Ldd = want_l
+                W, Wd = want_psi.rate, want_psi.accel
+                radial, tangential = Ldd - L * W * W, L * Wd + 2.0 * Ld * W
+                p = ((q[0] + L * c, q[1] + L * sn), (qv[0] + Ld * c - L * W * sn, qv[1] + Ld * sn + L * W * c),
+                     (qa[0] + radial * c - tangential * sn, qa[1] + radial * sn + tangential * c))
+                pair = (want_l, want_psi)
+            else:
+                d0 = (sb[i][0] - sa[i][0], sb[i][1] - sa[i][1])
+                p = ((sa[i][0] + m.d + s * d0[0], sa[i][1] + s * d0[1]), (ds * d0[0], ds * d0[1]),
+                     (dds * d0[0], dds * d0[1]))
+                pair = None
+            com = ((p[0][0] - m.d, p[0][1]), p[1], p[2])
+            out[i] = (p, com, pair)
+        self._cache_key, self._cache = key, out
+        return out
 
 
 def _distance_and_angle(p, q) -> tuple[Desired, Desired]:

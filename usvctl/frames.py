@@ -14,12 +14,14 @@ TWO_PI = 2.0 * math.pi
 
 def wrap_pi(angle: float) -> float:
     """The angle in [-pi, pi); the one helper every heading difference goes through."""
-    return (angle + math.pi) % TWO_PI - math.pi
+    r = (angle + math.pi) % TWO_PI
+    return (0.0 if r >= TWO_PI else r) - math.pi  # r can round up to 2 pi for inputs just below -pi
 
 
 def wrap_2pi(angle: float) -> float:
     """The angle in [0, 2 pi)."""
-    return angle % TWO_PI
+    r = angle % TWO_PI
+    return 0.0 if r >= TWO_PI else r
 
 
 def yaw_from_theta(theta: float) -> float:

@@ -10,7 +10,8 @@ dynamics, heading and sway (seed Sec. 3.2, 3.4), which are only locally stable. 
 - ``spinning`` / ``sway``: |r| or |v| beyond the limits of the scenario's ``check`` section;
 - ``not_settled``: delta still moving (range > 0.05 rad) over the last 10 % of the run;
 - ``not_converged``: output errors at the end beyond the scenario tolerance;
-- ``saturated``: the actuators saturated more than ``max_saturated_fraction`` of the time.
+- ``saturated``: the actuators saturated more than ``max_saturated_fraction`` of the time;
+- ``close_quarters``: its centre came within ``min_separation`` (default 2 m) of another boat's.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ TURN_OVER = math.pi / 2  # rad beyond the starting heading difference
 SETTLE_RANGE = 0.05      # rad over the last 10 % of the run
 DEFAULT_MAX_R = 3.0      # rad/s
 DEFAULT_MAX_SATURATED = 0.2
+DEFAULT_MIN_SEPARATION = 2.0  # m between centres of mass
 
 
 def _delta(result: SimResult, boat_id: int) -> np.ndarray | None:
@@ -102,6 +104,16 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
         i = int(np.argmax(result.boats[boat_id].saturated))
         found.append((float(t[i]), "saturated", f"actuators saturated {100 * sat:.0f} % of the time "
                                                 f"(limit {100 * max_sat:.0f} %)"))
+    min_sep = limits.get("min_separation", DEFAULT_MIN_SEPARATION)
+    others = [j for j in range(len(result.ids)) if j != k]
+    if others:
+        gaps = np.hypot(*(result.states[:, others, :2] - x[:, None, :2]).transpose(2, 0, 1))
+        close = np.nanmin(gaps, axis=1) < min_sep
+        if close.any():
+            i = int(np.argmax(close))
+            j = others[int(np.nanargmin(gaps[i]))]
+            found.append((float(t[i]), "close_quarters", f"{gaps[i].min():.2f} m from boat {result.ids[j]} "
+                                                         f"(< {min_sep:g} m)"))
     return sorted(found)
 
 

@@ -37,7 +37,7 @@ TRAJECTORY = {
     "required": ["kind"],
     "properties": {"kind": {"enum": ["line", "circle", "parabola", "half_sine", "polyline"]}},
     "allOf": [
-        {"if": {"properties": {"kind": {"const": kind}}},
+        {"if": {"properties": {"kind": {"const": kind}}, "required": ["kind"]},
          "then": _obj(dict(props, kind={"const": kind}), required)}
         for kind, props, required in [
             ("line", {"start": _xy, "heading_deg": _num, "speed": _num}, ("start", "speed")),
@@ -88,6 +88,6 @@ SCENARIO = _obj({
     "schedule": {"type": "array", "minItems": 1, "items": _obj({
         "at": _nonneg, "shape": {"type": "string"}, "over": {"oneOf": [_nonneg, {"const": "auto"}]},
         "profile": {"enum": ["step", "values", "slots"]}}, ("at", "shape"))},
-    "check": _obj({"max_abs_r": _pos, "max_sway": _pos, "max_saturated_fraction": {"type": "number",
+    "check": _obj({"max_abs_r": _pos, "max_sway": _pos, "min_separation": _nonneg, "max_saturated_fraction": {"type": "number",
                                                                                      "minimum": 0, "maximum": 1}}),
 }, ("name", "duration", "boats"))

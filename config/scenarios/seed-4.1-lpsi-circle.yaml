@@ -18,3 +18,5 @@ shapes:
   follow: {2: {l: 2.0, psi_deg: 90}}
 schedule:
   - {at: 0, shape: follow}
+check:
+  min_separation: 1.0   # the seed holds l = 2 m to p, 1 m ahead of a centre that drifts 49 deg: centres 1.5 m apart

@@ -1,0 +1,101 @@
+"""The laws' guards: what happens near their singularities and with numbers that are not numbers."""
+
+from __future__ import annotations
+
+import math
+
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pathlib import Path
+
+from usvctl import laws, metrics
+from usvctl.config import scenario_from_dict
+from usvctl.laws import Desired, Neighbour, Own
+from usvctl.model import VesselParams
+from usvctl.sim import simulate
+
+P = VesselParams()
+LAM = (0.4, 0.4)
+finite = st.floats(-50, 50, allow_nan=False)
+weird = st.sampled_from([math.nan, math.inf, -math.inf])
+SCENARIOS = Path(__file__).resolve().parents[1] / "config" / "scenarios"
+
+
+def _neighbour_at(x, y):
+    return Neighbour(x, y, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@given(st.tuples(*[finite] * 6), st.integers(0, 5), weird)
+@settings(max_examples=200)
+def test_non_finite_input_gives_neutral_and_says_so(state, k, bad):
+    own = list(state)
+    own[k] = bad
+    for res in (laws.lpsi(Own(*own), _neighbour_at(0, 0), Desired(3.0), Desired(1.0), P, 1.0, LAM),
+                laws.ll(Own(*own), _neighbour_at(0, 0), _neighbour_at(0, -4), Desired(4.0), Desired(4.0), P, 1.0, LAM),
+                laws.track_point(Own(*own), P, 1.0, (0, 0), (1, 0), (0, 0), LAM)):
+        assert (res.F, res.T, res.guard) == (0.0, 0.0, "non_finite")
+
+
+@given(st.sampled_from(["value", "rate", "accel"]), weird)
+def test_non_finite_desired_value_gives_neutral(field, bad):
+    want = Desired(**{"value": 3.0, "rate": 0.0, "accel": 0.0, field: bad})
+    res = laws.lpsi(Own(2, 1, 0.2, 1, 0, 0), _neighbour_at(0, 0), want, Desired(1.0), P, 1.0, LAM)
+    assert (res.F, res.T, res.guard) == (0.0, 0.0, "non_finite")
+
+
+@given(st.floats(0.0, laws.L_MIN * 0.999), st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi))
+def test_lpsi_short_range_is_finite_and_flagged(l, direction, heading):
+    """Point p within l_min of the neighbour (psi undefined): finite forces, guard reported."""
+    d = 1.0
+    px, py = l * math.cos(direction), l * math.sin(direction)
+    own = Own(px - d * math.cos(heading), py - d * math.sin(heading), heading, 0.5, 0.0, 0.0)
+    res = laws.lpsi(own, _neighbour_at(0, 0), Desired(3.0), Desired(math.pi / 2), P, d, LAM)
+    assert res.guard == "lpsi_short_range"
+    assert math.isfinite(res.F) and math.isfinite(res.T)
+
+
+def test_lpsi_short_range_matches_tracking_the_desired_point():
+    """The fallback drives p toward q1 + l^d e(theta1 + psi^d): the same F, T as the tracking law there."""
+    own = Own(-1.05, 0.0, 0.0, 0.5, 0.0, 0.0)  # p at (-0.05, 0)
+    nb = Neighbour(0, 0, 1, 0, 0, 0, 0.3, 0, 0)
+    res = laws.lpsi(own, nb, Desired(3.0), Desired(2.0), P, 1.0, LAM)
+    target = (3.0 * math.cos(2.3), 3.0 * math.sin(2.3))
+    ref = laws.track_point(own, P, 1.0, target, (1.0, 0.0), (0.0, 0.0), LAM)
+    assert (res.F, res.T) == (ref.F, ref.T)
+
+
+@given(st.floats(-0.099, 0.099), st.floats(1.0, 8.0), st.floats(-math.pi, math.pi))
+def test_ll_near_collinear_is_bounded_and_flagged(offset, spacing, heading):
+    """p nearly on the line through both neighbours: damped least squares keeps F, T bounded."""
+    d = 1.0
+    px, py = spacing, offset  # neighbours at (0, 0) and (-spacing, 0): nearly collinear
+    own = Own(px - d * math.cos(heading), py - d * math.sin(heading), heading, 1.0, 0.0, 0.0)
+    res = laws.ll(own, _neighbour_at(0, 0), _neighbour_at(-spacing, 0), Desired(spacing), Desired(2 * spacing),
+                  P, d, LAM)
+    s = abs(math.sin(math.atan2(py, px) - math.atan2(py, px + spacing)))
+    if s < laws.SIN_MIN:
+        assert res.guard == "ll_singular"
+    # bounded: the damped inverse amplifies by at most 1 / (2 sin_min) per unit of the commanded accelerations
+    assert abs(res.F) < 1e5 and abs(res.T) < 1e5
+
+
+def test_ll_exact_solution_away_from_the_singularity_is_not_damped():
+    own = Own(-4.0, -3.0, 0.0, 1.0, 0.0, 0.0)
+    res = laws.ll(own, _neighbour_at(0, 0), _neighbour_at(0, -4), Desired(4.0), Desired(4.0), P, 1.0, LAM)
+    assert res.guard is None
+
+
+def test_saturating_actuators_are_reported_and_checked():
+    """Twin thrusters too weak for the seed 4.2 start: the saturated fraction is measured, check says so."""
+    data = yaml.safe_load((SCENARIOS / "seed-4.2-ll-line.yaml").read_text())
+    data["defaults"]["actuators"] = {"frame": "skid", "separation": 1.0,
+                                     "thruster": {"max_forward": 40.0, "max_reverse": 20.0}}
+    data["check"] = {"max_saturated_fraction": 0.05}
+    result = simulate(scenario_from_dict(data))
+    k = result.column(3)
+    assert abs(result.F[:, k]).max() <= 80.0 + 1e-9  # two thrusters of 40 N
+    assert abs(result.F_law[:, k]).max() > 80.0       # the law asked for more
+    kinds = [p[1] for p in metrics.judge(result, 3)]
+    assert "saturated" in kinds
