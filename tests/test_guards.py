@@ -99,3 +99,13 @@ def test_saturating_actuators_are_reported_and_checked():
     assert abs(result.F_law[:, k]).max() > 80.0       # the law asked for more
     kinds = [p[1] for p in metrics.judge(result, 3)]
     assert "saturated" in kinds
+
+
+def test_check_flags_an_ll_boat_that_settles_on_the_mirror_side():
+    """Seed 4.2 with boat 3 started ahead of the leaders: it holds 4 m and 4 m on the wrong side."""
+    data = yaml.safe_load((SCENARIOS / "seed-4.2-ll-line.yaml").read_text())
+    data["boats"][2]["initial"] = {"x": 6.0, "y": -2.0, "heading_deg": 0.0, "u": 1.4}
+    result = simulate(scenario_from_dict(data))
+    kinds = [p[1] for p in metrics.judge(result, 3)]
+    assert "mirror_side" in kinds
+    assert "not_converged" not in kinds  # both distances are held: only the side is wrong

@@ -278,10 +278,10 @@ def ll(own: Own, nb1: Neighbour, nb2: Neighbour, want1: Desired, want2: Desired,
         # [a, b] = M^T (M M^T + mu I)^-1 w, with mu chosen so the gain stays bounded by 1 / (2 sin_min).
         guard = "ll_singular"
         mu = sin_min * sin_min
-        m11, m12, m22 = 1.0 + mu, c1 * c2 + s1 * s2, 1.0 + mu
-        det = m11 * m22 - m12 * m12
-        z1 = (m22 * w1 - m12 * w2) / det
-        z2 = (-m12 * w1 + m11 * w2) / det
+        g11, g12, g22 = 1.0 + mu, c1 * c2 + s1 * s2, 1.0 + mu
+        det = g11 * g22 - g12 * g12
+        z1 = (g22 * w1 - g12 * w2) / det
+        z2 = (-g12 * w1 + g11 * w2) / det
         a = c1 * z1 + c2 * z2
         b = s1 * z1 + s2 * z2
     F, T = p.m11 * a, p.m33 / d * b
@@ -290,6 +290,6 @@ def ll(own: Own, nb1: Neighbour, nb2: Neighbour, want1: Desired, want2: Desired,
     return LawResult(F, T, (l1, l2), (e1, e2), (e1_dot, e2_dot), guard)
 
 
-def ll_side(own_px: float, own_py: float, nb1: Neighbour, nb2: Neighbour) -> float:
-    """Which mirror solution p sits on: > 0 left of the directed line nb1 -> nb2, < 0 right of it."""
-    return (nb2.x - nb1.x) * (own_py - nb1.y) - (nb2.y - nb1.y) * (own_px - nb1.x)
+def ll_side(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> str:
+    """Which of l-l's two mirror solutions p sits on: "left" or "right" of the directed line 1 -> 2."""
+    return "left" if (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) > 0 else "right"

@@ -11,7 +11,9 @@ dynamics, heading and sway (seed Sec. 3.2, 3.4), which are only locally stable. 
 - ``not_settled``: delta still moving (range > 0.05 rad) over the last 10 % of the run;
 - ``not_converged``: output errors at the end beyond the scenario tolerance;
 - ``saturated``: the actuators saturated more than ``max_saturated_fraction`` of the time;
-- ``close_quarters``: its centre came within ``min_separation`` (default 2 m) of another boat's.
+- ``close_quarters``: its centre came within ``min_separation`` (default 2 m) of another boat's;
+- ``mirror_side``: an l-l boat ended on the other mirror solution than its configured ``side`` (the
+  law holds both distances on either side; only the start decides which one it reaches).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import math
 
 import numpy as np
 
+from . import laws
 from .sim import SimResult
 
 ASTERN_SPEED = -0.1      # m/s
@@ -98,6 +101,14 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
         if not (abs(e[0]) <= tol[0] and abs(e[1]) <= tol[1]):
             found.append((float(t[-1]), "not_converged", f"final errors {e[0]:.3g}, {e[1]:.3g} beyond "
                                                          f"tolerance {tol[0]:g}, {tol[1]:g}"))
+    if b.law == "ll":
+        a, c = result.column(b.neighbours[0]), result.column(b.neighbours[1])
+        xa, xc = result.states[-1, a], result.states[-1, c]
+        px, py = x[-1, 0] + b.d * math.cos(x[-1, 2]), x[-1, 1] + b.d * math.sin(x[-1, 2])
+        side = laws.ll_side(px, py, xa[0], xa[1], xc[0], xc[1])
+        if side != b.side:
+            found.append((float(t[-1]), "mirror_side", f"ended {side} of the line {b.neighbours[0]} -> "
+                                                       f"{b.neighbours[1]}, configured {b.side}"))
     sat = float(np.mean(result.boats[boat_id].saturated))
     max_sat = limits.get("max_saturated_fraction", DEFAULT_MAX_SATURATED)
     if sat > max_sat:
