@@ -334,11 +334,22 @@ def test_client_mode_through_a_router_session():
         cfg = BusConfig(fleet=FLEET, mode="client", connect=(f"tcp/127.0.0.1:{p}",))
         with Bus(cfg, 1, [2]) as a, Bus(cfg, 2, [1]) as b:
             assert wait_until(lambda: a.alive(2) and b.alive(1))
-            time.sleep(0.2)
+            # routes through the router are declared asynchronously: warm up until each side hears the other
+            warm = iter(range(10**6))
+
+            def heard_each_other():
+                k = next(warm)
+                b.publish_state(st(2, 1.0 + 0.001 * k))
+                a.publish_state(st(1, 1.0 + 0.001 * k))
+                return a.counters["received"] >= 1 and b.counters["received"] >= 1
+
+            assert wait_until(heard_each_other, period=0.05)
+            time.sleep(0.1)
+            base_a, base_b = a.counters["received"], b.counters["received"]
             for k in range(5):
                 b.publish_state(st(2, 5.0 + 0.02 * k))
                 a.publish_state(st(1, 5.0 + 0.02 * k))
-            assert wait_until(lambda: a.counters["received"] == 5 and b.counters["received"] == 5)
+            assert wait_until(lambda: a.counters["received"] == base_a + 5 and b.counters["received"] == base_b + 5)
             assert a.neighbour(2, 5.1)[1] == FRESH
             b.close()
             assert wait_until(lambda: not a.alive(2))
