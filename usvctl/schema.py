@@ -67,6 +67,8 @@ BOAT = _obj({
     "initial": INITIAL,
     "vessel": VESSEL,
     "actuators": ACTUATORS,
+    "mavlink": {"type": "string", "minLength": 1},
+    "zenoh": {"type": "object"},
 }, ("id", "law"))
 
 SHAPE_VALUES = _obj({"l": {"oneOf": [_pos, _pair_pos]}, "psi_deg": _num})
@@ -88,6 +90,14 @@ SCENARIO = _obj({
     "schedule": {"type": "array", "minItems": 1, "items": _obj({
         "at": _nonneg, "shape": {"type": "string"}, "over": {"oneOf": [_nonneg, {"const": "auto"}]},
         "profile": {"enum": ["step", "values", "slots"]}}, ("at", "shape"))},
+    "fleet": {"type": "string", "pattern": "^[A-Za-z0-9_.-]+$"},
+    "sitl": {"type": "object"},  # simulator-only settings, validated by sitl.environment
+    "start": _nonneg,
+    "zenoh": {"type": "object"},
+    "daemon": _obj({"rate_hz": {"type": "number", "minimum": 1, "maximum": 50}, "take_manual": {"type": "boolean"},
+                    "arm": {"type": "boolean"}, "disarm_on_exit": {"type": "boolean"},
+                    "neighbour_timeout_s": _pos, "command": {"enum": ["rc_override", "manual_control"]},
+                    "heartbeat_timeout_s": _pos}),
     "check": _obj({"max_abs_r": _pos, "max_sway": _pos, "min_separation": _nonneg, "max_saturated_fraction": {"type": "number",
                                                                                      "minimum": 0, "maximum": 1}}),
 }, ("name", "duration", "boats"))

@@ -1,0 +1,309 @@
+"""The simulator's main loop: boats (autopilot + streams + encoder) around one vectorised fleet.
+
+One tick of dt (1 / rate_hz, integer microseconds, so simulated time is exact):
+  1. every autopilot updates at the current time (RC input, mode, mix -> servo PWM);
+  2. the fleet physics steps dt with the actuator commands of those PWMs (``sitl.vessels``);
+  3. time advances; sensor noise is drawn; every boat builds the messages now due;
+  4. outgoing frames go through loss / latency and are delivered (sockets, tlog); a trace row.
+Input is applied between ticks: in real time as it arrives, in lockstep at step boundaries.
+"""
+
+from __future__ import annotations
+
+import collections
+import signal
+import struct
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usvctl import frames
+from usvctl.mixer import mixer_from_config
+
+from sitl import commands, telemetry
+from sitl.autopilot import Autopilot
+from sitl.counters import Counters
+from sitl.environment import LinkFaults, Noise
+from sitl.fleet_file import BoatSpec, FleetSpec
+from sitl.geo import Geodetic
+from sitl.link import Links
+from sitl.lockstep import ControlServer, parse, stats_reply
+from sitl.mav import new_encoder
+from sitl.params import Params, param_table
+from sitl.record import Tlog, Trace, tlog_paths
+from sitl.vessels import Fleet
+
+LOCKSTEP_EPOCH_S = 1767225600  # 2026-01-01T00:00:00Z: a fixed Unix time base makes lockstep repeatable
+
+
+@dataclass
+class Options:
+    base_port: int = 5760
+    outs: list[tuple[str, int]] = field(default_factory=list)
+    out_stride: int = 0
+    lockstep: bool = False
+    control_port: int | None = None
+    speedup: float = 1.0
+    epoch_s: float | None = None
+    tlog_dir: str | None = None
+    trace_path: str | None = None
+    trace_every: int = 1
+    status_interval: float = 5.0
+    duration: float | None = None  # real-time mode: stop after this much simulated time
+
+
+class Boat:
+    """One simulated vehicle: its MAVLink identity, parameters, autopilot and streams."""
+
+    def __init__(self, k: int, spec: BoatSpec, sim: "Simulator"):
+        self.k = k
+        self.spec = spec
+        self.sysid = spec.sysid
+        self.sim = sim
+        self.mav, self.sink = new_encoder(spec.sysid, 1)
+        fwd, rev = spec.thrust_limits
+        self.params = Params(param_table(spec.sysid, spec.frame, fwd, rev, sim.settings.thruster_tau_s))
+        self.ap = Autopilot(self.params, spec.frame)
+        self.streams = telemetry.Streams(sim.dt_us)
+        self.pending: collections.deque = collections.deque()  # (due_us, frame) under latency
+        self.tlog: Tlog | None = None
+
+    def send(self, msg) -> None:
+        self.mav.send(msg)
+
+    def on_param_change(self, name: str) -> None:
+        if name in ("SIM_THRUST_FWD", "SIM_THRUST_REV"):
+            spec = dict(self.spec.actuators)
+            key = "thruster" if spec.get("frame") == "skid" else "propeller"
+            curve = dict(spec[key])
+            curve["max_forward"] = self.params["SIM_THRUST_FWD"]
+            curve["max_reverse"] = self.params["SIM_THRUST_REV"]
+            spec[key] = curve
+            self.sim.fleet.set_mixer(self.k, mixer_from_config(spec))
+        elif name == "SIM_THR_TC":
+            self.sim.fleet.tau[self.k] = self.params["SIM_THR_TC"]
+
+
+class Simulator:
+    def __init__(self, fleet: FleetSpec, opts: Options):
+        self.spec = fleet
+        self.opts = opts
+        self.settings = fleet.settings
+        self.dt_us = fleet.settings.dt_us
+        self.dt = self.dt_us / 1e6
+        self.tick_count = 0
+        self.t_us = 0
+        self.counters = Counters()
+        self.fleet = Fleet(fleet.boats, fleet.settings)
+        self.boats = [Boat(k, b, self) for k, b in enumerate(fleet.boats)]
+        self.noise = Noise(fleet.settings, len(self.boats))
+        self.faults = LinkFaults(fleet.settings)
+        self.geo = Geodetic(fleet.origin)
+        self.alt = fleet.origin[2]
+        self.ekf_origin_en = self.fleet.state[:, :2].copy()
+        self.origin_latlon_e7 = []
+        for b in fleet.boats:
+            lat, lon, _ = frames.geodetic_from_local(b.initial[0], b.initial[1], 0.0, fleet.origin)
+            self.origin_latlon_e7.append((int(round(lat * 1e7)), int(round(lon * 1e7))))
+        if opts.epoch_s is not None:
+            self.epoch_us = int(round(opts.epoch_s * 1e6))
+        else:
+            self.epoch_us = LOCKSTEP_EPOCH_S * 1_000_000 if opts.lockstep else int(time.time() * 1e6)
+        self.links: Links | None = None
+        self.control: ControlServer | None = None
+        self.trace: Trace | None = None
+        self._stop = False
+        self._last_status = time.monotonic()
+
+    # -- set-up / tear-down ---------------------------------------------------------------------------
+    def ports(self) -> list[int]:
+        return [self.opts.base_port + 10 * k for k in range(len(self.boats))]
+
+    def open_records(self) -> None:
+        """tlog and trace files (before any socket, so that a bad path is a config error)."""
+        if self.opts.tlog_dir:
+            for boat, path in zip(self.boats, tlog_paths(self.opts.tlog_dir, [b.sysid for b in self.boats])):
+                boat.tlog = Tlog(path)
+        if self.opts.trace_path:
+            self.trace = Trace(self.opts.trace_path, [b.spec.id for b in self.boats], self.opts.trace_every)
+            self.trace.row(0, 0.0, self.fleet.state, self.fleet.F, self.fleet.T)
+
+    def open_sockets(self) -> None:
+        self.links = Links(self.ports(), self.opts.outs, self.counters, lockstep=self.opts.lockstep,
+                           out_stride=self.opts.out_stride)
+        if self.opts.lockstep:
+            port = self.opts.control_port if self.opts.control_port is not None else self.opts.base_port + 9
+            self.control = ControlServer(port)
+            self.links.watch_extra(self.control.sock, ("extra", ("accept", None)))
+
+    def open(self) -> None:
+        self.open_records()
+        self.open_sockets()
+
+    def ready_line(self) -> str:
+        parts = [f"usv-sitl ready vessels={len(self.boats)}", f"tcp={','.join(map(str, self.ports()))}",
+                 f"sysids={','.join(str(b.sysid) for b in self.boats)}", f"dt={self.dt!r}"]
+        if self.control is not None:
+            parts.append(f"control={self.control.port}")
+        return " ".join(parts)
+
+    def close(self) -> None:
+        for b in self.boats:
+            if b.tlog is not None:
+                b.tlog.close()
+        if self.trace is not None:
+            self.trace.close()
+        if self.control is not None:
+            self.control.close()
+        if self.links is not None:
+            self.links.close()
+
+    # -- the core cycle -------------------------------------------------------------------------------
+    def apply(self, msgs: list) -> None:
+        now = self.t_us
+        for k, msg in msgs:
+            try:
+                commands.handle(self.boats[k], msg, now, self.counters)
+            except Exception:  # a field pymavlink decoded but we could not use: never stop
+                self.counters["handler_error"] += 1
+        if msgs:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send what every boat encoded, through loss and latency, to its links and tlog."""
+        now = self.t_us
+        lat = self.faults.latency_us
+        unix = self.epoch_us + now
+        for b in self.boats:
+            frames_out = b.sink.take()
+            deliver = []
+            for f in frames_out:
+                if self.faults.dropped():
+                    self.counters["tx_lost"] += 1
+                elif lat:
+                    b.pending.append((now + lat, f))
+                else:
+                    deliver.append(f)
+            while b.pending and b.pending[0][0] <= now:
+                deliver.append(b.pending.popleft()[1])
+            if deliver:
+                self.counters["tx_frames"] += len(deliver)
+                if b.tlog is not None:
+                    for f in deliver:
+                        b.tlog.write(unix, f)
+                self.links.send(b.k, deliver)
+
+    def tick(self) -> None:
+        now = self.t_us
+        n = len(self.boats)
+        target = np.empty((n, 2))
+        for k, b in enumerate(self.boats):
+            b.ap.update(now, self.dt)
+            target[k] = b.ap.actuator_command()
+        self.fleet.step(target, self.dt)
+        self.tick_count += 1
+        self.t_us = self.tick_count * self.dt_us
+        noise = self.noise.draw()
+        due = [b.streams.due(self.t_us) for b in self.boats]
+        if any(due):
+            st = self.fleet.state
+            pos = st[:, :2] + noise[:, :2] if self.noise.enabled else st[:, :2]
+            theta = st[:, 2] + noise[:, 2] if self.noise.enabled else st[:, 2]
+            snap = telemetry.Snapshot(self.t_us, self.epoch_us, pos, self.fleet.ground_velocity(), theta,
+                                      st[:, 5], self.ekf_origin_en, self.geo)
+            for k, names in enumerate(due):
+                b = self.boats[k]
+                for name in names:
+                    try:
+                        b.mav.send(telemetry.build(name, b.mav, snap, k, b.ap, self.alt, self.origin_latlon_e7[k]))
+                    except (struct.error, ValueError, OverflowError):  # a value the field cannot hold
+                        self.counters["telemetry_error"] += 1
+        self.flush()
+        if self.trace is not None:
+            self.trace.row(self.tick_count, self.t_us / 1e6, self.fleet.state, self.fleet.F, self.fleet.T)
+
+    def status(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if force or (self.opts.status_interval > 0 and now - self._last_status >= self.opts.status_interval):
+            self._last_status = now
+            self.counters["clients_now"] = self.links.n_clients() if self.links else 0
+            print(self.counters.line(self.t_us / 1e6, len(self.boats)), file=sys.stderr, flush=True)
+
+    # -- modes of running -----------------------------------------------------------------------------
+    def _install_signals(self) -> None:
+        def stop(signum, frame):
+            self._stop = True
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)
+
+    def run(self) -> int:
+        self._install_signals()
+        try:
+            return self.run_lockstep() if self.opts.lockstep else self.run_realtime()
+        finally:
+            self.status(force=True)
+            self.close()
+
+    def run_realtime(self) -> int:
+        period = self.dt / self.opts.speedup
+        start = time.monotonic()
+        end_tick = None if self.opts.duration is None else int(round(self.opts.duration / self.dt))
+        while not self._stop:
+            if end_tick is not None and self.tick_count >= end_tick:
+                break
+            target = start + self.tick_count * period
+            wait = target - time.monotonic()
+            if wait > 0:
+                msgs, _ = self.links.poll(wait)
+                self.apply(msgs)
+                continue
+            if wait < -0.1:
+                self.counters["late_ticks"] += 1
+            msgs, _ = self.links.poll(0)
+            self.apply(msgs)
+            self.tick()
+            self.status()
+        return 0
+
+    def run_lockstep(self) -> int:
+        ctl = self.control
+        while not self._stop:
+            _, ready = self.links.poll(1.0)
+            for kind, sock in ready:
+                if kind == "accept":
+                    c = ctl.accept()
+                    if c is not None:
+                        self.links.watch_extra(c, ("extra", ("client", c)))
+                    continue
+                lines = ctl.read_lines(sock)
+                if lines is None:
+                    self.links.unwatch(sock)
+                    continue
+                for line in lines:
+                    if self._command(sock, line):
+                        return 0
+            self.status()
+        return 0
+
+    def _command(self, sock, line: str) -> bool:
+        """Run one control line; True when the simulator must exit."""
+        cmd, arg = parse(line, self.dt)
+        ctl = self.control
+        if cmd == "err":
+            ctl.reply(sock, f"err {arg}")
+        elif cmd == "step":
+            self.apply(self.links.drain())
+            for _ in range(arg):
+                self.tick()
+            ctl.reply(sock, f"ok {self.tick_count} {self.t_us / 1e6!r}")
+        elif cmd == "time":
+            ctl.reply(sock, f"ok {self.tick_count} {self.t_us / 1e6!r}")
+        elif cmd == "stats":
+            self.counters["clients_now"] = self.links.n_clients()
+            ctl.reply(sock, stats_reply(self.counters))
+        elif cmd == "quit":
+            ctl.reply(sock, "ok bye")
+            return True
+        return False
