@@ -229,7 +229,7 @@ def _from_scenario(data: dict, source: str, fail) -> FleetSpec:
         raise fail("boats", "no boat to simulate (only virtual ones)")
     settings = _settings(data.get("sitl"), fail)
     _assign_sysids(boats, settings, fail)
-    return FleetSpec(sc.origin or CMAC_HOME, boats, settings, source)
+    return FleetSpec(sc.origin, boats, settings, source)
 
 
 def load_fleet(path: str) -> FleetSpec:

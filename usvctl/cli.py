@@ -44,6 +44,46 @@ def _parser() -> argparse.ArgumentParser:
                                        "failure, naming the boat, the time and the reason.")
     check.add_argument("scenario", type=Path, help="scenario YAML")
     check.add_argument("--duration", type=_positive, help="override the scenario's duration [s]")
+
+    run = sub.add_parser("run", help="the per-boat daemon: autopilot over MAVLink, neighbours over Zenoh",
+                         description="Fly one boat of a fleet: read its state from its autopilot (pymavlink), "
+                                     "its neighbours' from Zenoh, run the law the formation assigns to it and "
+                                     "command the thrusters by RC override. Stops cleanly on SIGTERM / Ctrl-C "
+                                     "(neutral, overrides released, disarmed if the fleet says so).")
+    run.add_argument("--fleet", type=Path, required=True, help="fleet YAML (a scenario with fleet, start, zenoh, "
+                                                                "daemon and per-boat mavlink sections)")
+    run.add_argument("--boat", type=int, required=True, help="this boat's id in the fleet file")
+    run.add_argument("--mavlink", help="autopilot URL (tcp:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT, "
+                                       "/dev/ttyACM0); default: the boat's `mavlink:`")
+    run.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
+    run.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+
+    leader = sub.add_parser("leader", help="publish the fleet's virtual leaders on the bus",
+                            description="Run the fleet file's virtual leaders: each on its path, heading tangent, "
+                                        "published on the bus like a boat at the daemon rate.")
+    leader.add_argument("--fleet", type=Path, required=True, help="fleet YAML")
+    leader.add_argument("--boat", type=int, action="append", help="only this virtual boat (repeatable)")
+    leader.add_argument("--clock", default="system",
+                        help="fleet time source: 'system' (Unix time) or 'mavlink:URL' (an autopilot's SYSTEM_TIME, "
+                             "e.g. a SITL's --out stream: mavlink:udpin:127.0.0.1:14550)")
+    leader.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
+    leader.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+
+    fleet = sub.add_parser("fleet", help="run a whole fleet locally: SITL + one daemon per boat + virtual leader")
+    fleet_sub = fleet.add_subparsers(dest="fleet_command", required=True, metavar="ACTION")
+    up = fleet_sub.add_parser("up", help="start the fleet, fly its schedule, stop it, judge the run",
+                              description="Start usv-sitl for the real boats, one `usvctl run` per boat and "
+                                          "`usvctl leader` for the virtual leaders as local processes (Zenoh peers "
+                                          "and MAVLink on free 127.0.0.1 ports), fly the fleet's schedule, stop "
+                                          "everything (also on Ctrl-C), and write trace.csv, metrics.json and "
+                                          "figures judged from the SITL's trace. Exit status 1 if a follower did "
+                                          "not converge or diverged.")
+    up.add_argument("fleet", type=Path, nargs="?", default=Path(__file__).resolve().parent.parent / "config" /
+                    "fleets" / "seed-6.yaml", help="fleet or scenario YAML (default: config/fleets/seed-6.yaml)")
+    up.add_argument("--out", type=Path, default=Path("runs/fleet"), help="output folder (default runs/fleet)")
+    up.add_argument("--duration", type=_positive, help="override the fleet's duration [s of simulated time]")
+    up.add_argument("--speedup", type=_positive, default=1.0, help="SITL real-time factor (default 1)")
+    up.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     return ap
 
 
@@ -127,11 +167,40 @@ def cmd_check(args) -> int:
     return 1 if failed else 0
 
 
+def _logging(level: str) -> None:
+    import logging
+    logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stderr)
+
+
+def cmd_run(args) -> int:
+    from .daemon import BoatDaemon
+
+    _logging(args.log_level)
+    scenario = load_scenario(args.fleet)
+    if args.boat not in [b.id for b in scenario.boats]:
+        raise ConfigError(str(args.fleet), "boats", f"no boat {args.boat} in the fleet")
+    return BoatDaemon(scenario, args.boat, args.mavlink, args.start).run()
+
+
+def cmd_leader(args) -> int:
+    from .leader import run_leader
+
+    _logging(args.log_level)
+    return run_leader(load_scenario(args.fleet), args.boat, args.clock, args.start)
+
+
+def cmd_fleet(args) -> int:
+    from .fleet_up import fleet_up
+
+    return fleet_up(args.fleet, args.out, args.duration, args.speedup, figures=not args.no_figures)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"sim": cmd_sim, "check": cmd_check}[args.command](args)
-    except ConfigError as exc:
+        return {"sim": cmd_sim, "check": cmd_check, "run": cmd_run, "leader": cmd_leader,
+                "fleet": cmd_fleet}[args.command](args)
+    except ValueError as exc:  # ConfigError and the daemon's own refusals
         print(f"usvctl: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -26,6 +26,7 @@ DEFAULT_LAMBDA = (0.4, 0.4)
 AUTO_OVER_FACTOR = 4.0   # over = factor * longest slot path / leader speed: peak slot speed (1.875 x mean
 #                          for the quintic smoothstep) stays below half the leader's, so no boat backs up
 AUTO_OVER_MIN = 5.0
+DEFAULT_ORIGIN = (-35.363262, 149.165237, 584.0)  # ArduPilot SITL's home (CMAC), when a file names none
 
 
 class ConfigError(ValueError):
@@ -65,7 +66,7 @@ class Scenario:
     record_every: int = 1
     tolerance_l: float = 0.01
     tolerance_angle: float = 0.001
-    origin: tuple[float, float, float] | None = None
+    origin: tuple[float, float, float] = DEFAULT_ORIGIN
     check_limits: dict = field(default_factory=dict)
 
     def boat(self, boat_id: int) -> BoatConfig:
@@ -278,7 +279,9 @@ def _resolve(data: dict, source: str) -> Scenario:
         actuators = b.get("actuators", defaults.get("actuators"))
         boats.append(BoatConfig(m.id, m.law, m.neighbours, m.d, lam, vessel, actuators, m.side,
                                 trajectories.get(m.id)))
-        b.update({"d": m.d, "lambda": list(lam), "vessel": vessel.__dict__.copy(), "actuators": actuators})
+        b.update({"lambda": list(lam), "vessel": vessel.__dict__.copy(), "actuators": actuators})
+        if m.law != "virtual":  # a virtual vehicle has no offset point: d stays out of the resolved file
+            b["d"] = m.d
     _place_initial(boats, boats_raw, formation, trajectories, fail)
 
     sim = data.get("sim", {})
@@ -289,7 +292,7 @@ def _resolve(data: dict, source: str) -> Scenario:
         raw=data, dt=float(sim.get("dt", 0.05)), controller_rate_hz=float(sim.get("controller_rate_hz", 20.0)),
         evaluation=sim.get("evaluation", "zoh"), record_every=int(sim.get("record_every", 1)),
         tolerance_l=float(tol.get("l", 0.01)), tolerance_angle=float(tol.get("angle", 0.001)),
-        origin=(origin["lat"], origin["lon"], origin.get("alt", 0.0)) if origin else None,
+        origin=(origin["lat"], origin["lon"], origin.get("alt", 0.0)) if origin else DEFAULT_ORIGIN,
         check_limits=data.get("check", {}),
     )
 

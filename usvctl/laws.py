@@ -293,3 +293,16 @@ def ll(own: Own, nb1: Neighbour, nb2: Neighbour, want1: Desired, want2: Desired,
 def ll_side(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> str:
     """Which of l-l's two mirror solutions p sits on: "left" or "right" of the directed line 1 -> 2."""
     return "left" if (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) > 0 else "right"
+
+
+def hold_heading(own: Own, p: VesselParams, theta_hold: float, lam: float) -> LawResult:
+    """Failsafe: keep heading theta_hold and let the boat slow down (F = 0, drag d11 stops it).
+
+    Heading feedback linearised through Eq. 1's yaw equation: T = m33 (-2 lambda r - lambda^2 e) +
+    (m22 - m11) u v + d33 r with e = wrap(theta - theta_hold), so e follows Eq. 8. Outputs (theta, u).
+    """
+    e = wrap_pi(own.theta - theta_hold)
+    T = p.m33 * (-2.0 * lam * own.r - lam * lam * e) + (p.m22 - p.m11) * own.u * own.v + p.d33 * own.r
+    if not _finite(T):
+        return _neutral()
+    return LawResult(0.0, T, (own.theta, own.u), (e, own.u), (own.r, 0.0), "hold_heading")

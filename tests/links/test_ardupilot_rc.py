@@ -1,0 +1,52 @@
+"""The daemon's RC override encoding, run back to back with ArduPilot's decoding (sitl.motors_ugv).
+
+Tolerance: ArduPilot truncates the throttle to whole percent and the steering to 1/4500 (integer
+controls), and a PWM is a whole microsecond: on the default calibration (470 us above the dead zone)
+one microsecond is 0.21 % of throttle and 9.6 steering units. So each thruster gets its command to
+within 1 % (throttle truncation) + 0.11 % (rounding the throttle PWM) + 0.33 % (steering), < 0.015.
+"""
+
+from __future__ import annotations
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from sitl.motors_ugv import pwm_to_control, skid_mix
+from usvctl.links.ardupilot_rc import STEERING_HIGH, THROTTLE_HIGH, RcChannel, skid_controls, skid_override
+
+CH = RcChannel()
+unit = st.floats(-1.0, 1.0, allow_nan=False)
+
+
+def ardupilot_outputs(ch1: int, ch3: int, asym: float = 1.0) -> tuple[float, float]:
+    steering = pwm_to_control(ch1, CH.radio_min, CH.radio_max, CH.trim, CH.dead_zone, STEERING_HIGH)
+    throttle = pwm_to_control(ch3, CH.radio_min, CH.radio_max, CH.trim, CH.dead_zone, THROTTLE_HIGH)
+    return skid_mix(steering, throttle, thrust_asymmetry=asym)
+
+
+@given(unit, unit, st.sampled_from([1.0, 1.5, 2.0]))
+def test_each_thruster_gets_what_the_mixer_asked(left, right, asym):
+    ch1, ch3 = skid_override(left, right, thrust_asymmetry=asym)
+    assert 1000 <= ch1 <= 2000 and 1000 <= ch3 <= 2000
+    got_left, got_right = ardupilot_outputs(ch1, ch3, asym)
+    tol = 0.015 * asym  # reverse outputs are multiplied by a after the integer controls
+    assert abs(got_left - left) <= tol and abs(got_right - right) <= tol
+
+
+def test_signs_and_neutral():
+    assert skid_override(0.0, 0.0) == (1500, 1500)
+    ch1, ch3 = skid_override(0.5, 0.5)  # straight ahead: throttle up, no steering
+    assert ch1 == 1500 and ch3 > 1530
+    ch1, _ = skid_override(0.2, 0.6)    # right thruster harder: counter-clockwise, ArduPilot steering < 0
+    assert ch1 < 1470
+    steering, throttle = skid_controls(1.0, -1.0)
+    assert (steering, throttle) == (STEERING_HIGH, 0.0)
+
+
+def test_pwm_for_is_the_nearest_inverse_of_the_dead_zone_scaling():
+    for high in (STEERING_HIGH, THROTTLE_HIGH):
+        for control in range(-high, high + 1, max(1, high // 200)):
+            pwm = CH.pwm_for(control, high)
+            back = pwm_to_control(pwm, CH.radio_min, CH.radio_max, CH.trim, CH.dead_zone, high)
+            step = high / 470.0  # control units per microsecond outside the dead zone
+            assert abs(back - control) <= step + 1, (high, control, pwm, back)

@@ -1,0 +1,76 @@
+"""The deployment sections of a fleet file: fleet name, start time, Zenoh, daemon policy, per-boat links.
+
+A fleet file is a scenario file (``usvctl.config``) with these extra keys, so ``usvctl sim`` and
+``usvctl check`` run the very maneuver the daemons will fly:
+
+    fleet: seed6                      # Zenoh key chunk: usv/<fleet>/...
+    start: 1767225600.0               # fleet (Unix) time of the schedule's t = 0 (or --start)
+    zenoh: {listen: [...], connect: [...], lease_s: 2, tls: {...}, auth: {...}}   # usvctl.links.bus
+    daemon: {rate_hz: 20, take_manual: true, arm: true, disarm_on_exit: true,
+             neighbour_timeout_s: 1.0, heartbeat_timeout_s: 2.0, command: rc_override}
+    boats:
+      - id: 2
+        mavlink: tcp:127.0.0.1:5770   # the boat's autopilot (pymavlink URL); --mavlink overrides
+        zenoh: {listen: [tcp/127.0.0.1:7452], connect: [tcp/127.0.0.1:7451]}   # merged over zenoh:
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .config import ConfigError, Scenario
+from .links.bus import BusConfig
+
+DEFAULT_FLEET = "fleet"
+
+
+@dataclass(frozen=True)
+class DaemonPolicy:
+    rate_hz: float = 20.0
+    take_manual: bool = True
+    arm: bool = True
+    disarm_on_exit: bool = True
+    neighbour_timeout_s: float = 1.0   # a neighbour stale for longer: fallback
+    heartbeat_timeout_s: float = 2.0   # no autopilot heartbeat for longer: link lost
+    command: str = "rc_override"
+
+
+def fleet_name(sc: Scenario) -> str:
+    return sc.raw.get("fleet", DEFAULT_FLEET)
+
+
+def daemon_policy(sc: Scenario) -> DaemonPolicy:
+    return DaemonPolicy(**sc.raw.get("daemon", {}))
+
+
+def start_time(sc: Scenario, override: float | None) -> float:
+    """Fleet time of the schedule's t = 0: --start, else the fleet file's ``start``."""
+    if override is not None:
+        return override
+    if "start" in sc.raw:
+        return float(sc.raw["start"])
+    raise ConfigError(sc.source, "start", "no start time: give `start:` (fleet Unix time of t = 0) or --start")
+
+
+def boat_raw(sc: Scenario, boat_id: int) -> dict:
+    return next(b for b in sc.raw["boats"] if b["id"] == boat_id)
+
+
+def bus_config(sc: Scenario, boat_id: int | None) -> BusConfig:
+    """The Zenoh settings of one boat (the fleet's ``zenoh:`` with the boat's own ``zenoh:`` over it)."""
+    merged = dict(sc.raw.get("zenoh", {}))
+    where = "zenoh"
+    if boat_id is not None:
+        merged.update(boat_raw(sc, boat_id).get("zenoh", {}))
+        where = f"boats[id={boat_id}].zenoh"
+    try:
+        return BusConfig.from_mapping(merged, where=f"{sc.source}: {where}", fleet=fleet_name(sc))
+    except ValueError as exc:
+        raise ConfigError(sc.source, where, str(exc).split(": ", 2)[-1]) from None
+
+
+def mavlink_url(sc: Scenario, boat_id: int, override: str | None) -> str:
+    url = override or boat_raw(sc, boat_id).get("mavlink")
+    if not url:
+        raise ConfigError(sc.source, f"boats[id={boat_id}].mavlink", "no autopilot link: give `mavlink:` or --mavlink")
+    return url

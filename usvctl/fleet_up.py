@@ -1,0 +1,240 @@
+"""``usvctl fleet up``: a whole fleet as local processes, the way it runs on the water.
+
+One ``usv-sitl`` for the fleet's real boats, one ``usvctl run`` daemon per boat, one ``usvctl leader`` for the
+virtual leaders, Zenoh peers on 127.0.0.1 (multicast scouting off, explicit endpoints), all on the SITL's
+clock. It rewrites the fleet's endpoints onto free loopback ports (so that it never collides with a
+SITL or fleet already running), runs the schedule for the fleet's duration, shows progress, stops every
+process (SIGTERM, then SIGKILL after a grace period; also on Ctrl-C or when one of them dies), and
+judges the run from the SITL's trace: the same trace.csv, metrics.json and figures as ``usvctl sim``.
+
+Time: the SITL's t = 0 is fleet time ``epoch``; the schedule's t = 0 (``start``) is ``warmup`` simulated
+seconds later, time for the daemons to connect. Before it the boats already fly the starting shape.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from .config import Scenario, load_scenario
+
+GRACE_S = 5.0
+WARMUP_WALL_S = 2.0   # wall seconds for the daemons to connect before the schedule's t = 0
+
+
+def free_ports(n: int) -> list[int]:
+    """n distinct free TCP/UDP ports on 127.0.0.1 (bound then released)."""
+    socks, ports = [], []
+    for _ in range(n):
+        s = socket.socket()
+        s.bind(("127.0.0.1", 0))
+        socks.append(s)
+        ports.append(s.getsockname()[1])
+    for s in socks:
+        s.close()
+    return ports
+
+
+def free_sitl_base(n_boats: int) -> int:
+    """A base port with base + 10 k (k < n_boats) and base + 9 (lockstep control) free."""
+    for base in range(20000, 60000, 10 * max(n_boats, 1) + 10):
+        try:
+            held = []
+            for p in [base + 10 * k for k in range(n_boats)] + [base + 9]:
+                s = socket.socket()
+                s.bind(("127.0.0.1", p))
+                held.append(s)
+            for s in held:
+                s.close()
+            return base
+        except OSError:
+            for s in held:
+                s.close()
+    raise RuntimeError("no free port range for the SITL")
+
+
+def local_fleet(sc: Scenario, epoch: float, start: float, duration: float) -> tuple[dict, int, int]:
+    """The fleet file rewritten for loopback: (document, SITL base port, clock UDP port)."""
+    doc = copy.deepcopy(sc.raw)
+    _start_earlier(sc, doc, start - epoch)
+    real = [b for b in doc["boats"] if b["law"] != "virtual"]
+    base = free_sitl_base(len(real))
+    zports = free_ports(len(doc["boats"]) + 2)
+    clock_port, monitor_port = zports[-2:]
+    endpoint = {b["id"]: f"tcp/127.0.0.1:{p}" for b, p in zip(doc["boats"], zports)}
+    k = 0
+    for b in doc["boats"]:
+        b["zenoh"] = {"listen": [endpoint[b["id"]]], "connect": [endpoint[j] for j in b.get("neighbours", [])]}
+        if b["law"] != "virtual":
+            b["mavlink"] = f"tcp:127.0.0.1:{base + 10 * k}"
+            k += 1
+    doc.setdefault("zenoh", {})["mode"] = "peer"
+    doc["start"], doc["duration"] = start, duration
+    doc.setdefault("fleet", doc["name"].replace(" ", "_"))
+    return doc, base, (clock_port, monitor_port)
+
+
+def _start_earlier(sc: Scenario, doc: dict, lead: float) -> None:
+    """Move every real boat's initial state back along with the leader by ``lead`` seconds.
+
+    The SITL starts at fleet time epoch, the schedule ``lead`` seconds later; placing the boats where the
+    formation is at t = -lead (leader's displacement and turn applied to the t = 0 places) keeps the
+    geometry of the start consistent, so no boat has to cross its neighbours to find its place.
+    """
+    root = next(b for b in sc.boats if b.trajectory is not None)
+    q0, qw = root.trajectory.at(0.0), root.trajectory.at(-lead)
+    turn = qw.heading()[0] - q0.heading()[0]
+    c, s = math.cos(turn), math.sin(turn)
+    for b, raw in zip(sc.boats, doc["boats"]):
+        if b.law == "virtual":
+            continue
+        x, y, th, u, v, r = b.initial
+        dx, dy = x - q0.x, y - q0.y
+        raw["initial"] = {"x": qw.x + c * dx - s * dy, "y": qw.y + s * dx + c * dy,
+                          "heading_deg": math.degrees(th + turn), "u": u, "v": v, "r": r}
+
+
+class Processes:
+    """The fleet's child processes, each in its own session so a signal reaches its children too."""
+
+    def __init__(self, log_dir: Path):
+        self.log_dir = log_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", "w")
+        p = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                             start_new_session=True)
+        log.close()
+        self.procs[name] = p
+        return p
+
+    def died(self) -> list[tuple[str, int]]:
+        return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
+
+    def stop(self, names: list[str] | None = None) -> None:
+        """SIGTERM, wait up to GRACE_S, then SIGKILL: no process is left behind."""
+        chosen = [(n, p) for n, p in self.procs.items() if names is None or n in names]
+        for _, p in chosen:
+            if p.poll() is None:
+                _signal_group(p, signal.SIGTERM)
+        deadline = time.monotonic() + GRACE_S
+        for _, p in chosen:
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _signal_group(p, signal.SIGKILL)
+                p.wait()
+
+
+def _signal_group(p: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(p.pid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figures: bool = True,
+             progress: bool = True) -> int:
+    """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise."""
+    from . import report
+    from .evaluate import evaluate_trace
+    from .links.autopilot import AutopilotLink
+
+    sc = load_scenario(path)
+    duration = duration or sc.duration
+    out.mkdir(parents=True, exist_ok=True)
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    epoch = math.floor(time.time())
+    warmup = WARMUP_WALL_S * speedup
+    start = epoch + warmup
+    doc, base, (clock_port, monitor_port) = local_fleet(sc, epoch, start, duration)
+    fleet_file = out / "fleet.resolved.yaml"
+    fleet_file.write_text("# written by usvctl fleet up: endpoints on free loopback ports\n"
+                          + yaml.safe_dump(doc, sort_keys=False))
+    procs = Processes(logs)
+    py = sys.executable
+    sitl_trace = out / "sitl-trace.csv"
+    end_sim = warmup + duration
+    monitor = None
+    status = 1
+    interrupted = False
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        procs.start("sitl", [py, "-m", "sitl", "--fleet", str(fleet_file), "--base-port", str(base),
+                             "--epoch", str(epoch), "--speedup", str(speedup), "--trace", str(sitl_trace),
+                             "--out", f"127.0.0.1:{clock_port}", "--out", f"127.0.0.1:{monitor_port}",
+                             "--out-stride", "0"])
+        monitor = AutopilotLink(f"udpin:127.0.0.1:{monitor_port}")
+        if any(b.law == "virtual" for b in sc.boats):
+            procs.start("leader", [py, "-m", "usvctl", "leader", "--fleet", str(fleet_file), "--clock",
+                                   f"mavlink:udpin:127.0.0.1:{clock_port}"])
+        daemons = []
+        for b in sc.boats:
+            if b.law != "virtual":
+                name = f"boat{b.id}"
+                procs.start(name, [py, "-m", "usvctl", "run", "--fleet", str(fleet_file), "--boat", str(b.id)])
+                daemons.append(name)
+        bar = _bar(duration, progress)
+        sim_t = 0.0
+        while sim_t < end_sim:
+            dead = procs.died()
+            if dead:
+                name, rc = dead[0]
+                print(f"usvctl fleet up: {name} exited with status {rc} (see {logs / (name + '.log')})", file=sys.stderr)
+                return 1
+            monitor.wait_readable(0.2)
+            monitor.poll()
+            tm = monitor.tm
+            if math.isfinite(tm.boot_s):
+                sim_t = tm.boot_s
+                bar(max(0.0, sim_t - warmup))
+        procs.stop(daemons + ["leader"])   # daemons first: they go neutral and release their overrides
+        procs.stop(["sitl"])
+        result = evaluate_trace(load_scenario(fleet_file), sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration)
+        doc_metrics = report.write_run(result, out, figures=figures)
+        bad = [bid for bid, m in doc_metrics["boats"].items()
+               if m.get("diverged") or any(p["kind"] == "not_converged" for p in m.get("problems", []))]
+        print(f"{sc.name}: {duration:g} s on the SITL at x{speedup:g}; wrote {out}/")
+        for bid, m in doc_metrics["boats"].items():
+            if m["law"] in ("lpsi", "ll"):
+                errs = ", ".join(f"{e:+.3g}" for e in m["final_errors"])
+                print(f"  boat {bid:>3} {m['law']:<5} final errors [{errs}]  "
+                      f"{'DIVERGED' if m['diverged'] else 'ok'}")
+        status = 1 if bad else 0
+    except KeyboardInterrupt:
+        interrupted = True
+        print("usvctl fleet up: interrupted; stopping the fleet", file=sys.stderr)
+        status = 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if monitor is not None:
+            monitor.close()
+        procs.stop()
+    return 130 if interrupted else status
+
+
+def _raise_interrupt(*_) -> None:
+    raise KeyboardInterrupt
+
+
+def _bar(total: float, enabled: bool):
+    if not enabled or not sys.stderr.isatty():
+        return lambda t: None
+    from tqdm import tqdm
+    bar = tqdm(total=round(total, 1), unit="sim s", file=sys.stderr, leave=False)
+
+    def update(t: float) -> None:
+        bar.update(max(0.0, round(min(t, total), 1) - bar.n))
+
+    return update

@@ -1,0 +1,87 @@
+"""``usvctl leader``: virtual leaders on the bus, published like boats (seed Sec. 3: a hypothetical group
+leader that carries the planned trajectory).
+
+Each virtual boat of the fleet file sits on its path at fleet time t (schedule time t - start), heading
+tangent (seed Eq. 15), and its state with its exact acceleration and heading acceleration is published on
+``usv/<fleet>/<boat>/state`` at the control rate. The clock is the fleet's: the system clock (Unix time), or
+with ``--clock mavlink:URL`` the SYSTEM_TIME of an autopilot (so a speeded-up SITL drives the leader too).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import threading
+import time
+
+from . import deploy
+from .config import Scenario
+from .links.bus import Bus
+from .links.state_codec import NeighbourState
+from .sim import FleetController
+
+log = logging.getLogger("usvctl.leader")
+
+
+class Clock:
+    """Fleet time: Unix time of the system, or of an autopilot's telemetry (``mavlink:URL``)."""
+
+    def __init__(self, spec: str):
+        self.link = None
+        if spec == "system":
+            return
+        if not spec.startswith("mavlink:"):
+            raise ValueError(f"--clock: 'system' or 'mavlink:URL', got {spec!r}")
+        from .links.autopilot import AutopilotLink
+        self.link = AutopilotLink(spec[len("mavlink:"):])
+
+    def wait(self, period: float) -> float | None:
+        """Block for about one period; the fleet time then, or None while the autopilot clock is unknown."""
+        if self.link is None:
+            time.sleep(period - (time.time() % period))
+            return time.time()
+        self.link.wait_readable(period)
+        self.link.poll()
+        tm = self.link.tm
+        return tm.fleet_time() if math.isfinite(tm.boot_s) and math.isfinite(tm.unix_at_boot_s) else None
+
+    def close(self) -> None:
+        if self.link is not None:
+            self.link.close()
+
+
+def run_leader(sc: Scenario, boats: list[int] | None, clock_spec: str, start: float | None,
+               stop: threading.Event | None = None) -> int:
+    """Publish the virtual boats' states until stopped; returns the exit status."""
+    stop = stop or threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            signal.signal(sig, lambda *_: stop.set())
+        except ValueError:
+            pass
+    t0 = deploy.start_time(sc, start)
+    virtual = [b for b in sc.boats if b.law == "virtual" and (not boats or b.id in boats)]
+    if not virtual:
+        raise ValueError("no virtual leader in the fleet file" + (f" among boats {boats}" if boats else ""))
+    period = 1.0 / deploy.daemon_policy(sc).rate_hz
+    clock = Clock(clock_spec)
+    buses = [Bus(deploy.bus_config(sc, b.id), b.id, []) for b in virtual]
+    log.info("virtual leader(s) %s on fleet %s, t = 0 at fleet time %.3f", [b.id for b in virtual],
+             deploy.fleet_name(sc), t0)
+    last_now = -math.inf
+    try:
+        while not stop.is_set():
+            now = clock.wait(period)
+            if now is None or now <= last_now:
+                continue
+            last_now = now
+            for b, bus in zip(virtual, buses):
+                (x, y, th, speed, _, om), nb = FleetController.virtual_state(b, now - t0)
+                bus.publish_state(NeighbourState(b.id, 0, 0, now, x, y, th, nb.vx, nb.vy, om, nb.ax, nb.ay,
+                                                 nb.alpha, True))
+    finally:
+        for bus in buses:
+            bus.close()
+        clock.close()
+    return 0

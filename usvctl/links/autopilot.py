@@ -1,0 +1,216 @@
+"""The link to the boat's own autopilot (ArduPilot Rover or the project's SITL) over MAVLink, by pymavlink.
+
+What it does, as ArduPilot expects a companion computer to behave:
+- connects by a pymavlink URL (``tcp:HOST:PORT``, ``udpin:HOST:PORT``, ``udpout:HOST:PORT``, a serial
+  device such as ``/dev/ttyACM0`` with ``baud``) as sysid 255 (ArduPilot's default SYSID_MYGCS, so
+  its RC overrides are accepted), component MAV_COMP_ID_ONBOARD_COMPUTER, and sends its own HEARTBEAT
+  (MAV_TYPE_ONBOARD_CONTROLLER) once a second;
+- waits for the autopilot's heartbeat and asks for the streams it needs at the control rate with
+  MAV_CMD_SET_MESSAGE_INTERVAL (GLOBAL_POSITION_INT, ATTITUDE, SYSTEM_TIME);
+- turns telemetry (NED, yaw clockwise from North, body FRD, 1e-7 deg, cm/s) into the core's frames:
+  ENU plane of the fleet origin via pymap3d, theta = pi/2 - yaw, r = -yawspeed, body u forward,
+  v left from the ground velocity;
+- commands the thrusters through RC_CHANNELS_OVERRIDE (channel 1 steering, channel 3 throttle; 0
+  releases a channel) or MANUAL_CONTROL, and sets MANUAL / HOLD and arms through COMMAND_LONG.
+
+The time base is the autopilot's (``time_boot_ms`` of its telemetry), so a speeded-up SITL works.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+import time
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from ..frames import local_from_geodetic, theta_from_yaw  # noqa: E402
+from ..laws import Own  # noqa: E402
+
+MAV = mavutil.mavlink
+ROVER_MODES = {"MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "FOLLOW": 6, "AUTO": 10,
+               "RTL": 11, "SMART_RTL": 12, "GUIDED": 15}
+STREAMS = (MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAV.MAVLINK_MSG_ID_ATTITUDE, MAV.MAVLINK_MSG_ID_SYSTEM_TIME)
+LINK_TIMEOUT_S = 2.0   # no heartbeat for this long (autopilot time or wall time): the link is lost
+
+
+@dataclass
+class Telemetry:
+    """The latest navigation data of the autopilot, as it sent it (NED / FRD, SI units)."""
+
+    boot_s: float = math.nan         # autopilot time of the newest position or attitude
+    lat: float = math.nan            # deg
+    lon: float = math.nan            # deg
+    alt: float = 0.0                 # m
+    vn: float = math.nan             # m/s North
+    ve: float = math.nan             # m/s East
+    yaw: float = math.nan            # rad, clockwise from North
+    yawspeed: float = math.nan       # rad/s, FRD (clockwise positive)
+    pos_boot_s: float = math.nan
+    att_boot_s: float = math.nan
+    unix_s: float = math.nan         # SYSTEM_TIME time_unix_usec
+    unix_at_boot_s: float = math.nan # SYSTEM_TIME's boot time, to map boot time to fleet (Unix) time
+    custom_mode: int = -1
+    armed: bool = False
+
+    def complete(self) -> bool:
+        return all(math.isfinite(v) for v in (self.lat, self.lon, self.vn, self.ve, self.yaw, self.yawspeed))
+
+    def core_state(self, origin: tuple[float, float, float]) -> Own:
+        """The boat in the core frame: ENU plane of origin, theta CCW from East, body FLU velocities."""
+        east, north, _ = local_from_geodetic(self.lat, self.lon, self.alt, origin)
+        theta = theta_from_yaw(self.yaw)
+        c, s = math.cos(theta), math.sin(theta)
+        u = self.ve * c + self.vn * s
+        v = -self.ve * s + self.vn * c
+        return Own(east, north, theta, u, v, -self.yawspeed)
+
+    def fleet_time(self) -> float:
+        """Unix time of the newest sample on the autopilot's clock (boot time when SYSTEM_TIME is absent)."""
+        return self.boot_s + (self.unix_at_boot_s if math.isfinite(self.unix_at_boot_s) else 0.0)
+
+
+class AutopilotLink:
+    """One autopilot over pymavlink; ``poll()`` reads what arrived, the ``send_*`` methods command it."""
+
+    def __init__(self, url: str, *, sysid: int = 255, compid: int = MAV.MAV_COMP_ID_ONBOARD_COMPUTER,
+                 baud: int = 57600, target_system: int | None = None):
+        self.url = url
+        self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, baud=baud,
+                                               dialect="ardupilotmega", autoreconnect=True)
+        self.target_system = target_system
+        self.target_component = 1
+        self.tm = Telemetry()
+        self.counters = {"messages": 0, "bad_data": 0, "foreign": 0, "heartbeats": 0}
+        self.last_heartbeat_boot_s = math.nan
+        self.last_heartbeat_wall = math.nan
+        self.acks: dict[int, int] = {}
+
+    # ---- receiving --------------------------------------------------------------------------------------
+    def poll(self, max_messages: int = 500) -> int:
+        """Read every message waiting (non-blocking); returns how many new position/attitude samples came."""
+        fresh = 0
+        for _ in range(max_messages):
+            try:
+                msg = self.conn.recv_match(blocking=False)
+            except (OSError, ValueError, struct.error):
+                self.counters["bad_data"] += 1
+                continue
+            if msg is None:
+                break
+            fresh += self._take(msg)
+        return fresh
+
+    def _take(self, msg) -> int:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.counters["bad_data"] += 1
+            return 0
+        src = msg.get_srcSystem()
+        if kind == "HEARTBEAT" and self.target_system is None and msg.type == MAV.MAV_TYPE_SURFACE_BOAT:
+            self.target_system = src  # the first boat autopilot heard is ours
+        if src != self.target_system:
+            self.counters["foreign"] += 1
+            return 0
+        self.counters["messages"] += 1
+        tm = self.tm
+        if kind == "HEARTBEAT":
+            if msg.get_srcComponent() == self.target_component or msg.type == MAV.MAV_TYPE_SURFACE_BOAT:
+                self.counters["heartbeats"] += 1
+                tm.custom_mode = msg.custom_mode
+                tm.armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.last_heartbeat_boot_s = tm.boot_s
+                self.last_heartbeat_wall = time.monotonic()
+        elif kind == "GLOBAL_POSITION_INT":
+            tm.lat, tm.lon, tm.alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
+            tm.vn, tm.ve = msg.vx * 0.01, msg.vy * 0.01
+            tm.pos_boot_s = msg.time_boot_ms * 1e-3
+            tm.boot_s = max(_nan_to(tm.boot_s, 0.0), tm.pos_boot_s)
+            return 1
+        elif kind == "ATTITUDE":
+            tm.yaw, tm.yawspeed = msg.yaw, msg.yawspeed
+            tm.att_boot_s = msg.time_boot_ms * 1e-3
+            tm.boot_s = max(_nan_to(tm.boot_s, 0.0), tm.att_boot_s)
+            return 1
+        elif kind == "SYSTEM_TIME":
+            if msg.time_unix_usec:
+                tm.unix_s = msg.time_unix_usec * 1e-6
+                tm.unix_at_boot_s = tm.unix_s - msg.time_boot_ms * 1e-3
+        elif kind == "COMMAND_ACK":
+            self.acks[msg.command] = msg.result
+        return 0
+
+    def wait_heartbeat(self, timeout_s: float) -> bool:
+        """Block until the autopilot's heartbeat (a MAV_TYPE_SURFACE_BOAT, or target_system's)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            if msg is not None:
+                self._take(msg)
+                if self.counters["heartbeats"]:
+                    return True
+        return False
+
+    def alive(self, timeout_s: float = LINK_TIMEOUT_S) -> bool:
+        """Heard a heartbeat within timeout_s of wall time (the link, not the boat's clock)."""
+        return math.isfinite(self.last_heartbeat_wall) and time.monotonic() - self.last_heartbeat_wall < timeout_s
+
+    def wait_readable(self, timeout_s: float) -> None:
+        """Sleep until data arrives on the link or timeout_s passes (pymavlink's select on its descriptor)."""
+        try:
+            if getattr(self.conn, "fd", None) is not None:
+                self.conn.select(timeout_s)
+            else:
+                time.sleep(timeout_s)
+        except (OSError, ValueError):
+            time.sleep(timeout_s)
+
+    # ---- sending ----------------------------------------------------------------------------------------
+    def send_heartbeat(self) -> None:
+        self.conn.mav.heartbeat_send(MAV.MAV_TYPE_ONBOARD_CONTROLLER, MAV.MAV_AUTOPILOT_INVALID, 0, 0,
+                                     MAV.MAV_STATE_ACTIVE)
+
+    def request_streams(self, rate_hz: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for each message the daemon needs, at the control rate."""
+        interval_us = int(round(1e6 / rate_hz))
+        for msg_id in STREAMS:
+            self._command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+
+    def set_mode(self, name: str) -> None:
+        """MAV_CMD_DO_SET_MODE with a Rover custom mode (MANUAL, HOLD, ...)."""
+        self._command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODES[name])
+
+    def arm(self, armed: bool) -> None:
+        self._command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1 if armed else 0)
+
+    def send_rc_override(self, ch1: int, ch3: int) -> None:
+        """Steering on channel 1 and throttle on channel 3 in PWM; 0 releases, 65535 leaves unchanged (MAVLink 2)."""
+        other = 65535
+        self.conn.mav.rc_channels_override_send(self.target_system or 1, self.target_component, ch1, other, ch3,
+                                                other, other, other, other, other)
+
+    def release_overrides(self) -> None:
+        self.conn.mav.rc_channels_override_send(self.target_system or 1, self.target_component, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    def send_manual_control(self, steering: float, throttle: float) -> None:
+        """MANUAL_CONTROL with y = steering and z = throttle in [-1, 1] (scaled to +-1000)."""
+        y = int(round(max(-1.0, min(1.0, steering)) * 1000))
+        z = int(round(max(-1.0, min(1.0, throttle)) * 1000))
+        self.conn.mav.manual_control_send(self.target_system or 1, 0, y, z, 0, 0)
+
+    def _command(self, command: int, *params: float) -> None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.conn.mav.command_long_send(self.target_system or 1, self.target_component, command, 0, *p)
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+
+
+def _nan_to(x: float, default: float) -> float:
+    return default if math.isnan(x) else x
