@@ -11,6 +11,7 @@ import argparse
 import math
 import sys
 
+from sitl import link
 from sitl.fleet_file import CMAC_HOME, FleetError, fleet_from_flags, load_fleet, parse_home
 from sitl.sim import Options, Simulator
 
@@ -31,7 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "HDG clockwise from North (default CMAC, heading 0)")
     src.add_argument("--spacing", type=float, default=5.0, metavar="M", help="metres between boats, abeam to "
                      "starboard (default 5)")
-    net = p.add_argument_group("network (127.0.0.1)")
+    net = p.add_argument_group("network")
+    net.add_argument("--bind", default="127.0.0.1", metavar="ADDR", help="address of the boats' TCP servers and "
+                     "UDP --out sockets (default 127.0.0.1; 0.0.0.0 in a container)")
     net.add_argument("--base-port", type=int, default=5760, help="boat k serves TCP base+10k (default 5760)")
     net.add_argument("--out", action="append", default=[], metavar="HOST:PORT",
                      help="also send every boat's telemetry by UDP to HOST:PORT (repeatable; udp: prefix ok)")
@@ -174,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         fleet, opts = configure(args)
+        link.BIND = args.bind
         sim = Simulator(fleet, opts)
     except FleetError as err:
         print(f"usv-sitl: error: {err}", file=sys.stderr)

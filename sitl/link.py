@@ -1,6 +1,6 @@
-"""Sockets of the simulator, all on 127.0.0.1, all non-blocking, one selector.
+"""Sockets of the simulator, all on 127.0.0.1 (``BIND``; ``usv-sitl --bind`` sets it), all non-blocking, one selector.
 
-Boat k (0-based) serves MAVLink on TCP 127.0.0.1:(base_port + 10 k), the port scheme of ArduPilot's
+Boat k (0-based) serves MAVLink on TCP BIND:(base_port + 10 k), the port scheme of ArduPilot's
 SITL (instance k on 5760 + 10 k), any number of clients at once. With ``--out HOST:PORT`` every boat
 also sends its telemetry by UDP to that address from its own socket (an ephemeral port), and reads
 what comes back on it, like MAVProxy's --out. Each connection has its own pymavlink parser (robust
@@ -19,6 +19,7 @@ from sitl.mav import new_parser
 MAX_BACKLOG = 4 * 1024 * 1024
 UDP_MAX = 1400
 RECV = 65536
+BIND = "127.0.0.1"  # address of the boats' TCP servers and UDP --out sockets (0.0.0.0 in a container)
 
 
 class TcpClient:
@@ -37,7 +38,7 @@ class BoatLink:
         self.port = port
         self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.listener.bind(("127.0.0.1", port))
+        self.listener.bind((BIND, port))
         self.listener.listen(64)
         self.listener.setblocking(False)
         self.clients: list[TcpClient] = []
@@ -46,7 +47,7 @@ class BoatLink:
         self.udp_parser = new_parser()
         if outs:
             self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.udp.bind(("127.0.0.1", 0))
+            self.udp.bind((BIND, 0))
             self.udp.setblocking(False)
 
     def close(self) -> None:

@@ -22,17 +22,6 @@ from sitl.environment import SimSettings
 from sitl.fleet_file import BoatSpec
 
 
-def esc_command(pwm: int, pwm_min: int, pwm_trim: int, pwm_max: int) -> float:
-    """A servo/ESC PWM to a command in [-1, 1] (trim = 0); 0 PWM (no pulse) is 0."""
-    if pwm <= 0:
-        return 0.0
-    if pwm >= pwm_trim:
-        c = (pwm - pwm_trim) / max(pwm_max - pwm_trim, 1)
-    else:
-        c = (pwm - pwm_trim) / max(pwm_trim - pwm_min, 1)
-    return -1.0 if c < -1.0 else 1.0 if c > 1.0 else c
-
-
 class Fleet:
     """State (N, 6) rows [x, y, theta, u, v, r] (core frame) and what drives it."""
 

@@ -69,6 +69,32 @@ def _parser() -> argparse.ArgumentParser:
     leader.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
     leader.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
 
+    form = sub.add_parser("formation", help="change the fleet's shape at a common time, or show what the boats fly",
+                          description="Publish a shape change that every daemon applies with the same smooth "
+                                      "transition at the same fleet time (`set`), or query the daemons' current "
+                                      "formation (`show`).")
+    form.add_argument("--fleet", type=Path, required=True, help="fleet YAML (its zenoh endpoints are used)")
+    form.add_argument("--start", type=float, help="fleet time of the schedule's t = 0 (default: the file's start)")
+    form_sub = form.add_subparsers(dest="formation_command", required=True, metavar="ACTION")
+    fset = form_sub.add_parser("set", help="change to SHAPE")
+    fset.add_argument("shape", help="a shape named in the fleet file")
+    fset.add_argument("--at", type=float, help="schedule time [s after start] of the change; default: in 3 s")
+    fset.add_argument("--over", default="auto", help="transition time [s] or 'auto' (default: from the leader's speed)")
+    fset.add_argument("--profile", default="slots", choices=("slots", "values", "step"), help="transition profile")
+    form_sub.add_parser("show", help="print each daemon's formation schedule")
+
+    ev = sub.add_parser("evaluate", help="judge a networked run from a SITL or field trace.csv",
+                        description="Compute metrics.json, trace.csv and figures from the trace of a real run "
+                                    "(the SITL's --trace) as `usvctl sim` would for the same fleet file, over the "
+                                    "maneuver's span. Exit status 1 if a follower did not converge within the "
+                                    "fleet's tolerance or diverged.")
+    ev.add_argument("fleet", type=Path, help="the fleet YAML the run used")
+    ev.add_argument("--trace", type=Path, required=True, help="trace.csv of the run (time: SITL seconds)")
+    ev.add_argument("--epoch", type=float, required=True, help="fleet (Unix) time of the trace's t = 0 (the SITL's --epoch)")
+    ev.add_argument("--start", type=float, help="fleet time of the schedule's t = 0 (default: the file's start)")
+    ev.add_argument("--out", type=Path, required=True, help="output folder")
+    ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
     fleet = sub.add_parser("fleet", help="run a whole fleet locally: SITL + one daemon per boat + virtual leader")
     fleet_sub = fleet.add_subparsers(dest="fleet_command", required=True, metavar="ACTION")
     up = fleet_sub.add_parser("up", help="start the fleet, fly its schedule, stop it, judge the run",
@@ -189,6 +215,33 @@ def cmd_leader(args) -> int:
     return run_leader(load_scenario(args.fleet), args.boat, args.clock, args.start)
 
 
+def cmd_evaluate(args) -> int:
+    from . import deploy, report
+    from .evaluate import evaluate_trace
+
+    scenario = load_scenario(args.fleet)
+    start = deploy.start_time(scenario, args.start)
+    result = evaluate_trace(scenario, args.trace, t_offset=args.epoch - start, t_start=0.0, t_end=scenario.duration)
+    doc = report.write_run(result, args.out, figures=not args.no_figures)
+    _summary(doc)
+    bad = [b for b, m in doc["boats"].items()
+           if m.get("diverged") or any(p["kind"] == "not_converged" for p in m.get("problems", []))]
+    print("every follower converged" if not bad else f"not converged or diverged: boats {', '.join(bad)}")
+    return 1 if bad else 0
+
+
+def cmd_formation(args) -> int:
+    from . import formation_cmd
+
+    scenario = load_scenario(args.fleet)
+    if args.formation_command == "show":
+        return formation_cmd.show(scenario)
+    over = args.over
+    if over != "auto":
+        over = _positive(over)
+    return formation_cmd.set_shape(scenario, args.shape, args.at, over, args.profile, args.start)
+
+
 def cmd_fleet(args) -> int:
     from .fleet_up import fleet_up
 
@@ -199,7 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"sim": cmd_sim, "check": cmd_check, "run": cmd_run, "leader": cmd_leader,
-                "fleet": cmd_fleet}[args.command](args)
+                "fleet": cmd_fleet, "evaluate": cmd_evaluate,
+                "formation": cmd_formation}[args.command](args)
     except ValueError as exc:  # ConfigError and the daemon's own refusals
         print(f"usvctl: error: {exc}", file=sys.stderr)
         return 2

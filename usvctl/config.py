@@ -313,20 +313,21 @@ def _root_places(members, trajectories) -> dict[int, tuple[float, float]]:
     return places
 
 
+def auto_over(formation: Formation, from_shape: str, to_shape: str, leader: Trajectory, at: float) -> float:
+    """``over: auto`` in seconds: AUTO_OVER_FACTOR * longest slot path / leader speed at the change."""
+    move = formation.transition_path_length(from_shape, to_shape)
+    q = leader.at(at)
+    return max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / max(math.hypot(q.vx, q.vy), 1e-3))
+
+
 def _resolve_auto_over(formation: Formation, schedule: list[ShapeChange], trajectories) -> list[ShapeChange]:
-    """Turn ``over: auto`` into seconds: AUTO_OVER_FACTOR * (largest slot move) / (leader speed at the change)."""
-    out = []
+    """The schedule with every ``over: auto`` turned into seconds (``auto_over``)."""
     root = next(i for i in formation.order if formation.members[i].law in LAWS_ROOT)
+    out = []
     for k, c in enumerate(schedule):
         over = c.over
         if over == "auto":
-            if k == 0:
-                over = 0.0
-            else:
-                move = formation.transition_path_length(schedule[k - 1].shape, c.shape)
-                q = trajectories[root].at(c.at)
-                speed = max(math.hypot(q.vx, q.vy), 1e-3)
-                over = max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / speed)
+            over = 0.0 if k == 0 else auto_over(formation, schedule[k - 1].shape, c.shape, trajectories[root], c.at)
         out.append(ShapeChange(c.at, c.shape, float(over), c.profile))
     return out
 

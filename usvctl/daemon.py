@@ -28,11 +28,10 @@ from dataclasses import dataclass, field
 
 from . import deploy, laws
 from .config import Scenario
-from .formation import ShapeChange
+from .formation_cmd import apply_command
 from .frames import wrap_pi
 from .laws import Desired, Neighbour
-from .links.ardupilot_rc import (STEERING_HIGH, THROTTLE_HIGH, ErrorFeedback, RcChannel, rudder_controls,
-                                  skid_controls)
+from .links.ardupilot_rc import OutputShaper
 from .links.autopilot import AutopilotLink
 from .links.bus import Bus
 from .links.state_codec import NeighbourState
@@ -80,8 +79,7 @@ class BoatDaemon:
         self.state = LoopState(law=self.boat.law)
         self.stop = threading.Event()
         self.link: AutopilotLink | None = None
-        self.steering_fb = ErrorFeedback(RcChannel(), STEERING_HIGH)
-        self.throttle_fb = ErrorFeedback(RcChannel(), THROTTLE_HIGH)
+        self.shaper = OutputShaper("skid" if isinstance(self.mixer, TwinThrusters) else "rudder")
         self.bus: Bus | None = None
 
     # ---- lifecycle --------------------------------------------------------------------------------------
@@ -105,10 +103,22 @@ class BoatDaemon:
 
     def _session(self) -> None:
         """One autopilot connection: wait for it, set it up, fly until the link is lost or we stop."""
-        self.link = AutopilotLink(self.url)
+        try:
+            self.link = AutopilotLink(self.url)
+        except OSError as exc:  # nobody listening yet (or any more): report, wait, try again
+            log.warning("boat %d: cannot open %s: %s; retrying", self.boat.id, self.url, exc)
+            self.link = None
+            self.state.failsafe = "link_lost"
+            self._publish_status(math.nan)
+            self.stop.wait(1.0)
+            return
         log.info("boat %d: waiting for the autopilot at %s", self.boat.id, self.url)
         while not self.stop.is_set() and not self.link.wait_heartbeat(1.0):
-            pass
+            self._publish_status(math.nan)
+            if self.link.broken:
+                self.link.close()
+                self.link = None
+                return
         if self.stop.is_set():
             return
         log.info("boat %d: autopilot sysid %s found", self.boat.id, self.link.target_system)
@@ -132,6 +142,7 @@ class BoatDaemon:
                 log.warning("boat %d: autopilot link lost; overrides stopped, reconnecting", self.boat.id)
                 self._publish_status(math.nan)
                 self.link.close()
+                self.link = None
                 return
             tm = self.link.tm
             if not tm.complete():
@@ -234,31 +245,19 @@ class BoatDaemon:
                 steering, throttle = -c1, c0
             self.link.send_manual_control(steering, throttle)
             return
-        if isinstance(self.mixer, TwinThrusters):
-            steering, throttle = skid_controls(c0, c1)
-        else:
-            steering, throttle = rudder_controls(c0, c1)
         if neutral:
-            self.steering_fb.reset()
-            self.throttle_fb.reset()
-        self.link.send_rc_override(self.steering_fb.pwm(steering), self.throttle_fb.pwm(throttle))
+            self.shaper.reset()
+        self.link.send_rc_override(*self.shaper.override(c0, c1))
 
     # ---- formation commands -----------------------------------------------------------------------------
     def _on_formation(self, cmd: dict) -> None:
-        f = self.sc.formation
-        if cmd["shape"] not in f.shapes:
-            log.warning("boat %d: formation command for unknown shape %r ignored", self.boat.id, cmd["shape"])
+        try:
+            change = apply_command(self.sc, cmd, self.start)
+        except ValueError as exc:
+            log.warning("boat %d: formation command ignored: %s", self.boat.id, exc)
             return
-        at = float(cmd["at"]) - self.start
-        over = cmd.get("over", 0.0)
-        if over == "auto":
-            from .config import AUTO_OVER_FACTOR, AUTO_OVER_MIN
-            cur = f.active(at)[1].shape
-            over = max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * f.transition_path_length(cur, cmd["shape"]) / 1.0)
-        change = ShapeChange(at, cmd["shape"], float(over), cmd.get("profile", "slots"))
-        f.schedule = sorted([c for c in f.schedule if c.at < at] + [change], key=lambda c: c.at)
         self.state.epoch = int(cmd.get("epoch", self.state.epoch + 1))
-        log.info("boat %d: shape %s at t = %.1f s over %.1f s", self.boat.id, change.shape, at, change.over)
+        log.info("boat %d: shape %s at t = %.1f s over %.1f s", self.boat.id, change.shape, change.at, change.over)
 
     def _formation_doc(self) -> dict:
         return {"epoch": self.state.epoch, "start": self.start,

@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -28,7 +29,7 @@ import yaml
 from .config import Scenario, load_scenario
 
 GRACE_S = 5.0
-WARMUP_WALL_S = 2.0   # wall seconds for the daemons to connect before the schedule's t = 0
+WARMUP_WALL_S = 4.0   # wall seconds for the daemons to connect before the schedule's t = 0
 
 
 def free_ports(n: int) -> list[int]:
@@ -46,7 +47,9 @@ def free_ports(n: int) -> list[int]:
 
 def free_sitl_base(n_boats: int) -> int:
     """A base port with base + 10 k (k < n_boats) and base + 9 (lockstep control) free."""
-    for base in range(20000, 60000, 10 * max(n_boats, 1) + 10):
+    stride = 10 * max(n_boats, 1) + 10
+    first = random.randrange(20000, 50000, 10)  # a random range: concurrent runs rarely try the same ports
+    for base in list(range(first, 60000, stride)) + list(range(20000, first, stride)):
         try:
             held = []
             for p in [base + 10 * k for k in range(n_boats)] + [base + 9]:
@@ -148,7 +151,9 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise."""
     from . import report
     from .evaluate import evaluate_trace
+    from .formation_cmd import ground_config
     from .links.autopilot import AutopilotLink
+    from .links.bus import FleetLink
 
     sc = load_scenario(path)
     duration = duration or sc.duration
@@ -166,7 +171,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     py = sys.executable
     sitl_trace = out / "sitl-trace.csv"
     end_sim = warmup + duration
-    monitor = None
+    monitor = ground = None
     status = 1
     interrupted = False
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
@@ -185,6 +190,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
                 name = f"boat{b.id}"
                 procs.start(name, [py, "-m", "usvctl", "run", "--fleet", str(fleet_file), "--boat", str(b.id)])
                 daemons.append(name)
+        ground = FleetLink(ground_config(load_scenario(fleet_file)))  # asks the boats what they flew
         bar = _bar(duration, progress)
         sim_t = 0.0
         while sim_t < end_sim:
@@ -199,9 +205,13 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
             if math.isfinite(tm.boot_s):
                 sim_t = tm.boot_s
                 bar(max(0.0, sim_t - warmup))
+        flown = load_scenario(fleet_file)
+        _take_flown_schedule(flown, ground.query_formation(timeout=2.0), start)
         procs.stop(daemons + ["leader"])   # daemons first: they go neutral and release their overrides
         procs.stop(["sitl"])
-        result = evaluate_trace(load_scenario(fleet_file), sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration)
+        ground.close()
+        ground = None
+        result = evaluate_trace(flown, sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration)
         doc_metrics = report.write_run(result, out, figures=figures)
         bad = [bid for bid, m in doc_metrics["boats"].items()
                if m.get("diverged") or any(p["kind"] == "not_converged" for p in m.get("problems", []))]
@@ -220,8 +230,22 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         signal.signal(signal.SIGTERM, previous)
         if monitor is not None:
             monitor.close()
+        if ground is not None:
+            ground.close()
         procs.stop()
     return 130 if interrupted else status
+
+
+def _take_flown_schedule(sc: Scenario, answers: dict, start: float) -> None:
+    """The schedule the daemons report (it includes `usvctl formation set` changes) replaces the file's."""
+    from .formation import ShapeChange
+
+    for doc in answers.values():
+        sc.formation.schedule = [ShapeChange(c["at"] - start, c["shape"], c["over"], c["profile"])
+                                 for c in doc["schedule"]]
+        sc.raw["schedule"] = [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile}
+                              for c in sc.formation.schedule]
+        return
 
 
 def _raise_interrupt(*_) -> None:

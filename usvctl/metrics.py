@@ -9,7 +9,7 @@ dynamics, heading and sway (seed Sec. 3.2, 3.4), which are only locally stable. 
   unstable in backward motion (DESIGN.md), so this is where divergence begins;
 - ``spinning`` / ``sway``: |r| or |v| beyond the limits of the scenario's ``check`` section;
 - ``not_settled``: delta still moving (range > 0.05 rad) over the last 10 % of the run;
-- ``not_converged``: output errors at the end beyond the scenario tolerance;
+- ``not_converged``: output errors over the last 2 s (RMS) beyond the scenario tolerance;
 - ``saturated``: the actuators saturated more than ``max_saturated_fraction`` of the time;
 - ``close_quarters``: its centre came within ``min_separation`` (default 2 m) of another boat's;
 - ``mirror_side``: an l-l boat ended on the other mirror solution than its configured ``side`` (the
@@ -32,6 +32,7 @@ SETTLE_RANGE = 0.05      # rad over the last 10 % of the run
 DEFAULT_MAX_R = 3.0      # rad/s
 DEFAULT_MAX_SATURATED = 0.2
 DEFAULT_MIN_SEPARATION = 2.0  # m between centres of mass
+CONVERGENCE_WINDOW_S = 2.0    # "converged" is judged on the RMS error over the run's last seconds
 
 
 def _delta(result: SimResult, boat_id: int) -> np.ndarray | None:
@@ -96,11 +97,12 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
         i = int(np.argmax(np.abs(x[:, 4]) > limits["max_sway"]))
         found.append((float(t[i]), "sway", f"|v| = {abs(x[i, 4]):.2f} m/s > {limits['max_sway']} m/s"))
     if b.law in ("lpsi", "ll"):
-        e = np.asarray(result.boats[boat_id].errors)[-1]
+        errors = np.asarray(result.boats[boat_id].errors)
+        e = np.sqrt(np.nanmean(errors[t >= t[-1] - CONVERGENCE_WINDOW_S] ** 2, axis=0))
         tol = _tolerances(result, b.law)
-        if not (abs(e[0]) <= tol[0] and abs(e[1]) <= tol[1]):
-            found.append((float(t[-1]), "not_converged", f"final errors {e[0]:.3g}, {e[1]:.3g} beyond "
-                                                         f"tolerance {tol[0]:g}, {tol[1]:g}"))
+        if not (e[0] <= tol[0] and e[1] <= tol[1]):
+            found.append((float(t[-1]), "not_converged", f"errors over the last {CONVERGENCE_WINDOW_S:g} s (RMS) "
+                                                         f"{e[0]:.3g}, {e[1]:.3g} beyond tolerance {tol[0]:g}, {tol[1]:g}"))
     if b.law == "ll":
         a, c = result.column(b.neighbours[0]), result.column(b.neighbours[1])
         xa, xc = result.states[-1, a], result.states[-1, c]

@@ -11,8 +11,8 @@ from __future__ import annotations
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sitl.motors_ugv import pwm_to_control, skid_mix
-from usvctl.links.ardupilot_rc import STEERING_HIGH, THROTTLE_HIGH, RcChannel, skid_controls, skid_override
+from usvctl.links.ardupilot_motors import pwm_to_control, skid_mix
+from usvctl.links.ardupilot_rc import STEERING_HIGH, THROTTLE_HIGH, RcChannel, skid_controls, skid_outputs, skid_override
 
 CH = RcChannel()
 unit = st.floats(-1.0, 1.0, allow_nan=False)
@@ -50,3 +50,30 @@ def test_pwm_for_is_the_nearest_inverse_of_the_dead_zone_scaling():
             back = pwm_to_control(pwm, CH.radio_min, CH.radio_max, CH.trim, CH.dead_zone, high)
             step = high / 470.0  # control units per microsecond outside the dead zone
             assert abs(back - control) <= step + 1, (high, control, pwm, back)
+
+
+inner = st.floats(-0.97, 0.97, allow_nan=False)  # room for the residual inside [-1, 1]
+
+
+@given(inner, inner, st.sampled_from(["skid", "rudder"]))
+def test_output_shaping_removes_the_rounding_bias(c0, c1, frame):
+    """Held commands: the mean of what the ESCs get over N ticks equals the command to (2 x 0.02) / N, the
+    bound of a first-order shaper whose carried residual stays within SHAPING_LIMIT = 0.02."""
+    from usvctl.links.ardupilot_rc import OutputShaper, rudder_outputs, skid_outputs
+
+    shaper = OutputShaper(frame)
+    outputs = skid_outputs if frame == "skid" else rudder_outputs
+    n = 200
+    got = [outputs(*shaper.override(c0, c1)) for _ in range(n)]
+    mean0 = sum(g[0] for g in got) / n
+    mean1 = sum(g[1] for g in got) / n
+    if frame == "rudder" and abs(c0) < 0.02:  # throttle sign flips reverse the rudder: no exact mean near zero
+        return
+    assert abs(mean0 - c0) <= 0.04 / n + 1e-12 and abs(mean1 - c1) <= 0.04 / n + 1e-12, (mean0, mean1)
+
+
+def test_without_shaping_the_rounding_is_a_bias():
+    """The reason the shaper exists: the same override every tick gives a steady offset from the wish."""
+    left, right = 0.1305, 0.1297
+    got = skid_outputs(*skid_override(left, right))
+    assert abs(got[0] - left) + abs(got[1] - right) > 1e-3

@@ -80,7 +80,13 @@ class AutopilotLink:
                  baud: int = 57600, target_system: int | None = None):
         self.url = url
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, baud=baud,
-                                               dialect="ardupilotmega", autoreconnect=True)
+                                               dialect="ardupilotmega", autoreconnect=False,
+                                               retries=0)
+        # no pymavlink auto-reconnect: it retries for seconds inside recv and would freeze the control loop;
+        # a closed TCP link raises instead (pymavlink would print and spin on EOF), the daemon opens a new one.
+        self.broken = False
+        if hasattr(self.conn, "handle_eof"):
+            self.conn.handle_eof = self.conn.handle_disconnect = self._closed
         self.target_system = target_system
         self.target_component = 1
         self.tm = Telemetry()
@@ -96,7 +102,10 @@ class AutopilotLink:
         for _ in range(max_messages):
             try:
                 msg = self.conn.recv_match(blocking=False)
-            except (OSError, ValueError, struct.error):
+            except (OSError, ValueError, struct.error) as exc:
+                if isinstance(exc, OSError):  # the connection itself failed: stop reading, alive() will say so
+                    self.broken = True
+                    break
                 self.counters["bad_data"] += 1
                 continue
             if msg is None:
@@ -147,7 +156,11 @@ class AutopilotLink:
         """Block until the autopilot's heartbeat (a MAV_TYPE_SURFACE_BOAT, or target_system's)."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            try:
+                msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            except OSError:
+                self.broken = True
+                return False
             if msg is not None:
                 self._take(msg)
                 if self.counters["heartbeats"]:
@@ -155,8 +168,9 @@ class AutopilotLink:
         return False
 
     def alive(self, timeout_s: float = LINK_TIMEOUT_S) -> bool:
-        """Heard a heartbeat within timeout_s of wall time (the link, not the boat's clock)."""
-        return math.isfinite(self.last_heartbeat_wall) and time.monotonic() - self.last_heartbeat_wall < timeout_s
+        """Heard a heartbeat within timeout_s of wall time (the link, not the boat's clock), socket intact."""
+        return (not self.broken and math.isfinite(self.last_heartbeat_wall)
+                and time.monotonic() - self.last_heartbeat_wall < timeout_s)
 
     def wait_readable(self, timeout_s: float) -> None:
         """Sleep until data arrives on the link or timeout_s passes (pymavlink's select on its descriptor)."""
@@ -205,10 +219,14 @@ class AutopilotLink:
         p = list(params) + [0.0] * (7 - len(params))
         self.conn.mav.command_long_send(self.target_system or 1, self.target_component, command, 0, *p)
 
+    def _closed(self) -> None:
+        self.broken = True
+        raise ConnectionError(f"{self.url}: the autopilot closed the link")
+
     def close(self) -> None:
         try:
             self.conn.close()
-        except OSError:
+        except (OSError, AttributeError):
             pass
 
 

@@ -1,5 +1,8 @@
 """ArduPilot Rover's RC input scaling and motor mix, transcribed (pure functions, no state).
 
+Used twice: by the SITL as the autopilot's behaviour, and by the daemon as its model of the autopilot
+it commands (``usvctl.links.ardupilot_rc``), so that what it sends makes the thrust it wants.
+
 Sources (ArduPilot master, read with the code search of this project):
 - RC input, ``RC_Channel::pwm_to_angle_dz_trim`` (libraries/RC_Channel/RC_Channel.cpp): the input is
   constrained to [RCn_MIN, RCn_MAX], a dead zone of RCn_DZ around RCn_TRIM gives 0, outside it the
@@ -107,6 +110,17 @@ def scaled_throttle(throttle: float, throttle_min: float = 0.0, expo: float = 0.
     pct = _constrain(throttle, -100.0, 100.0) * 0.01
     root = math.sqrt(max((1.0 - expo) * (1.0 - expo) + 4.0 * expo * abs(pct), 0.0))
     return 100.0 * sign * ((expo - 1.0) + root) / (2.0 * expo)
+
+
+def esc_command(pwm: int, pwm_min: int, pwm_trim: int, pwm_max: int) -> float:
+    """What an ESC or servo makes of a PWM: a command in [-1, 1] (trim = 0); 0 PWM (no pulse) is 0."""
+    if pwm <= 0:
+        return 0.0
+    if pwm >= pwm_trim:
+        c = (pwm - pwm_trim) / max(pwm_max - pwm_trim, 1)
+    else:
+        c = (pwm - pwm_trim) / max(pwm_trim - pwm_min, 1)
+    return -1.0 if c < -1.0 else 1.0 if c > 1.0 else c
 
 
 def pwm_from_angle(scaled: float, high: float, servo_min: int, servo_max: int, servo_trim: int) -> int:
