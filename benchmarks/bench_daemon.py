@@ -1,0 +1,176 @@
+"""The daemon's figures (issue 4 targets): prints them, asserts nothing. Run: python benchmarks/bench_daemon.py
+
+1. telemetry arrival -> command sent, p50 / p99: this script plays the autopilot on a TCP port (pymavlink),
+   sends HEARTBEAT, SYSTEM_TIME, ATTITUDE and GLOBAL_POSITION_INT at 50 Hz to a real `usvctl run` process
+   (a follower of a virtual leader published by `usvctl leader` on the system clock), and times each
+   RC_CHANNELS_OVERRIDE against the GLOBAL_POSITION_INT that triggered it (both ends on loopback, so the
+   figure includes two TCP hops and pymavlink's parsing on each side); target p99 < 2 ms;
+2. CPU share and RSS of that daemon at 50 Hz from /proc over the same run; targets < 5 % of a core, < 100 MB;
+3. with --fleet-sizes, the largest fleet `usvctl fleet up` holds in real time with every follower
+   converged: a chain of l-psi followers behind a virtual leader (target >= 30 boats).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from usvctl.fleet_up import free_ports  # noqa: E402
+from usvctl.frames import geodetic_from_local  # noqa: E402
+
+MAV = mavutil.mavlink
+ORIGIN = (-35.363262, 149.165237, 584.0)
+
+
+def fleet_doc(n: int, ports: list[int], mav_port: int | None, rate: float) -> dict:
+    """Boat 1 virtual on a line East at 1 m/s; boats 2..n each l-psi to the previous, 5 m behind-right."""
+    boats = [{"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0},
+              "zenoh": {"listen": [f"tcp/127.0.0.1:{ports[0]}"]}}]
+    for k in range(2, n + 1):
+        b = {"id": k, "law": "lpsi", "neighbours": [k - 1], "initial": {"slot_offset": [0.5, 0.5], "heading_offset_deg": 5},
+             "zenoh": {"listen": [f"tcp/127.0.0.1:{ports[k - 1]}"], "connect": [f"tcp/127.0.0.1:{ports[k - 2]}"]}}
+        if mav_port is not None:
+            b["mavlink"] = f"tcp:127.0.0.1:{mav_port}"
+        boats.append(b)
+    return {"name": f"chain-{n}", "fleet": f"chain{n}", "duration": 60, "start": 0.0,
+            "origin": {"lat": ORIGIN[0], "lon": ORIGIN[1], "alt": ORIGIN[2]}, "daemon": {"rate_hz": rate},
+            "zenoh": {"lease_s": 2.0}, "boats": boats,
+            "shapes": {"echelon": {str(k): {"l": 5.0, "psi_deg": -150.0} for k in range(2, n + 1)}},
+            "schedule": [{"at": 0, "shape": "echelon"}], "tolerance": {"l": 0.05, "angle": 0.01}}
+
+
+def proc_cpu_rss(pid: int) -> tuple[float, float]:
+    """(CPU seconds, RSS MB) of a process from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    ticks = os.sysconf("SC_CLK_TCK")
+    cpu = (int(fields[11]) + int(fields[12])) / ticks
+    rss = next(int(line.split()[1]) for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+               if line.startswith("VmRSS:")) / 1024.0
+    return cpu, rss
+
+
+def latency_and_load(seconds: float, rate: float) -> None:
+    zports = free_ports(2)
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    mav_port = srv.getsockname()[1]
+    start = math.floor(time.time())
+    doc = fleet_doc(2, zports, mav_port, rate)
+    doc["start"] = float(start)
+    with tempfile.TemporaryDirectory() as tmp:
+        fleet = Path(tmp) / "fleet.yaml"
+        fleet.write_text(yaml.safe_dump(doc))
+        leader = subprocess.Popen([sys.executable, "-m", "usvctl", "leader", "--fleet", str(fleet)],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        daemon = subprocess.Popen([sys.executable, "-m", "usvctl", "run", "--fleet", str(fleet), "--boat", "2"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            conn, _ = srv.accept()
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            mav = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
+            lat_samples, sent_at, buf = [], {}, b""
+            period = 1.0 / 50.0
+            t0 = time.time()
+            next_send = time.monotonic()
+            cpu0 = None
+            rss_max = 0.0
+            x = -6.0
+            while time.time() - t0 < seconds:
+                now = time.monotonic()
+                if now >= next_send:
+                    next_send += period
+                    unix = time.time()
+                    boot_ms = int((unix - t0) * 1000)
+                    x += 1.0 * period
+                    lat, lon, _ = geodetic_from_local(x, -3.0, 0.0, ORIGIN)
+                    msgs = [mav.heartbeat_encode(MAV.MAV_TYPE_SURFACE_BOAT, MAV.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                 MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED,
+                                                 0, MAV.MAV_STATE_ACTIVE),
+                            mav.system_time_encode(int(unix * 1e6), boot_ms),
+                            mav.attitude_encode(boot_ms, 0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0),
+                            mav.global_position_int_encode(boot_ms, int(lat * 1e7), int(lon * 1e7), 0, 0, 0, 100, 0, 9000)]
+                    conn.sendall(b"".join(m.pack(mav) for m in msgs))
+                    sent_at[boot_ms] = time.perf_counter()
+                conn.settimeout(max(0.0, next_send - time.monotonic()))
+                try:
+                    data = conn.recv(4096)
+                except (socket.timeout, BlockingIOError):
+                    data = b""
+                got = time.perf_counter()
+                if data:
+                    for m in (mav.parse_buffer(data) or []):
+                        if m.get_type() == "RC_CHANNELS_OVERRIDE" and sent_at:
+                            latest = max(sent_at)
+                            lat_samples.append(got - sent_at.pop(latest))
+                            sent_at.clear()
+                if time.time() - t0 > 5.0:
+                    c, r = proc_cpu_rss(daemon.pid)
+                    rss_max = max(rss_max, r)
+                    if cpu0 is None:
+                        cpu0, w0 = c, time.monotonic()
+            cpu1, w1 = proc_cpu_rss(daemon.pid)[0], time.monotonic()
+        finally:
+            for p in (daemon, leader):
+                p.terminate()
+            for p in (daemon, leader):
+                p.wait(10)
+    lat_samples.sort()
+    n = len(lat_samples)
+    if n:
+        p50, p99 = lat_samples[n // 2] * 1e3, lat_samples[min(n - 1, int(0.99 * n))] * 1e3
+        print(f"telemetry -> command ({n} ticks at {rate:g} Hz): p50 {p50:.2f} ms, p99 {p99:.2f} ms, "
+              f"max {lat_samples[-1] * 1e3:.2f} ms (target p99 < 2 ms)")
+    else:
+        print("no override received: the daemon did not run (see its log by running it by hand)")
+    if cpu0 is not None:
+        print(f"daemon at {rate:g} Hz: CPU {100 * (cpu1 - cpu0) / (w1 - w0):.1f} % of a core, RSS max {rss_max:.0f} MB "
+              "(targets < 5 %, < 100 MB)")
+
+
+def largest_fleet(sizes: list[int], seconds: float) -> None:
+    for n in sizes:
+        doc = fleet_doc(n, free_ports(n), None, 20.0)
+        doc["duration"] = seconds
+        with tempfile.TemporaryDirectory() as tmp:
+            fleet = Path(tmp) / "fleet.yaml"
+            fleet.write_text(yaml.safe_dump(doc))
+            start = time.monotonic()
+            p = subprocess.run([sys.executable, "-m", "usvctl", "fleet", "up", str(fleet), "--out", f"{tmp}/out",
+                                "--no-figures"], capture_output=True, text=True)
+            wall = time.monotonic() - start
+        verdict = "every follower converged" if p.returncode == 0 else f"FAILED (status {p.returncode})"
+        print(f"fleet up, {n} boats ({n - 1} daemons) real time, {seconds:g} s: {verdict}, {wall:.0f} s wall")
+        if p.returncode != 0:
+            print(p.stdout[-2000:], p.stderr[-2000:])
+            break
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=30.0, help="length of the latency / load run")
+    ap.add_argument("--rate", type=float, default=50.0, help="daemon rate for the latency / load run")
+    ap.add_argument("--fleet-sizes", type=int, nargs="*", default=[], help="fleet up sizes to try, e.g. 10 20 30 40")
+    ap.add_argument("--fleet-seconds", type=float, default=45.0)
+    args = ap.parse_args()
+    latency_and_load(args.seconds, args.rate)
+    if args.fleet_sizes:
+        largest_fleet(args.fleet_sizes, args.fleet_seconds)
+
+
+if __name__ == "__main__":
+    main()
