@@ -7,7 +7,9 @@
    figure includes two TCP hops and pymavlink's parsing on each side); target p99 < 2 ms;
 2. CPU share and RSS of that daemon at 50 Hz from /proc over the same run; targets < 5 % of a core, < 100 MB;
 3. with --fleet-sizes, the largest fleet `usvctl fleet up` holds in real time with every follower
-   converged: a chain of l-psi followers behind a virtual leader (target >= 30 boats).
+   converged: a ladder of l-l followers behind a virtual leader (target >= 30 boats). (A chain of l-psi
+   followers is not a fair test: each references its predecessor's heading, so heading wobble grows
+   down the line and a long chain diverges even offline: `usvctl check` says so.)
 """
 
 from __future__ import annotations
@@ -36,21 +38,42 @@ MAV = mavutil.mavlink
 ORIGIN = (-35.363262, 149.165237, 584.0)
 
 
-def fleet_doc(n: int, ports: list[int], mav_port: int | None, rate: float) -> dict:
-    """Boat 1 virtual on a line East at 1 m/s; boats 2..n each l-psi to the previous, 5 m behind-right."""
-    boats = [{"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0},
-              "zenoh": {"listen": [f"tcp/127.0.0.1:{ports[0]}"]}}]
+def ladder(n: int, spacing: float = 5.0, d: float = 1.0) -> tuple[list[dict], dict]:
+    """Boats in two columns behind a virtual leader: boat 2 l-psi beside it, every later boat l-l to the two
+    boats before it (a ladder: geometry held by distances, so heading wobble does not travel down the line).
+    Returns (boat entries without links, shape values)."""
+    place = {k: (-spacing * ((k - 1) // 2), -spacing * ((k - 1) % 2)) for k in range(1, n + 1)}
+    boats = [{"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}}]
+    shape = {}
     for k in range(2, n + 1):
-        b = {"id": k, "law": "lpsi", "neighbours": [k - 1], "initial": {"slot_offset": [0.5, 0.5], "heading_offset_deg": 5},
-             "zenoh": {"listen": [f"tcp/127.0.0.1:{ports[k - 1]}"], "connect": [f"tcp/127.0.0.1:{ports[k - 2]}"]}}
-        if mav_port is not None:
+        px, py = place[k][0] + d, place[k][1]
+        if k == 2:
+            boats.append({"id": 2, "law": "lpsi", "neighbours": [1]})
+            shape["2"] = {"l": math.hypot(px, py), "psi_deg": math.degrees(math.atan2(py, px))}
+            continue
+        a, b = k - 1, k - 2
+        (ax, ay), (bx, by) = place[a], place[b]
+        side = "left" if (bx - ax) * (py - ay) - (by - ay) * (px - ax) > 0 else "right"
+        boats.append({"id": k, "law": "ll", "neighbours": [a, b], "side": side})
+        shape[str(k)] = {"l": [math.hypot(px - ax, py - ay), math.hypot(px - bx, py - by)]}
+    for b in boats[1:]:
+        b["initial"] = {"slot_offset": [0.5, 0.5], "heading_offset_deg": 5}
+    return boats, shape
+
+
+def fleet_doc(n: int, ports: list[int], mav_port: int | None, rate: float) -> dict:
+    """The ladder fleet of n boats (boat 1 a virtual leader on a line East at 1 m/s) on loopback ports."""
+    boats, shape = ladder(n)
+    for b in boats:
+        k = b["id"]
+        b["zenoh"] = {"listen": [f"tcp/127.0.0.1:{ports[k - 1]}"],
+                      "connect": [f"tcp/127.0.0.1:{ports[j - 1]}" for j in b.get("neighbours", [])]}
+        if mav_port is not None and b["law"] != "virtual":
             b["mavlink"] = f"tcp:127.0.0.1:{mav_port}"
-        boats.append(b)
-    return {"name": f"chain-{n}", "fleet": f"chain{n}", "duration": 60, "start": 0.0,
+    return {"name": f"ladder-{n}", "fleet": f"ladder{n}", "duration": 60, "start": 0.0,
             "origin": {"lat": ORIGIN[0], "lon": ORIGIN[1], "alt": ORIGIN[2]}, "daemon": {"rate_hz": rate},
-            "zenoh": {"lease_s": 2.0}, "boats": boats,
-            "shapes": {"echelon": {str(k): {"l": 5.0, "psi_deg": -150.0} for k in range(2, n + 1)}},
-            "schedule": [{"at": 0, "shape": "echelon"}], "tolerance": {"l": 0.05, "angle": 0.01}}
+            "zenoh": {"lease_s": 2.0}, "boats": boats, "shapes": {"ladder": shape},
+            "schedule": [{"at": 0, "shape": "ladder"}], "tolerance": {"l": 0.05, "angle": 0.01}}
 
 
 def proc_cpu_rss(pid: int) -> tuple[float, float]:
