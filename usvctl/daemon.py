@@ -122,13 +122,26 @@ class BoatDaemon:
         if self.stop.is_set():
             return
         log.info("boat %d: autopilot sysid %s found", self.boat.id, self.link.target_system)
-        self.link.request_streams(self.policy.rate_hz)
-        if self.policy.take_manual:
-            self.link.set_mode("MANUAL")
-        if self.policy.arm:
-            self.link.arm(True)
-        self.state.mode = "running"
-        self.state.failsafe = "none"
+        try:
+            self.link.request_streams(self.policy.rate_hz)
+            if self.policy.take_manual:
+                self.link.set_mode("MANUAL")
+            if self.policy.arm:
+                self.link.arm(True)
+            self.state.mode = "running"
+            self.state.failsafe = "none"
+            self._fly()
+        except OSError as exc:  # the link failed while sending (the autopilot closed it, a cable came out)
+            log.warning("boat %d: %s", self.boat.id, exc)
+        if not self.stop.is_set():
+            self.state.failsafe = "link_lost"
+            log.warning("boat %d: autopilot link lost; overrides stopped, reconnecting", self.boat.id)
+            self._publish_status(math.nan)
+        self.link.close()
+        self.link = None
+
+    def _fly(self) -> None:
+        """The control loop on one live link; returns when the link is lost or we stop."""
         next_tick, next_beat, next_log = -math.inf, 0.0, 0.0
         while not self.stop.is_set():
             self.link.wait_readable(0.02)
@@ -138,11 +151,6 @@ class BoatDaemon:
                 self.link.send_heartbeat()
                 next_beat = wall + 1.0
             if not self.link.alive(self.policy.heartbeat_timeout_s):
-                self.state.failsafe = "link_lost"
-                log.warning("boat %d: autopilot link lost; overrides stopped, reconnecting", self.boat.id)
-                self._publish_status(math.nan)
-                self.link.close()
-                self.link = None
                 return
             tm = self.link.tm
             if not tm.complete():

@@ -68,7 +68,7 @@ def free_sitl_base(n_boats: int) -> int:
 def local_fleet(sc: Scenario, epoch: float, start: float, duration: float) -> tuple[dict, int, int]:
     """The fleet file rewritten for loopback: (document, SITL base port, clock UDP port)."""
     doc = copy.deepcopy(sc.raw)
-    _start_earlier(sc, doc, start - epoch)
+    start_earlier(sc, doc, start - epoch)
     real = [b for b in doc["boats"] if b["law"] != "virtual"]
     base = free_sitl_base(len(real))
     zports = free_ports(len(doc["boats"]) + 2)
@@ -86,12 +86,13 @@ def local_fleet(sc: Scenario, epoch: float, start: float, duration: float) -> tu
     return doc, base, (clock_port, monitor_port)
 
 
-def _start_earlier(sc: Scenario, doc: dict, lead: float) -> None:
+def start_earlier(sc: Scenario, doc: dict, lead: float) -> None:
     """Move every real boat's initial state back along with the leader by ``lead`` seconds.
 
     The SITL starts at fleet time epoch, the schedule ``lead`` seconds later; placing the boats where the
     formation is at t = -lead (leader's displacement and turn applied to the t = 0 places) keeps the
-    geometry of the start consistent, so no boat has to cross its neighbours to find its place.
+    geometry of the start consistent, so no boat has to cross its neighbours to find its place. (Used
+    by ``fleet up`` and by ci/compose_fleet_file.py for the compose fleet.)
     """
     root = next(b for b in sc.boats if b.trajectory is not None)
     q0, qw = root.trajectory.at(0.0), root.trajectory.at(-lead)

@@ -16,7 +16,8 @@ origin: {lat: -35.363262, lon: 149.165237, alt: 584}    # ArduPilot SITL's home 
 tolerance: {l: 0.05, angle: 0.01}   # networked acceptance (issue 4): 20 Hz, 1 % throttle steps, bus latency
 defaults:
   d: 1.0
-  lambda: [0.4, 0.4]
+  lambda: [0.6, 0.6]   # the seed's 0.4 flies too (config/scenarios/seed-4.3a); over real links the steady
+                       # errors from rounding and latency scale as 1 / lambda^2, and 0.6 keeps them at half the bound
   actuators: {frame: skid, separation: 1.0, thruster: {max_forward: 400, max_reverse: 200, curve: linear}}
 daemon: {rate_hz: 20, take_manual: true, arm: true, disarm_on_exit: true, neighbour_timeout_s: 1.0}
 zenoh: {mode: peer, lease_s: 2.0, stale_after_s: 0.5, lost_after_s: 3.0}
