@@ -69,6 +69,17 @@ def _parser() -> argparse.ArgumentParser:
     leader.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
     leader.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
 
+    relay = sub.add_parser("relay", help="put a MAVLink vehicle that is not ours on the bus as a neighbour",
+                           description="Publish any GLOBAL_POSITION_INT source (a crewed boat with an autopilot, "
+                                       "a buoy, a vehicle of another fleet) as the fleet file's virtual boat BOAT, "
+                                       "so the formation can follow it (as ArduPilot's Follow mode does).")
+    relay.add_argument("--fleet", type=Path, required=True, help="fleet YAML")
+    relay.add_argument("--boat", type=int, required=True, help="the fleet file's virtual boat it stands for")
+    relay.add_argument("--mavlink", required=True, help="where the vehicle's MAVLink arrives (udpin:0.0.0.0:14560, "
+                                                        "tcp:HOST:PORT, a serial device)")
+    relay.add_argument("--sysid", type=int, help="the vehicle's MAVLink sysid (default: the first reporting a position)")
+    relay.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+
     form = sub.add_parser("formation", help="change the fleet's shape at a common time, or show what the boats fly",
                           description="Publish a shape change that every daemon applies with the same smooth "
                                       "transition at the same fleet time (`set`), or query the daemons' current "
@@ -230,6 +241,13 @@ def cmd_evaluate(args) -> int:
     return 1 if bad else 0
 
 
+def cmd_relay(args) -> int:
+    from .relay import run_relay
+
+    _logging(args.log_level)
+    return run_relay(load_scenario(args.fleet), args.boat, args.mavlink, args.sysid)
+
+
 def cmd_formation(args) -> int:
     from . import formation_cmd
 
@@ -253,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return {"sim": cmd_sim, "check": cmd_check, "run": cmd_run, "leader": cmd_leader,
                 "fleet": cmd_fleet, "evaluate": cmd_evaluate,
-                "formation": cmd_formation}[args.command](args)
+                "formation": cmd_formation, "relay": cmd_relay}[args.command](args)
     except ValueError as exc:  # ConfigError and the daemon's own refusals
         print(f"usvctl: error: {exc}", file=sys.stderr)
         return 2
