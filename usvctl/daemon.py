@@ -165,18 +165,31 @@ class BoatDaemon:
                 log.info(self._log_line(now))
 
     def _shutdown(self) -> None:
-        """Neutral thrust, overrides released, disarm if asked; the bus closes with its context."""
-        if self.link is not None:
+        """Neutral thrust, overrides released, disarm if asked; the bus closes with its context.
+
+        If the link was between sessions when the signal came, a fresh one is opened for this (best effort,
+        about a second): the boat must not keep the last thrust until RC_OVERRIDE_TIME runs out."""
+        if self.link is None:
             try:
-                self._send(0.0, 0.0, neutral=True)
-                self.link.release_overrides()
-                if self.policy.disarm_on_exit:
-                    self.link.arm(False)
-            except OSError:
-                pass
-            self.link.close()
-        log.info("boat %d: stopped (neutral, overrides released%s)", self.boat.id,
-                 ", disarmed" if self.policy.disarm_on_exit else "")
+                self.link = AutopilotLink(self.url)
+                if not self.link.wait_heartbeat(1.0):
+                    raise OSError("no heartbeat")
+            except OSError as exc:
+                log.warning("boat %d: stopped without reaching the autopilot (%s); RC_OVERRIDE_TIME will "
+                            "neutralise it", self.boat.id, exc)
+                if self.link is not None:
+                    self.link.close()
+                return
+        try:
+            self._send(0.0, 0.0, neutral=True)
+            self.link.release_overrides()
+            if self.policy.disarm_on_exit:
+                self.link.arm(False)
+            log.info("boat %d: stopped (neutral, overrides released%s)", self.boat.id,
+                     ", disarmed" if self.policy.disarm_on_exit else "")
+        except OSError as exc:
+            log.warning("boat %d: stopped, but the last commands did not reach the autopilot: %s", self.boat.id, exc)
+        self.link.close()
 
     # ---- control ----------------------------------------------------------------------------------------
     def _tick(self, now: float) -> None:
@@ -245,17 +258,16 @@ class BoatDaemon:
         return m.commands, m.F, m.T, m.saturated
 
     def _send(self, c0: float, c1: float, neutral: bool = False) -> None:
-        """Thruster commands to the autopilot: RC override ch1/ch3 (ArduPilot's mix inverted) or MANUAL_CONTROL."""
-        if self.policy.command == "manual_control":
-            if isinstance(self.mixer, TwinThrusters):
-                steering, throttle = 0.5 * (c0 - c1), 0.5 * (c0 + c1)
-            else:
-                steering, throttle = -c1, c0
-            self.link.send_manual_control(steering, throttle)
-            return
+        """Thruster commands to the autopilot: RC override ch1/ch3 (ArduPilot's chain inverted, rounding shaped)
+        or the same pulses as MANUAL_CONTROL (ArduPilot maps its y, z in +-1000 linearly onto RC 1000-2000 us,
+        then the same dead zone and mix apply)."""
         if neutral:
             self.shaper.reset()
-        self.link.send_rc_override(*self.shaper.override(c0, c1))
+        ch1, ch3 = self.shaper.override(c0, c1)
+        if self.policy.command == "manual_control":
+            self.link.send_manual_control((ch1 - 1500) / 500.0, (ch3 - 1500) / 500.0)
+        else:
+            self.link.send_rc_override(ch1, ch3)
 
     # ---- formation commands -----------------------------------------------------------------------------
     def _on_formation(self, cmd: dict) -> None:

@@ -67,9 +67,14 @@ def follower_errors(out: Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     return {b.id: (result.t, np.asarray(result.boats[b.id].errors)) for b in sc.boats if b.law in ("lpsi", "ll")}
 
 
-def test_seed_4_2_three_boats_through_sitl_and_daemons(tmp_path):
+@pytest.mark.parametrize("command", ["rc_override", "manual_control"])
+def test_seed_4_2_three_boats_through_sitl_and_daemons(tmp_path, command):
+    data = yaml.safe_load((SCENARIOS / "seed-4.2-ll-line.yaml").read_text())
+    data["daemon"] = {"command": command}
+    fleet = tmp_path / "seed-4.2.yaml"
+    fleet.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"
-    p = fleet_up(SCENARIOS / "seed-4.2-ll-line.yaml", out, "--speedup", "4", "--duration", "40", "--no-figures")
+    p = fleet_up(fleet, out, "--speedup", "4", "--duration", "40", "--no-figures")
     assert p.returncode == 0, p.stdout + p.stderr
     t, e = follower_errors(out)[3]
     rms = last_seconds_rms(e, t, 5.0)
