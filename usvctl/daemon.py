@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import logging
 import math
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -85,11 +84,7 @@ class BoatDaemon:
     # ---- lifecycle --------------------------------------------------------------------------------------
     def run(self) -> int:
         """Run until SIGTERM / SIGINT (or ``stop`` is set); returns the exit status."""
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            try:
-                signal.signal(sig, lambda *_: self.stop.set())
-            except ValueError:  # not the main thread (tests)
-                pass
+        deploy.stop_on_signals(self.stop)
         with Bus(self.bus_cfg, self.boat.id, self.boat.neighbours) as bus:
             self.bus = bus
             bus.on_formation(self._on_formation)

@@ -16,6 +16,8 @@ A fleet file is a scenario file (``usvctl.config``) with these extra keys, so ``
 
 from __future__ import annotations
 
+import signal
+import threading
 from dataclasses import dataclass
 
 from .config import ConfigError, Scenario
@@ -74,3 +76,13 @@ def mavlink_url(sc: Scenario, boat_id: int, override: str | None) -> str:
     if not url:
         raise ConfigError(sc.source, f"boats[id={boat_id}].mavlink", "no autopilot link: give `mavlink:` or --mavlink")
     return url
+
+
+def stop_on_signals(stop: threading.Event) -> None:
+    """SIGTERM and SIGINT set ``stop`` (the process then goes neutral and closes its links itself);
+    outside the main thread (tests) the signals are left alone."""
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            signal.signal(sig, lambda *_: stop.set())
+        except ValueError:
+            pass

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import math
-import signal
 import threading
 import time
 
@@ -55,11 +54,7 @@ def run_leader(sc: Scenario, boats: list[int] | None, clock_spec: str, start: fl
                stop: threading.Event | None = None) -> int:
     """Publish the virtual boats' states until stopped; returns the exit status."""
     stop = stop or threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        try:
-            signal.signal(sig, lambda *_: stop.set())
-        except ValueError:
-            pass
+    deploy.stop_on_signals(stop)
     t0 = deploy.start_time(sc, start)
     virtual = [b for b in sc.boats if b.law == "virtual" and (not boats or b.id in boats)]
     if not virtual:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import math
-import signal
 import threading
 import time
 
@@ -38,11 +37,7 @@ def state_from_message(boat: int, msg, yaw: float | None, yawspeed: float, origi
 def run_relay(sc: Scenario, boat: int, url: str, sysid: int | None, stop: threading.Event | None = None) -> int:
     """Publish the vehicle at ``url`` as boat ``boat`` until stopped."""
     stop = stop or threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        try:
-            signal.signal(sig, lambda *_: stop.set())
-        except ValueError:
-            pass
+    deploy.stop_on_signals(stop)
     if sc.boat(boat).law != "virtual":
         raise ValueError(f"boat {boat} is a {sc.boat(boat).law} boat: a relayed vehicle is declared law: virtual")
     link = AutopilotLink(url, target_system=sysid)
