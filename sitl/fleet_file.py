@@ -27,14 +27,12 @@ from dataclasses import dataclass, field, fields
 
 import yaml
 
-from usvctl.mixer import PropellerRudder, TwinThrusters, mixer_from_config
+from usvctl.mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
 from usvctl.model import VesselParams
 
 from sitl.environment import SITL_KEYS, SimSettings
 
 CMAC_HOME = (-35.363262, 149.165237, 584.0)
-DEFAULT_ACTUATORS = {"frame": "skid", "separation": 1.0,
-                     "thruster": {"max_forward": 400.0, "max_reverse": 200.0, "curve": "linear"}}
 VESSEL_KEYS = tuple(f.name for f in fields(VesselParams))
 
 

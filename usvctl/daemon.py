@@ -34,13 +34,11 @@ from .links.ardupilot_rc import OutputShaper
 from .links.autopilot import AutopilotLink
 from .links.bus import Bus
 from .links.state_codec import NeighbourState
-from .mixer import PropellerRudder, TwinThrusters, mixer_from_config
+from .mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
 from .model import world_accelerations
 
 log = logging.getLogger("usvctl.run")
 STOPPED_SPEED = 0.2            # m/s: in hold_heading below this, neutral
-DEFAULT_ACTUATORS = {"frame": "skid", "separation": 1.0,
-                     "thruster": {"max_forward": 400.0, "max_reverse": 200.0, "curve": "linear"}}
 
 
 @dataclass

@@ -66,7 +66,7 @@ def free_sitl_base(n_boats: int) -> int:
 
 
 def local_fleet(sc: Scenario, epoch: float, start: float, duration: float) -> tuple[dict, int, int]:
-    """The fleet file rewritten for loopback: (document, SITL base port, clock UDP port)."""
+    """The fleet file rewritten for loopback: (document, SITL base port, (clock, monitor) UDP ports)."""
     doc = copy.deepcopy(sc.raw)
     start_earlier(sc, doc, start - epoch)
     real = [b for b in doc["boats"] if b["law"] != "virtual"]

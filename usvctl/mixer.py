@@ -218,6 +218,12 @@ def _curve_from_config(spec, name: str) -> ThrustCurve:
         raise ValueError(f"{name}.{err}") from None
 
 
+# The actuator profile of a boat whose file names none: the daemon mixes for it and the SITL simulates it,
+# so both must read it from here (two 400 N / 200 N thrusters 1 m apart, linear thrust curve).
+DEFAULT_ACTUATORS = {"frame": "skid", "separation": 1.0,
+                     "thruster": {"max_forward": 400.0, "max_reverse": 200.0, "curve": "linear"}}
+
+
 def mixer_from_config(spec: dict) -> TwinThrusters | PropellerRudder:
     """Build a mixer from a config mapping; ValueError naming the field for anything wrong.
 
