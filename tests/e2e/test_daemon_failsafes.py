@@ -24,6 +24,7 @@ SPEEDUP = 3.0
 TRIM = 1500
 RC_OVERRIDE_TIME = 3.0      # the SITL's (ArduPilot's) default, simulated seconds
 SERVO_HZ = 10.0             # SERVO_OUTPUT_RAW rate asked for with MAV_CMD_SET_MESSAGE_INTERVAL
+SERVO_WINDOW_S = 2.5        # simulated seconds at SERVO_HZ before the checks, which look back 2 s (>= 5 samples)
 
 
 @pytest.fixture
@@ -68,7 +69,8 @@ def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
     assert orphan == 2
     set_message_interval(f.sitl_port(3), orphan, MAV.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, SERVO_HZ)
 
-    f.wait_sim(f.warmup + 25.0)                      # settled (errors ~1 cm at t = 20 s)
+    # settled (errors ~1 cm at t = 20 s), and SERVO_HZ samples for a while whenever the ack came
+    f.wait_sim(max(f.warmup + 25.0, f.monitor.sim_time() + SERVO_WINDOW_S))
     for b in f.real:
         assert f.status.latest(b)["failsafe"] == "none", f.status.latest(b)
     t_pre = f.monitor.sim_time()
@@ -270,7 +272,8 @@ def test_sigterm_neutral_released_disarmed_exit_zero(fleet):
     for b in (4, 6):
         set_param(f.sitl_port(b), f.sysid(b), "RC_OVERRIDE_TIME", 30.0)
         set_message_interval(f.sitl_port(b), f.sysid(b), MAV.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, SERVO_HZ)
-    f.wait_sim(f.warmup + 12.0)
+    # under load the four requests can take several simulated seconds: the SERVO_HZ window counts from the last ack
+    f.wait_sim(max(f.warmup + 12.0, f.monitor.sim_time() + SERVO_WINDOW_S))
 
     stopped: tuple[str, ...] = ()
     for b, disarms in ((6, True), (4, False)):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import struct
 import time
 from dataclasses import dataclass
@@ -223,7 +224,27 @@ class AutopilotLink:
         self.broken = True
         raise ConnectionError(f"{self.url}: the autopilot closed the link")
 
-    def close(self) -> None:
+    def close(self, drain_s: float = 0.5) -> None:
+        """Close the link; on TCP, gracefully.
+
+        Closing a TCP socket with unread telemetry in its receive buffer makes Linux send a reset (RFC 1122
+        4.2.2.13) instead of a FIN, and the autopilot may then discard the last commands before it reads
+        them: the neutral thrust, the released overrides, the disarm. So: half-close (FIN after the data),
+        read until the autopilot closes its side or ``drain_s`` passes, then close."""
+        sock = getattr(self.conn, "port", None)
+        if isinstance(sock, socket.socket) and sock.type == socket.SOCK_STREAM:
+            try:
+                sock.shutdown(socket.SHUT_WR)
+                deadline = time.monotonic() + drain_s
+                sock.settimeout(0.05)
+                while time.monotonic() < deadline:
+                    try:
+                        if not sock.recv(65536):
+                            break
+                    except socket.timeout:
+                        continue
+            except OSError:
+                pass
         try:
             self.conn.close()
         except (OSError, AttributeError):
