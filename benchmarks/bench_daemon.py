@@ -1,20 +1,21 @@
 """The daemon's figures (issue 4 targets): prints them, asserts nothing. Run: python benchmarks/bench_daemon.py
 
 1. telemetry arrival -> command sent, p50 / p99: this script plays the autopilot on a TCP port (pymavlink),
-   sends HEARTBEAT, SYSTEM_TIME, ATTITUDE and GLOBAL_POSITION_INT at 50 Hz to a real `usvctl run` process
+   sends ATTITUDE and GLOBAL_POSITION_INT at the control rate (HEARTBEAT and SYSTEM_TIME at 1 Hz, as the
+   daemon asks an ArduPilot autopilot) to a real `usvctl run` process
    (a follower of a virtual leader published by `usvctl leader` on the system clock), and times each
    RC_CHANNELS_OVERRIDE against the GLOBAL_POSITION_INT that triggered it (both ends on loopback, so the
    figure includes two TCP hops and pymavlink's parsing on each side); target p99 < 2 ms;
 2. CPU share and RSS of that daemon at 50 Hz from /proc over the same run; targets < 5 % of a core, < 100 MB;
 3. with --fleet-sizes, the largest fleet `usvctl fleet up` holds in real time with every follower
-   converged: a ladder of l-l followers behind a virtual leader (target >= 30 boats). (A chain of l-psi
-   followers is not a fair test: each references its predecessor's heading, so heading wobble grows
-   down the line and a long chain diverges even offline: `usvctl check` says so.)
+   converged: a grid of l-psi and l-l followers behind a virtual leader, every boat within two links of
+   it (target >= 30 boats; `grid` says why not a ladder or a chain).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import socket
@@ -38,20 +39,35 @@ MAV = mavutil.mavlink
 ORIGIN = (-35.363262, 149.165237, 584.0)
 
 
-def ladder(n: int, spacing: float = 5.0, d: float = 1.0) -> tuple[list[dict], dict]:
-    """Boats in two columns behind a virtual leader: boat 2 l-psi beside it, every later boat l-l to the two
-    boats before it (a ladder: geometry held by distances, so heading wobble does not travel down the line).
+def grid(n: int, columns: int = 6, spacing: float = 5.0, d: float = 1.0) -> tuple[list[dict], dict]:
+    """n boats: a virtual leader heading East and n - 1 followers on a grid behind it, `columns` abreast.
+
+    Checkerboard roles keep every boat within two links of the leader: a cell with (row + column) even
+    is an anchor (l-psi to the leader, at its place), an odd cell is l-l to two anchors, the one ahead
+    (or behind, in the first row) and the one beside it, which meet it at a right angle
+    (sin(alpha2 - alpha1) = +-1, far from the l-l singularity). Deeper graphs are not a fair test of the
+    daemon: position errors of a ladder of l-l boats (each on the two before it) add up rung by rung
+    (|F|max 118 N at boat 15, 815 N at boat 21, 12 kN at boat 24; a 30-boat ladder diverges offline even with continuous
+    evaluation), and a chain of l-psi boats passes heading wobble down the line; `usvctl check` flags both.
     Returns (boat entries without links, shape values)."""
-    place = {k: (-spacing * ((k - 1) // 2), -spacing * ((k - 1) % 2)) for k in range(1, n + 1)}
+    cells = {}
+    for k in range(2, n + 1):
+        r, c = divmod(k - 2, columns)
+        cells[(r, c)] = k
+    place = {1: (0.0, 0.0)}
+    place.update({k: (-spacing * (r + 1), spacing * (c - (columns - 1) / 2)) for (r, c), k in cells.items()})
     boats = [{"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}}]
     shape = {}
-    for k in range(2, n + 1):
+    for (r, c), k in cells.items():
         px, py = place[k][0] + d, place[k][1]
-        if k == 2:
-            boats.append({"id": 2, "law": "lpsi", "neighbours": [1]})
-            shape["2"] = {"l": math.hypot(px, py), "psi_deg": math.degrees(math.atan2(py, px))}
+        ahead = [cells.get((r - 1, c)) if r else cells.get((r + 1, c))]
+        beside = [cells.get((r, c - 1)), cells.get((r, c + 1))]
+        pair = [next((j for j in ahead if j), None), next((j for j in beside if j), None)]
+        if (r + c) % 2 == 0 or None in pair:
+            boats.append({"id": k, "law": "lpsi", "neighbours": [1]})
+            shape[str(k)] = {"l": math.hypot(px, py), "psi_deg": math.degrees(math.atan2(py, px))}
             continue
-        a, b = k - 1, k - 2
+        a, b = pair
         (ax, ay), (bx, by) = place[a], place[b]
         side = "left" if (bx - ax) * (py - ay) - (by - ay) * (px - ax) > 0 else "right"
         boats.append({"id": k, "law": "ll", "neighbours": [a, b], "side": side})
@@ -62,18 +78,18 @@ def ladder(n: int, spacing: float = 5.0, d: float = 1.0) -> tuple[list[dict], di
 
 
 def fleet_doc(n: int, ports: list[int], mav_port: int | None, rate: float) -> dict:
-    """The ladder fleet of n boats (boat 1 a virtual leader on a line East at 1 m/s) on loopback ports."""
-    boats, shape = ladder(n)
+    """The grid fleet of n boats (boat 1 a virtual leader on a line East at 1 m/s) on loopback ports."""
+    boats, shape = grid(n)
     for b in boats:
         k = b["id"]
         b["zenoh"] = {"listen": [f"tcp/127.0.0.1:{ports[k - 1]}"],
                       "connect": [f"tcp/127.0.0.1:{ports[j - 1]}" for j in b.get("neighbours", [])]}
         if mav_port is not None and b["law"] != "virtual":
             b["mavlink"] = f"tcp:127.0.0.1:{mav_port}"
-    return {"name": f"ladder-{n}", "fleet": f"ladder{n}", "duration": 60, "start": 0.0,
+    return {"name": f"grid-{n}", "fleet": f"grid{n}", "duration": 60, "start": 0.0,
             "origin": {"lat": ORIGIN[0], "lon": ORIGIN[1], "alt": ORIGIN[2]}, "daemon": {"rate_hz": rate},
-            "zenoh": {"lease_s": 2.0}, "boats": boats, "shapes": {"ladder": shape},
-            "schedule": [{"at": 0, "shape": "ladder"}], "tolerance": {"l": 0.05, "angle": 0.01}}
+            "zenoh": {"lease_s": 2.0}, "boats": boats, "shapes": {"grid": shape},
+            "schedule": [{"at": 0, "shape": "grid"}], "tolerance": {"l": 0.05, "angle": 0.01}}
 
 
 def proc_cpu_rss(pid: int) -> tuple[float, float]:
@@ -107,7 +123,8 @@ def latency_and_load(seconds: float, rate: float) -> None:
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             mav = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
             lat_samples, sent_at, buf = [], {}, b""
-            period = 1.0 / 50.0
+            period = 1.0 / rate   # what the daemon asks for; HEARTBEAT and SYSTEM_TIME once a second, as ArduPilot
+            next_second = 0.0
             t0 = time.time()
             next_send = time.monotonic()
             cpu0 = None
@@ -121,12 +138,16 @@ def latency_and_load(seconds: float, rate: float) -> None:
                     boot_ms = int((unix - t0) * 1000)
                     x += 1.0 * period
                     lat, lon, _ = geodetic_from_local(x, -3.0, 0.0, ORIGIN)
-                    msgs = [mav.heartbeat_encode(MAV.MAV_TYPE_SURFACE_BOAT, MAV.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                                 MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED,
-                                                 0, MAV.MAV_STATE_ACTIVE),
-                            mav.system_time_encode(int(unix * 1e6), boot_ms),
-                            mav.attitude_encode(boot_ms, 0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0),
-                            mav.global_position_int_encode(boot_ms, int(lat * 1e7), int(lon * 1e7), 0, 0, 0, 100, 0, 9000)]
+                    msgs = []
+                    if now >= next_second:
+                        next_second = now + 1.0
+                        msgs += [mav.heartbeat_encode(MAV.MAV_TYPE_SURFACE_BOAT, MAV.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                      MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                                                      | MAV.MAV_MODE_FLAG_SAFETY_ARMED, 0, MAV.MAV_STATE_ACTIVE),
+                                 mav.system_time_encode(int(unix * 1e6), boot_ms)]
+                    msgs += [mav.attitude_encode(boot_ms, 0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0),
+                             mav.global_position_int_encode(boot_ms, int(lat * 1e7), int(lon * 1e7), 0, 0, 0, 100, 0,
+                                                            9000)]
                     conn.sendall(b"".join(m.pack(mav) for m in msgs))
                     sent_at[boot_ms] = time.perf_counter()
                 conn.settimeout(max(0.0, next_send - time.monotonic()))
@@ -165,22 +186,34 @@ def latency_and_load(seconds: float, rate: float) -> None:
               "(targets < 5 %, < 100 MB)")
 
 
-def largest_fleet(sizes: list[int], seconds: float) -> None:
+def largest_fleet(sizes: list[int], seconds: float, repeats: int) -> None:
+    """Each size `repeats` times: converged (fleet up's exit status) and real time held (its metrics.json)."""
     for n in sizes:
-        doc = fleet_doc(n, free_ports(n), None, 20.0)
-        doc["duration"] = seconds
-        with tempfile.TemporaryDirectory() as tmp:
-            fleet = Path(tmp) / "fleet.yaml"
-            fleet.write_text(yaml.safe_dump(doc))
-            start = time.monotonic()
-            p = subprocess.run([sys.executable, "-m", "usvctl", "fleet", "up", str(fleet), "--out", f"{tmp}/out",
-                                "--no-figures"], capture_output=True, text=True)
-            wall = time.monotonic() - start
-        verdict = "every follower converged" if p.returncode == 0 else f"FAILED (status {p.returncode})"
-        print(f"fleet up, {n} boats ({n - 1} daemons) real time, {seconds:g} s: {verdict}, {wall:.0f} s wall")
-        if p.returncode != 0:
-            print(p.stdout[-2000:], p.stderr[-2000:])
-            break
+        for attempt in range(repeats):
+            doc = fleet_doc(n, free_ports(n), None, 20.0)
+            doc["duration"] = seconds
+            with tempfile.TemporaryDirectory() as tmp:
+                fleet = Path(tmp) / "fleet.yaml"
+                fleet.write_text(yaml.safe_dump(doc))
+                start = time.monotonic()
+                p = subprocess.run([sys.executable, "-m", "usvctl", "fleet", "up", str(fleet), "--out", f"{tmp}/out",
+                                    "--no-figures"], capture_output=True, text=True)
+                wall = time.monotonic() - start
+                try:
+                    metrics = json.loads((Path(tmp) / "out" / "metrics.json").read_text())
+                except (OSError, ValueError):
+                    metrics = {}
+            rt = metrics.get("realtime", {})
+            errs = [abs(e) for b in metrics.get("boats", {}).values() if b["law"] in ("lpsi", "ll")
+                    for e in b["final_errors"]]
+            verdict = "every follower converged" if p.returncode == 0 else f"NOT converged (status {p.returncode})"
+            print(f"fleet up, {n} boats ({n - 1} daemons), {seconds:g} s: {verdict}"
+                  f"{f', worst final error {max(errs):.3f}' if errs else ''}; real time "
+                  f"{'held' if rt.get('held') else 'NOT held'} (SITL lag max {rt.get('sitl_max_lag_s', float('nan')):.2f} s, "
+                  f"slowest daemon {100 * (rt.get('daemon_tick_ratio_min') or float('nan')):.1f} % of its ticks); "
+                  f"{wall:.0f} s wall", flush=True)
+            if p.returncode != 0 and not metrics:
+                print(p.stdout[-2000:], p.stderr[-2000:])
 
 
 def main() -> None:
@@ -188,11 +221,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=30.0, help="length of the latency / load run")
     ap.add_argument("--rate", type=float, default=50.0, help="daemon rate for the latency / load run")
     ap.add_argument("--fleet-sizes", type=int, nargs="*", default=[], help="fleet up sizes to try, e.g. 10 20 30 40")
-    ap.add_argument("--fleet-seconds", type=float, default=45.0)
+    ap.add_argument("--fleet-seconds", type=float, default=60.0, help="schedule length of each fleet run")
+    ap.add_argument("--fleet-repeats", type=int, default=1, help="runs per fleet size (the machine's load varies)")
+    ap.add_argument("--skip-latency", action="store_true", help="only the fleet sizes")
     args = ap.parse_args()
-    latency_and_load(args.seconds, args.rate)
+    if not args.skip_latency:
+        latency_and_load(args.seconds, args.rate)
     if args.fleet_sizes:
-        largest_fleet(args.fleet_sizes, args.fleet_seconds)
+        largest_fleet(args.fleet_sizes, args.fleet_seconds, args.fleet_repeats)
 
 
 if __name__ == "__main__":

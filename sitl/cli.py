@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     net.add_argument("--out", action="append", default=[], metavar="HOST:PORT",
                      help="also send every boat's telemetry by UDP to HOST:PORT (repeatable; udp: prefix ok)")
     net.add_argument("--out-stride", type=int, default=0, metavar="S", help="boat k sends to PORT + S k")
+    net.add_argument("--out-boats", metavar="K[,K...]", help="only these boats (0-based k, as in the port "
+                     "scheme) send to the --out addresses (default every boat); e.g. 0 for a clock")
     tm = p.add_argument_group("time")
     tm.add_argument("--lockstep", action="store_true", help="advance only on 'step N' from the control socket")
     tm.add_argument("--control-port", type=int, metavar="PORT", help="lockstep control port (default base+9; "
@@ -147,7 +149,17 @@ def configure(args: argparse.Namespace) -> tuple:
     outs = [_hostport(o) for o in args.out]
     if args.out_stride < 0 or any(p + args.out_stride * (n - 1) > 65535 for _, p in outs):
         raise FleetError("--out-stride: the ports of the last boat do not fit below 65536")
-    opts = Options(base_port=args.base_port, outs=outs, out_stride=args.out_stride, lockstep=args.lockstep,
+    out_boats = None
+    if args.out_boats is not None:
+        try:
+            out_boats = tuple(sorted({int(k) for k in args.out_boats.split(",")}))
+        except ValueError:
+            raise FleetError(f"--out-boats: not a comma-separated list of boat numbers: {args.out_boats!r}") from None
+        bad = [k for k in out_boats if not 0 <= k < n]
+        if bad:
+            raise FleetError(f"--out-boats: boat {bad[0]} does not exist (boats are 0..{n - 1})")
+    opts = Options(base_port=args.base_port, outs=outs, out_stride=args.out_stride, out_boats=out_boats,
+                   lockstep=args.lockstep,
                    control_port=args.control_port, speedup=args.speedup, epoch_s=args.epoch, tlog_dir=args.tlog,
                    trace_path=args.trace, trace_every=args.trace_every, status_interval=args.status_interval,
                    duration=args.duration)

@@ -62,7 +62,7 @@ class Links:
     """Every boat's sockets; ``poll`` / ``drain`` return parsed messages as (k, msg) in a fixed order."""
 
     def __init__(self, ports: list[int], outs: list[tuple[str, int]], counters: Counters, lockstep: bool = False,
-                 out_stride: int = 0):
+                 out_stride: int = 0, out_boats: tuple[int, ...] | None = None):
         """In lockstep, connections are not watched for input (input is read only by ``drain``, at step
         boundaries; new connections are still accepted while idle); TCP clients are watched for output
         only while they have a backlog."""
@@ -73,7 +73,8 @@ class Links:
         self._events: dict = {}
         try:
             for k, port in enumerate(ports):
-                b = BoatLink(k, port, [(h, p + out_stride * k) for h, p in outs])
+                sends = out_boats is None or k in out_boats
+                b = BoatLink(k, port, [(h, p + out_stride * k) for h, p in outs] if sends else [])
                 self.boats.append(b)
                 # new connections are accepted at once in both modes (accepting applies no input)
                 self._watch(b.listener, selectors.EVENT_READ, ("accept", b, None))

@@ -17,6 +17,8 @@ from __future__ import annotations
 import os
 import struct
 
+import numpy as np
+
 _TS = struct.Struct(">Q")
 
 
@@ -48,11 +50,12 @@ class Trace:
     def row(self, tick: int, t: float, state, F, T) -> None:
         if tick % self.every:
             return
-        vals = [repr(float(t))]
-        for k in range(state.shape[0]):
-            vals += [repr(float(x)) for x in state[k]]
-            vals += [repr(float(F[k])), repr(float(T[k]))]
-        self.fh.write(",".join(vals) + "\n")
+        n = state.shape[0]
+        row = np.empty(1 + 8 * n)
+        row[0] = t
+        cols = row[1:].reshape(n, 8)
+        cols[:, :6], cols[:, 6], cols[:, 7] = state, F, T
+        self.fh.write(",".join(map(repr, row.tolist())) + "\n")   # repr: the shortest exact decimal
 
     def close(self) -> None:
         self.fh.close()

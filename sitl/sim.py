@@ -43,6 +43,7 @@ class Options:
     base_port: int = 5760
     outs: list[tuple[str, int]] = field(default_factory=list)
     out_stride: int = 0
+    out_boats: tuple[int, ...] | None = None   # boats that send to outs (None: all)
     lockstep: bool = False
     control_port: int | None = None
     speedup: float = 1.0
@@ -132,7 +133,7 @@ class Simulator:
 
     def open_sockets(self) -> None:
         self.links = Links(self.ports(), self.opts.outs, self.counters, lockstep=self.opts.lockstep,
-                           out_stride=self.opts.out_stride)
+                           out_stride=self.opts.out_stride, out_boats=self.opts.out_boats)
         if self.opts.lockstep:
             port = self.opts.control_port if self.opts.control_port is not None else self.opts.base_port + 9
             self.control = ControlServer(port)

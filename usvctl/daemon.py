@@ -39,6 +39,30 @@ from .model import world_accelerations
 
 log = logging.getLogger("usvctl.run")
 STOPPED_SPEED = 0.2            # m/s: in hold_heading below this, neutral
+OPEN_RETRY_LOG_EVERY = 30      # a link that cannot be opened is logged at the first attempt, then every 30th
+
+
+class TickClock:
+    """One control tick per period of the autopilot's clock: ``due(now)`` is true for the first sample of
+    each new period [k T, (k + 1) T).
+
+    Telemetry stamps are whole milliseconds and often fall exactly on a period boundary (a 20 Hz stream
+    of a 50 Hz autopilot comes at 0, 60, 100, 160, 200 ms); fleet time is epoch + boot time in floating
+    point, so such a sample can land a hair below the boundary. Half a millisecond of slack puts it in
+    the period it belongs to; without it about one tick in five was skipped."""
+
+    SLACK_S = 0.5e-3
+
+    def __init__(self, period: float):
+        self.period = period
+        self.last = -math.inf
+
+    def due(self, now: float) -> bool:
+        k = math.floor((now + self.SLACK_S) / self.period)
+        if k > self.last:
+            self.last = k
+            return True
+        return False
 
 
 @dataclass
@@ -78,6 +102,7 @@ class BoatDaemon:
         self.link: AutopilotLink | None = None
         self.shaper = OutputShaper("skid" if isinstance(self.mixer, TwinThrusters) else "rudder")
         self.bus: Bus | None = None
+        self._open_failures = 0   # consecutive failures to open the autopilot link (for the log)
 
     # ---- lifecycle --------------------------------------------------------------------------------------
     def run(self) -> int:
@@ -99,12 +124,17 @@ class BoatDaemon:
         try:
             self.link = AutopilotLink(self.url)
         except OSError as exc:  # nobody listening yet (or any more): report, wait, try again
-            log.warning("boat %d: cannot open %s: %s; retrying", self.boat.id, self.url, exc)
+            self._open_failures += 1
+            n = self._open_failures
+            if n == 1 or n % OPEN_RETRY_LOG_EVERY == 0:  # once a second would flood a boat's log for hours
+                log.warning("boat %d: cannot open %s: %s; retrying every second (%d attempts)", self.boat.id,
+                            self.url, exc, n)
             self.link = None
             self.state.failsafe = "link_lost"
             self._publish_status(math.nan)
             self.stop.wait(1.0)
             return
+        self._open_failures = 0
         log.info("boat %d: waiting for the autopilot at %s", self.boat.id, self.url)
         while not self.stop.is_set() and not self.link.wait_heartbeat(1.0):
             self._publish_status(math.nan)
@@ -135,7 +165,7 @@ class BoatDaemon:
 
     def _fly(self) -> None:
         """The control loop on one live link; returns when the link is lost or we stop."""
-        next_tick, next_beat, next_log = -math.inf, 0.0, 0.0
+        ticks, next_beat, next_log = TickClock(self.period), 0.0, 0.0
         while not self.stop.is_set():
             self.link.wait_readable(0.02)
             self.link.poll()
@@ -149,9 +179,8 @@ class BoatDaemon:
             if not tm.complete():
                 continue
             now = tm.fleet_time()
-            if now >= next_tick and tm.pos_boot_s >= tm.boot_s - 1e-6:  # tick on a fresh position
+            if tm.pos_boot_s >= tm.boot_s - 1e-6 and ticks.due(now):  # tick on a fresh position
                 self._tick(now)
-                next_tick = (math.floor(now / self.period) + 1) * self.period
             if wall >= next_log:
                 next_log = wall + 1.0
                 self._publish_status(now)

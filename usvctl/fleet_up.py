@@ -7,6 +7,11 @@ SITL or fleet already running), runs the schedule for the fleet's duration, show
 process (SIGTERM, then SIGKILL after a grace period; also on Ctrl-C or when one of them dies), and
 judges the run from the SITL's trace: the same trace.csv, metrics.json and figures as ``usvctl sim``.
 
+CPU: on the water every daemon has a computer of its own and the physics never waits. Here they share
+the machine, so the daemons run at nice DAEMON_NICE: the SITL (the water and the autopilots) and the
+virtual leader are served first, and a daemon that gets too little CPU shows it in its own tick count,
+which ``fleet up`` reports with the SITL's lag behind the wall clock (``realtime`` in metrics.json).
+
 Time: the SITL's t = 0 is fleet time ``epoch``; the schedule's t = 0 (``start``) is ``warmup`` simulated
 seconds later, time for the daemons to connect. Before it the boats already fly the starting shape.
 """
@@ -21,6 +26,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -29,7 +35,72 @@ import yaml
 from .config import Scenario, load_scenario
 
 GRACE_S = 5.0
-WARMUP_WALL_S = 4.0   # wall seconds for the daemons to connect before the schedule's t = 0
+WARMUP_WALL_S = 4.0          # wall seconds for the daemons to connect before the schedule's t = 0, at least
+START_WALL_S_PER_DAEMON = 0.6  # a daemon needs about a CPU second to start (imports); n of them on 2 cores
+REALTIME_SLACK_S = 0.25      # "real time held": the SITL's clock never fell further behind the wall clock
+TICK_RATIO_HELD = 0.95       # ... and every daemon ran at least this share of its control ticks
+DAEMON_NICE = 5              # the daemons yield the CPU to the SITL (see fleet_up's docstring)
+TRACE_HZ = 10.0              # rows of the SITL's trace per simulated second (the judge needs no more)
+
+
+def warmup_wall_s(n_daemons: int) -> float:
+    """Wall seconds between the SITL's start and the schedule's t = 0: time for every daemon to start."""
+    return max(WARMUP_WALL_S, START_WALL_S_PER_DAEMON * n_daemons)
+
+
+class RealTimeWatch:
+    """Did the fleet run in real time once the schedule began? Two views of it.
+
+    - The simulator: lag(t) = (wall - wall0) - (sim - sim0) / speedup from the first SITL sample at or after
+      the schedule's t = 0; ``max_lag_s`` > 0 means the SITL (starved of CPU) ran slow, ``max_lead_s``
+      that it caught up. Held if ``max_lag_s`` <= REALTIME_SLACK_S.
+    - The daemons: ticks run / ticks due between a boat's first status after t = 0 and its last (status
+      documents carry ``ticks`` and fleet ``time``). A daemon that cannot keep up ticks on the newest
+      telemetry and skips the rest. Held if every ratio >= TICK_RATIO_HELD.
+    Thread-safe: ``status`` is called on Zenoh's threads."""
+
+    def __init__(self, speedup: float, from_sim_s: float, from_fleet_s: float, rate_hz: float):
+        self.speedup, self.from_sim_s, self.from_fleet_s, self.rate_hz = speedup, from_sim_s, from_fleet_s, rate_hz
+        self.ref: tuple[float, float] | None = None
+        self.max_lag_s = self.max_lead_s = 0.0
+        self._lock = threading.Lock()
+        self._ticks: dict[int, list[tuple[float, int]]] = {}   # boat -> [first, last] (fleet time, ticks)
+
+    def sample(self, sim_s: float, wall_s: float) -> None:
+        if sim_s < self.from_sim_s:
+            return
+        if self.ref is None:
+            self.ref = (wall_s, sim_s)
+            return
+        lag = (wall_s - self.ref[0]) - (sim_s - self.ref[1]) / self.speedup
+        self.max_lag_s = max(self.max_lag_s, lag)
+        self.max_lead_s = max(self.max_lead_s, -lag)
+
+    def status(self, boat: int, doc: dict) -> None:
+        t, ticks = doc.get("time"), doc.get("ticks")
+        if not isinstance(t, (int, float)) or not isinstance(ticks, int) or not math.isfinite(t) \
+                or t < self.from_fleet_s or doc.get("mode") != "running":
+            return
+        with self._lock:
+            seen = self._ticks.setdefault(boat, [(t, ticks)])
+            seen[1:] = [(t, ticks)]
+
+    def tick_ratios(self) -> dict[int, float]:
+        with self._lock:
+            spans = {b: (v[0], v[-1]) for b, v in self._ticks.items()}
+        return {b: (t1[1] - t0[1]) / ((t1[0] - t0[0]) * self.rate_hz)
+                for b, (t0, t1) in spans.items() if t1[0] - t0[0] >= 5.0}
+
+    def summary(self, daemons: list[int]) -> dict:
+        ratios = self.tick_ratios()
+        worst = min(ratios.values()) if ratios else None
+        held = (self.ref is not None and self.max_lag_s <= REALTIME_SLACK_S and set(ratios) >= set(daemons)
+                and (worst is None or worst >= TICK_RATIO_HELD))
+        return {"speedup": self.speedup, "sitl_max_lag_s": round(self.max_lag_s, 3),
+                "sitl_max_lead_s": round(self.max_lead_s, 3), "sitl_slack_s": REALTIME_SLACK_S,
+                "daemon_tick_ratio": {str(b): round(r, 4) for b, r in sorted(ratios.items())},
+                "daemon_tick_ratio_min": None if worst is None else round(worst, 4),
+                "daemon_tick_ratio_held": TICK_RATIO_HELD, "held": bool(held)}
 
 
 def free_ports(n: int) -> list[int]:
@@ -114,10 +185,11 @@ class Processes:
         self.log_dir = log_dir
         self.procs: dict[str, subprocess.Popen] = {}
 
-    def start(self, name: str, argv: list[str]) -> subprocess.Popen:
+    def start(self, name: str, argv: list[str], nice: int = 0) -> subprocess.Popen:
+        """Start argv with its output in ``<log_dir>/<name>.log``; ``nice`` > 0 lowers its CPU priority."""
         log = open(self.log_dir / f"{name}.log", "w")
         p = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                             start_new_session=True)
+                             start_new_session=True, preexec_fn=(lambda: os.nice(nice)) if nice else None)
         log.close()
         self.procs[name] = p
         return p
@@ -152,6 +224,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise."""
     from . import report
     from .evaluate import evaluate_trace
+    from .deploy import daemon_policy
     from .formation_cmd import ground_config
     from .links.autopilot import AutopilotLink
     from .links.bus import FleetLink
@@ -162,7 +235,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     epoch = math.floor(time.time())
-    warmup = WARMUP_WALL_S * speedup
+    warmup = warmup_wall_s(sum(b.law != "virtual" for b in sc.boats)) * speedup
     start = epoch + warmup
     doc, base, (clock_port, monitor_port) = local_fleet(sc, epoch, start, duration)
     fleet_file = out / "fleet.resolved.yaml"
@@ -180,7 +253,8 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         procs.start("sitl", [py, "-m", "sitl", "--fleet", str(fleet_file), "--base-port", str(base),
                              "--epoch", str(epoch), "--speedup", str(speedup), "--trace", str(sitl_trace),
                              "--out", f"127.0.0.1:{clock_port}", "--out", f"127.0.0.1:{monitor_port}",
-                             "--out-stride", "0"])
+                             "--out-boats", "0",    # one boat's telemetry is a clock; all of them cost CPU
+                             "--trace-every", str(_trace_every(sc))])
         monitor = AutopilotLink(f"udpin:127.0.0.1:{monitor_port}")
         if any(b.law == "virtual" for b in sc.boats):
             procs.start("leader", [py, "-m", "usvctl", "leader", "--fleet", str(fleet_file), "--clock",
@@ -189,10 +263,13 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         for b in sc.boats:
             if b.law != "virtual":
                 name = f"boat{b.id}"
-                procs.start(name, [py, "-m", "usvctl", "run", "--fleet", str(fleet_file), "--boat", str(b.id)])
+                procs.start(name, [py, "-m", "usvctl", "run", "--fleet", str(fleet_file), "--boat", str(b.id)],
+                            nice=DAEMON_NICE)
                 daemons.append(name)
         ground = FleetLink(ground_config(load_scenario(fleet_file)))  # asks the boats what they flew
         bar = _bar(duration, progress)
+        watch = RealTimeWatch(speedup, warmup, start, daemon_policy(sc).rate_hz)
+        ground.subscribe_statuses(watch.status)
         sim_t = 0.0
         while sim_t < end_sim:
             dead = procs.died()
@@ -205,6 +282,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
             tm = monitor.tm
             if math.isfinite(tm.boot_s):
                 sim_t = tm.boot_s
+                watch.sample(sim_t, time.monotonic())
                 bar(max(0.0, sim_t - warmup))
         flown = load_scenario(fleet_file)
         _take_flown_schedule(flown, ground.query_formation(timeout=2.0), start)
@@ -213,7 +291,8 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         ground.close()
         ground = None
         result = evaluate_trace(flown, sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration)
-        doc_metrics = report.write_run(result, out, figures=figures)
+        realtime = watch.summary([b.id for b in sc.boats if b.law != "virtual"])
+        doc_metrics = report.write_run(result, out, figures=figures, extra={"realtime": realtime})
         bad = [bid for bid, m in doc_metrics["boats"].items()
                if m.get("diverged") or any(p["kind"] == "not_converged" for p in m.get("problems", []))]
         print(f"{sc.name}: {duration:g} s on the SITL at x{speedup:g}; wrote {out}/")
@@ -222,6 +301,11 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
                 errs = ", ".join(f"{e:+.3g}" for e in m["final_errors"])
                 print(f"  boat {bid:>3} {m['law']:<5} final errors [{errs}]  "
                       f"{'DIVERGED' if m['diverged'] else 'ok'}")
+        worst = realtime["daemon_tick_ratio_min"]
+        print(f"  real time {'held' if realtime['held'] else 'NOT held (the machine is overloaded)'}: the SITL's "
+              f"clock fell at most {realtime['sitl_max_lag_s']:.2f} s behind the wall clock (slack "
+              f"{REALTIME_SLACK_S:g} s); the slowest daemon ran "
+              f"{'?' if worst is None else f'{100 * worst:.1f}'} % of its ticks (>= {100 * TICK_RATIO_HELD:g} %)")
         status = 1 if bad else 0
     except KeyboardInterrupt:
         interrupted = True
@@ -235,6 +319,14 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
             ground.close()
         procs.stop()
     return 130 if interrupted else status
+
+
+def _trace_every(sc: Scenario) -> int:
+    """SITL ticks per trace row for TRACE_HZ (its physics rate is the fleet's ``sitl.rate_hz``, else 50 Hz)."""
+    from sitl.environment import SimSettings
+
+    rate = float((sc.raw.get("sitl") or {}).get("rate_hz", SimSettings.rate_hz))
+    return max(1, round(rate / TRACE_HZ))
 
 
 def _take_flown_schedule(sc: Scenario, answers: dict, start: float) -> None:

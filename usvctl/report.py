@@ -41,11 +41,14 @@ def read_trace(path: Path) -> tuple[list[str], np.ndarray]:
     return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
 
 
-def write_run(result: SimResult, out_dir: Path, figures: bool = True) -> dict:
-    """Write trace.csv, metrics.json, scenario.resolved.yaml (and the PNGs); returns the metrics."""
+def write_run(result: SimResult, out_dir: Path, figures: bool = True, extra: dict | None = None) -> dict:
+    """Write trace.csv, metrics.json, scenario.resolved.yaml (and the PNGs); returns the metrics.
+
+    ``extra`` adds top-level keys to metrics.json (``fleet up`` adds ``realtime``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     write_trace(out_dir / "trace.csv", result.ids, trace_table(result))
     doc = metrics.compute(result)
+    doc.update(extra or {})
     (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
     (out_dir / "scenario.resolved.yaml").write_text(
         "# the configuration this run used, defaults filled in and `over: auto` resolved\n"

@@ -108,6 +108,10 @@ class FleetController:
                 F, T, saturated = mix.F, mix.T, mix.saturated
             self.F_law[k], self.T_law[k], self.F[k], self.T[k] = res.F, res.T, F, T
             x, y, th, u, v, r = own
+            if not math.isfinite(th):  # a diverged boat (an RK4 stage may hold an infinity): NaN to its followers
+                seen[b.id] = Neighbour(*(math.nan,) * 9)
+                self.last[b.id] = (res, want, saturated)
+                continue
             ax, ay, al = world_accelerations(b.vessel, th, u, v, r, F, T)
             c, s = math.cos(th), math.sin(th)
             seen[b.id] = Neighbour(x, y, u * c - v * s, u * s + v * c, ax, ay, th, r, al)

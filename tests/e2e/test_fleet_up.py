@@ -90,6 +90,12 @@ def test_seed_6_fleet_up_converges_and_stays_near_the_offline_sim(tmp_path):
         assert (out / name).exists(), name
     doc = json.loads((out / "metrics.json").read_text())
     assert not any(m["diverged"] for m in doc["boats"].values())
+    # the real-time report: every daemon's tick ratio, which cannot exceed one tick per period (+1 over a
+    # status span of >= 5 s at 20 Hz); whether it was held depends on the machine's load and is not asserted
+    rt = doc["realtime"]
+    assert set(rt["daemon_tick_ratio"]) == {"2", "3", "4", "5", "6"}, rt
+    assert all(0.0 < r <= 1.0 + 1.0 / (5.0 * 20.0) for r in rt["daemon_tick_ratio"].values()), rt
+    assert "real time " in p.stdout
     errors = follower_errors(out)
     sc = load_scenario(FLEET)
     for boat, (t, e) in errors.items():

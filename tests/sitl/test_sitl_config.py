@@ -101,6 +101,8 @@ def test_bad_fleet_file_names_the_field(tmp_path, text, field):
     (["--base-port", "65530", "--vessels", "3"], "--base-port"),
     (["--out", "nohostport"], "--out"),
     (["--out", "127.0.0.1:99999"], "--out"),
+    (["--vessels", "2", "--out-boats", "2"], "--out-boats: boat 2 does not exist"),
+    (["--vessels", "2", "--out-boats", "0,x"], "--out-boats"),
     (["--current", "1"], "--current"),
     (["--wind=-1,0"], "--wind"),
     (["--control-port", "5"], "--lockstep"),

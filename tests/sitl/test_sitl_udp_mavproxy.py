@@ -52,6 +52,27 @@ def test_udp_out_each_boat_from_its_own_socket():
     gcs.close()
 
 
+def test_out_boats_only_the_chosen_boats_send_to_the_out():
+    """--out-boats 1: boat 1 (sysid 2) alone streams to the --out address (a clock for a big fleet)."""
+    port = free_udp_port()
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", port))
+    gcs.setblocking(False)
+    with Sitl("--vessels", "3", "--out", f"127.0.0.1:{port}", "--out-boats", "1", n_vessels=3) as sim:
+        sim.step(150)  # 3 s: three rounds of the 1 Hz streams
+        parser, kinds = new_parser(), {}
+        while True:
+            try:
+                data, _ = gcs.recvfrom(65536)
+            except BlockingIOError:
+                break
+            for msg in parser.parse_buffer(data) or []:
+                kinds.setdefault(msg.get_srcSystem(), set()).add(msg.get_type())
+        assert set(kinds) == {2}
+        assert {"HEARTBEAT", "SYSTEM_TIME", "GLOBAL_POSITION_INT"} <= kinds[2]
+    gcs.close()
+
+
 def _mavproxy() -> str:
     exe = Path(os.sys.executable).with_name("mavproxy.py")
     if exe.exists():

@@ -6,7 +6,7 @@ What it does, as ArduPilot expects a companion computer to behave:
   its RC overrides are accepted), component MAV_COMP_ID_ONBOARD_COMPUTER, and sends its own HEARTBEAT
   (MAV_TYPE_ONBOARD_CONTROLLER) once a second;
 - waits for the autopilot's heartbeat and asks for the streams it needs at the control rate with
-  MAV_CMD_SET_MESSAGE_INTERVAL (GLOBAL_POSITION_INT, ATTITUDE, SYSTEM_TIME);
+  MAV_CMD_SET_MESSAGE_INTERVAL (GLOBAL_POSITION_INT, ATTITUDE; SYSTEM_TIME at 1 Hz);
 - turns telemetry (NED, yaw clockwise from North, body FRD, 1e-7 deg, cm/s) into the core's frames:
   ENU plane of the fleet origin via pymap3d, theta = pi/2 - yaw, r = -yawspeed, body u forward,
   v left from the ground velocity;
@@ -34,7 +34,9 @@ from ..laws import Own  # noqa: E402
 MAV = mavutil.mavlink
 ROVER_MODES = {"MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "FOLLOW": 6, "AUTO": 10,
                "RTL": 11, "SMART_RTL": 12, "GUIDED": 15}
-STREAMS = (MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAV.MAVLINK_MSG_ID_ATTITUDE, MAV.MAVLINK_MSG_ID_SYSTEM_TIME)
+STREAMS = (MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAV.MAVLINK_MSG_ID_ATTITUDE)  # at the control rate
+CLOCK_STREAM_HZ = 1.0   # SYSTEM_TIME only maps boot time to Unix time: once a second is plenty
+RECV_CHUNK = 65536     # bytes per socket read in poll()
 LINK_TIMEOUT_S = 2.0   # no heartbeat for this long (autopilot time or wall time): the link is lost
 
 
@@ -98,20 +100,36 @@ class AutopilotLink:
 
     # ---- receiving --------------------------------------------------------------------------------------
     def poll(self, max_messages: int = 500) -> int:
-        """Read every message waiting (non-blocking); returns how many new position/attitude samples came."""
-        fresh = 0
-        for _ in range(max_messages):
+        """Read every message waiting (non-blocking); returns how many new position/attitude samples came.
+
+        The bytes are read in large chunks and handed to pymavlink's parser, not through ``recv_match``: that
+        reads each message with two small socket reads and keeps bookkeeping the daemon does not use, and
+        at 20-50 Hz per boat this loop is most of the daemon's CPU."""
+        fresh = n = 0
+        parser = self.conn.mav
+        while n < max_messages:
             try:
-                msg = self.conn.recv_match(blocking=False)
-            except (OSError, ValueError, struct.error) as exc:
-                if isinstance(exc, OSError):  # the connection itself failed: stop reading, alive() will say so
-                    self.broken = True
-                    break
-                self.counters["bad_data"] += 1
-                continue
-            if msg is None:
+                data = self.conn.recv(RECV_CHUNK)
+            except OSError:  # the connection itself failed: stop reading, alive() will say so
+                self.broken = True
                 break
-            fresh += self._take(msg)
+            got_any = False
+            while n < max_messages:
+                n += 1   # (bad frames count too: the loop ends whatever the parser does)
+                try:
+                    msg = parser.parse_char(data)
+                except Exception:  # noqa: BLE001 - whatever pymavlink raises on a frame, it is bad data
+                    self.counters["bad_data"] += 1
+                    data, got_any = b"", True  # keep parsing what follows the bad frame
+                    continue
+                data = b""
+                if msg is None:
+                    n -= 1
+                    break
+                got_any = True
+                fresh += self._take(msg)
+            if not got_any:
+                break
         return fresh
 
     def _take(self, msg) -> int:
@@ -189,10 +207,14 @@ class AutopilotLink:
                                      MAV.MAV_STATE_ACTIVE)
 
     def request_streams(self, rate_hz: float) -> None:
-        """MAV_CMD_SET_MESSAGE_INTERVAL for each message the daemon needs, at the control rate."""
+        """MAV_CMD_SET_MESSAGE_INTERVAL: position and attitude at the control rate, SYSTEM_TIME at 1 Hz.
+
+        (Every message parsed costs the daemon CPU: pymavlink decodes in Python.)"""
         interval_us = int(round(1e6 / rate_hz))
         for msg_id in STREAMS:
             self._command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+        self._command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_SYSTEM_TIME,
+                      int(round(1e6 / min(rate_hz, CLOCK_STREAM_HZ))))
 
     def set_mode(self, name: str) -> None:
         """MAV_CMD_DO_SET_MODE with a Rover custom mode (MANUAL, HOLD, ...)."""
