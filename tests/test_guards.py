@@ -109,3 +109,24 @@ def test_check_flags_an_ll_boat_that_settles_on_the_mirror_side():
     kinds = [p[1] for p in metrics.judge(result, 3)]
     assert "mirror_side" in kinds
     assert "not_converged" not in kinds  # both distances are held: only the side is wrong
+
+
+def test_a_boat_that_blows_up_under_continuous_evaluation_is_reported_not_fatal():
+    """With gains far beyond what the thrust can follow, the boats diverge; inside RK4 a stage state can be
+    infinite (math.cos raises on it). The run must end with both boats flagged as diverged."""
+    from usvctl.sim import simulate
+
+    sc = scenario_from_dict(yaml.safe_load("""
+name: blow-up
+duration: 10
+defaults: {d: 1.0, lambda: [40.0, 40.0]}
+boats:
+  - {id: 1, law: virtual, trajectory: {kind: line, start: [0, 0], heading_deg: 0, speed: 1.0}}
+  - {id: 2, law: lpsi, neighbours: [1], initial: {x: -5, y: -20, heading_deg: 180, u: 0}}
+  - {id: 3, law: lpsi, neighbours: [2], initial: {x: -8, y: -20, heading_deg: 0, u: 0}}
+shapes:
+  s: {2: {l: 2.0, psi_deg: 90}, 3: {l: 2.0, psi_deg: 90}}
+schedule: [{at: 0, shape: s}]
+"""))
+    doc = metrics.compute(simulate(sc, evaluation="continuous"))
+    assert doc["boats"]["2"]["diverged"] and doc["boats"]["3"]["diverged"]
