@@ -352,7 +352,12 @@ def test_vectorised_step_agrees_with_scalar(boats, dt):
     assert out.shape == state.shape
     for k, (p, s, (f, t)) in enumerate(boats):
         scalar = np.array(rk4_step_scalar(p, s, f, t, dt))
-        np.testing.assert_allclose(out[k], scalar, rtol=1e-12, atol=1e-12)
+        # The same arithmetic in another order (numpy's sin/cos may differ from math's by an ulp): each
+        # component agrees to rounding of the largest quantity in the step, which for a boat with a tiny
+        # m33 and a large torque can be 1e9 while a position component is 40 (cancellation). Norm-wise,
+        # then: a wrong term would be off by O(1) of that scale.
+        scale = max(1.0, float(np.max(np.abs(scalar))))
+        np.testing.assert_allclose(out[k], scalar, rtol=0.0, atol=1e-12 * scale)
 
 
 def test_vectorised_step_does_not_modify_its_input():

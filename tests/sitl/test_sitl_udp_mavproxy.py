@@ -15,6 +15,17 @@ from sitl.mav import mavlink as m, new_parser
 from sitl_helpers import Gcs, Sitl, free_udp_port, sitl_env
 
 
+def _waiting(sock: socket.socket, parser) -> list:
+    """(message, sender) of every datagram already waiting on a non-blocking UDP socket."""
+    out = []
+    while True:
+        try:
+            data, addr = sock.recvfrom(65536)
+        except BlockingIOError:
+            return out
+        out += [(msg, addr) for msg in parser.parse_buffer(data) or []]
+
+
 def test_udp_out_each_boat_from_its_own_socket():
     port = free_udp_port()
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -23,30 +34,20 @@ def test_udp_out_each_boat_from_its_own_socket():
     with Sitl("--vessels", "2", "--out", f"udp:127.0.0.1:{port}", n_vessels=2) as sim:
         sim.step(1)
         parser, sources = new_parser(), {}
-        while True:
-            try:
-                data, addr = gcs.recvfrom(65536)
-            except BlockingIOError:
-                break
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_type() == "HEARTBEAT":
-                    sources[msg.get_srcSystem()] = addr
+        for msg, addr in _waiting(gcs, parser):
+            if msg.get_type() == "HEARTBEAT":
+                sources[msg.get_srcSystem()] = addr
         assert set(sources) == {1, 2} and sources[1] != sources[2]
         enc = m.MAVLink(None, srcSystem=255, srcComponent=190)
         gcs.sendto(enc.command_long_encode(2, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0).pack(enc),
                    sources[2])
         sim.step(100)
         acks, armed = [], {}
-        while True:
-            try:
-                data, addr = gcs.recvfrom(65536)
-            except BlockingIOError:
-                break
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_type() == "COMMAND_ACK":
-                    acks.append((msg.get_srcSystem(), msg.command, msg.result))
-                if msg.get_type() == "HEARTBEAT":
-                    armed[msg.get_srcSystem()] = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+        for msg, _ in _waiting(gcs, parser):
+            if msg.get_type() == "COMMAND_ACK":
+                acks.append((msg.get_srcSystem(), msg.command, msg.result))
+            if msg.get_type() == "HEARTBEAT":
+                armed[msg.get_srcSystem()] = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
         assert acks == [(2, m.MAV_CMD_COMPONENT_ARM_DISARM, m.MAV_RESULT_ACCEPTED)]
         assert armed == {1: False, 2: True}
     gcs.close()
@@ -60,14 +61,9 @@ def test_out_boats_only_the_chosen_boats_send_to_the_out():
     gcs.setblocking(False)
     with Sitl("--vessels", "3", "--out", f"127.0.0.1:{port}", "--out-boats", "1", n_vessels=3) as sim:
         sim.step(150)  # 3 s: three rounds of the 1 Hz streams
-        parser, kinds = new_parser(), {}
-        while True:
-            try:
-                data, _ = gcs.recvfrom(65536)
-            except BlockingIOError:
-                break
-            for msg in parser.parse_buffer(data) or []:
-                kinds.setdefault(msg.get_srcSystem(), set()).add(msg.get_type())
+        kinds = {}
+        for msg, _ in _waiting(gcs, new_parser()):
+            kinds.setdefault(msg.get_srcSystem(), set()).add(msg.get_type())
         assert set(kinds) == {2}
         assert {"HEARTBEAT", "SYSTEM_TIME", "GLOBAL_POSITION_INT"} <= kinds[2]
     gcs.close()
