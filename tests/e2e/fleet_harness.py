@@ -197,6 +197,16 @@ class StatusWatch:
 # ------------------------------------------------------------------------------------------------------
 # TCP relay
 
+def _shut(*socks: socket.socket) -> None:
+    """Shut down and close each socket (both directions; errors of an already closed one ignored)."""
+    for s in socks:
+        try:
+            s.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        s.close()
+
+
 class TcpRelay:
     """127.0.0.1:port -> 127.0.0.1:upstream, byte for byte, both ways; cut / restore / inject."""
 
@@ -255,12 +265,7 @@ class TcpRelay:
                     dst.sendall(data)
             except OSError:
                 break
-        for s in (src, dst):
-            try:
-                s.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            s.close()
+        _shut(src, dst)
 
     def connections(self) -> int:
         with self.lock:
@@ -286,12 +291,7 @@ class TcpRelay:
         if lsock is not None:
             lsock.close()
         for pair in pairs:
-            for s in pair:
-                try:
-                    s.shutdown(socket.SHUT_RDWR)
-                except OSError:
-                    pass
-                s.close()
+            _shut(*pair)
 
     def restore(self) -> None:
         with self.lock:

@@ -105,7 +105,7 @@ class AutopilotLink:
         The bytes are read in large chunks and handed to pymavlink's parser, not through ``recv_match``: that
         reads each message with two small socket reads and keeps bookkeeping the daemon does not use, and
         at 20-50 Hz per boat this loop is most of the daemon's CPU."""
-        fresh = n = 0
+        fresh = n = 0   # n: frames handled, good or bad (the loop ends whatever the parser does)
         parser = self.conn.mav
         while n < max_messages:
             try:
@@ -113,22 +113,20 @@ class AutopilotLink:
             except OSError:  # the connection itself failed: stop reading, alive() will say so
                 self.broken = True
                 break
-            got_any = False
+            handled = n
             while n < max_messages:
-                n += 1   # (bad frames count too: the loop ends whatever the parser does)
                 try:
-                    msg = parser.parse_char(data)
+                    msg = parser.parse_char(data)   # the new bytes once, then what the parser still holds
                 except Exception:  # noqa: BLE001 - whatever pymavlink raises on a frame, it is bad data
                     self.counters["bad_data"] += 1
-                    data, got_any = b"", True  # keep parsing what follows the bad frame
-                    continue
+                    msg = False
                 data = b""
                 if msg is None:
-                    n -= 1
                     break
-                got_any = True
-                fresh += self._take(msg)
-            if not got_any:
+                n += 1
+                if msg is not False:
+                    fresh += self._take(msg)
+            if n == handled:  # nothing complete arrived: wait for more
                 break
         return fresh
 
