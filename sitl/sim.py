@@ -11,7 +11,6 @@ Input is applied between ticks: in real time as it arrives, in lockstep at step 
 from __future__ import annotations
 
 import collections
-import gc
 import signal
 import struct
 import sys
@@ -242,7 +241,6 @@ class Simulator:
 
     def run(self) -> int:
         self._install_signals()
-        gc.freeze()   # what is loaded by now (pymavlink's dialect, numpy) stays: the collector stops walking it
         try:
             return self.run_lockstep() if self.opts.lockstep else self.run_realtime()
         finally:

@@ -19,7 +19,6 @@ Failsafes (the ``failsafe`` field of the status):
 
 from __future__ import annotations
 
-import gc
 import logging
 import math
 import threading
@@ -109,7 +108,6 @@ class BoatDaemon:
     def run(self) -> int:
         """Run until SIGTERM / SIGINT (or ``stop`` is set); returns the exit status."""
         deploy.stop_on_signals(self.stop)
-        gc.freeze()   # the modules and config loaded so far are permanent: the collector no longer walks them
         with Bus(self.bus_cfg, self.boat.id, self.boat.neighbours) as bus:
             self.bus = bus
             bus.on_formation(self._on_formation)

@@ -9,7 +9,6 @@ with ``--clock mavlink:URL`` the SYSTEM_TIME of an autopilot (so a speeded-up SI
 
 from __future__ import annotations
 
-import gc
 import logging
 import math
 import threading
@@ -66,7 +65,6 @@ def run_leader(sc: Scenario, boats: list[int] | None, clock_spec: str, start: fl
     log.info("virtual leader(s) %s on fleet %s, t = 0 at fleet time %.3f", [b.id for b in virtual],
              deploy.fleet_name(sc), t0)
     last_now = -math.inf
-    gc.freeze()   # as in the daemon: the collector no longer walks the modules and config loaded so far
     try:
         while not stop.is_set():
             now = clock.wait(period)
