@@ -24,8 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from usvctl.links.bus import Bus, BusConfig  # noqa: E402
-from usvctl.links.state_codec import STATE_SIZE, NeighbourState  # noqa: E402
+from usvctl.adapters.zenoh_bus import Bus, BusConfig  # noqa: E402
+from usvctl.core.state_codec import STATE_SIZE, NeighbourState  # noqa: E402
 
 FLEET = "bench"
 

@@ -19,10 +19,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from usvctl import laws  # noqa: E402
+from usvctl.core import laws  # noqa: E402
 from usvctl.config import load_scenario  # noqa: E402
-from usvctl.model import FleetParams, VesselParams, rk4_step  # noqa: E402
-from usvctl.sim import simulate  # noqa: E402
+from usvctl.core.model import FleetParams, VesselParams, rk4_step  # noqa: E402
+from usvctl.offline.sim import simulate  # noqa: E402
 
 
 def best_of(fn, number: int, repeat: int = 5) -> float:

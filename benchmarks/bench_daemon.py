@@ -32,8 +32,8 @@ from pymavlink import mavutil  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from usvctl.fleet_up import free_ports  # noqa: E402
-from usvctl.frames import geodetic_from_local  # noqa: E402
+from usvctl.service.fleet_up import free_ports  # noqa: E402
+from usvctl.core.frames import geodetic_from_local  # noqa: E402
 
 MAV = mavutil.mavlink
 ORIGIN = (-35.363262, 149.165237, 584.0)

@@ -2,7 +2,7 @@
 
 For the two seed Sec. 4.3 maneuvers, every combination of leader speed, transition profile and duration
 is run with every follower 1 m and 10 degrees off its place (3 random offsets each), and judged by
-`usvctl.metrics.judge` (the verdict of `usvctl check`). Prints one line per combination. Takes ~2 min.
+`usvctl.offline.metrics.judge` (the verdict of `usvctl check`). Prints one line per combination. Takes ~2 min.
 Run: python benchmarks/transition_study.py
 """
 
@@ -19,9 +19,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from usvctl import metrics  # noqa: E402
+from usvctl.offline import metrics  # noqa: E402
 from usvctl.config import scenario_from_dict  # noqa: E402
-from usvctl.sim import simulate  # noqa: E402
+from usvctl.offline.sim import simulate  # noqa: E402
 
 MANEUVERS = {"4.3a": "seed-4.3a-rect-to-triangle", "4.3b": "seed-4.3b-triangle-to-rect"}
 DESIGNS = [("slots", "auto"), ("values", "auto"), ("slots", 30.0), ("values", 30.0), ("slots", 5.0),

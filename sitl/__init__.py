@@ -1,7 +1,7 @@
 """usv-sitl: a MAVLink 2 simulator of N boats that behave like ArduPilot Rover boats.
 
-Truth physics is ``usvctl.model`` (seed Eq. 1, vectorised RK4), thrust comes from ``usvctl.mixer``,
-frame conversions from ``usvctl.frames`` (geodetic through pymap3d). One module per idea:
+Truth physics is ``usvctl.core.model`` (seed Eq. 1, vectorised RK4), thrust comes from ``usvctl.core.mixer``,
+frame conversions from ``usvctl.core.frames`` (geodetic through pymap3d). One module per idea:
 
   fleet_file.py   YAML / flags -> FleetSpec (origin, boats, sitl settings), clear errors
   environment.py  current, wind, sensor noise, latency, loss, thruster lag (settings + seeded RNG)

@@ -18,9 +18,9 @@ modes are refused (MAV_RESULT_FAILED). INITIAL_MODE is 0 (MANUAL), the boat star
 
 from __future__ import annotations
 
-from usvctl.links import ardupilot_motors as mu
+from usvctl.core import ardupilot_motors as mu
 from sitl.params import Params
-from usvctl.links.ardupilot_motors import esc_command
+from usvctl.core.ardupilot_motors import esc_command
 
 MANUAL, ACRO, STEERING, HOLD, LOITER, AUTO, RTL, GUIDED, INITIALISING = 0, 1, 3, 4, 5, 10, 11, 15, 16
 MODE_NAMES = {MANUAL: "MANUAL", ACRO: "ACRO", STEERING: "STEERING", HOLD: "HOLD", LOITER: "LOITER",

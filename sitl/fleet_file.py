@@ -5,7 +5,7 @@ Keys read (all others are ignored, so scenario files of ``usvctl`` can be given 
     origin: {lat, lon, alt}            # geodetic origin of the local ENU plane (default: ArduPilot's
                                        # SITL home CMAC, -35.363262, 149.165237, 584)
     vessel: {m11, m22, m33, d11, d22, d33}      # defaults for every boat (seed Sec. 4 values if absent)
-    actuators: {...}                   # usvctl.mixer.mixer_from_config spec; default skid, 1.0 m,
+    actuators: {...}                   # usvctl.core.mixer.mixer_from_config spec; default skid, 1.0 m,
                                        # linear thrusters 400 N forward / 200 N reverse
     boats:
       - id: 1                          # int, unique
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field, fields
 
 import yaml
 
-from usvctl.mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
-from usvctl.model import VesselParams
+from usvctl.core.mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
+from usvctl.core.model import VesselParams
 
 from sitl.environment import SITL_KEYS, SimSettings
 

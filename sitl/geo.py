@@ -1,6 +1,6 @@
-"""Geodetic positions of the whole fleet at once: pymap3d, the library ``usvctl.frames`` wraps.
+"""Geodetic positions of the whole fleet at once: pymap3d, the library ``usvctl.core.frames`` wraps.
 
-``usvctl.frames.geodetic_from_local`` is the scalar reference (one pymap3d call per point, ~250 us);
+``usvctl.core.frames.geodetic_from_local`` is the scalar reference (one pymap3d call per point, ~250 us);
 the simulator needs N positions up to 50 times a second, so it calls the same pymap3d function
 (``enu2geodetic``, WGS84) once on arrays. ``tests/sitl/test_sitl_frames.py`` checks both agree.
 """

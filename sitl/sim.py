@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usvctl import frames
-from usvctl.mixer import mixer_from_config
+from usvctl.core import frames
+from usvctl.core.mixer import mixer_from_config
 
 from sitl import commands, telemetry
 from sitl.autopilot import Autopilot

@@ -2,7 +2,7 @@
 
 Units and frames on the wire: NED, yaw clockwise from North in [-pi, pi), body FRD (yawspeed =
 -r of the core), lat/lon in 1e-7 degrees, altitude in mm, velocities in cm/s, headings in
-centidegrees [0, 36000). Conversions go through ``usvctl.frames``; geodetic positions through
+centidegrees [0, 36000). Conversions go through ``usvctl.core.frames``; geodetic positions through
 pymap3d (``sitl.geo``).
 
 LOCAL_POSITION_NED is relative to each boat's own EKF origin, as on a real autopilot: here its start
@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from usvctl import frames
+from usvctl.core import frames
 
 from sitl import autopilot as apm
 from sitl.mav import mavlink as m

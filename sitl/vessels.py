@@ -1,4 +1,4 @@
-"""Truth physics of the simulated fleet: ``usvctl.model`` (seed Eq. 1, RK4) driven through ``usvctl.mixer``.
+"""Truth physics of the simulated fleet: ``usvctl.core.model`` (seed Eq. 1, RK4) driven through ``usvctl.core.mixer``.
 
 Per tick, for all N boats at once (only the mixer call is per boat, its API is scalar):
 
@@ -8,15 +8,15 @@ Per tick, for all N boats at once (only the mixer call is per boat, its API is s
 3. mixer: skid ``TwinThrusters.to_forces(left, right)``, rudder boat
    ``PropellerRudder.to_forces(throttle, rudder, u)`` (thrust limits are the mixer's curves);
 4. environment: uniform current (world) and a wind force rotated into the body frame;
-5. ``usvctl.model.rk4_step`` with F, T held over the step.
+5. ``usvctl.core.model.rk4_step`` with F, T held over the step.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from usvctl.mixer import TwinThrusters
-from usvctl.model import FleetParams, rk4_step
+from usvctl.core.mixer import TwinThrusters
+from usvctl.core.model import FleetParams, rk4_step
 
 from sitl.environment import SimSettings
 from sitl.fleet_file import BoatSpec

@@ -4,14 +4,14 @@ no actuator limits, every output error follows the exact solution of Eq. 8 / Eq.
     e'' + 2 lambda e' + lambda^2 e = 0   =>   e(t) = (e0 + (e0' + lambda e0) t) exp(-lambda t).
 
 Seed Sec. 4.1 (l-psi behind a virtual leader on a circle R = 15 m at 9.42 m/s) and Sec. 4.2 (l-l behind
-two virtual leaders on parallel lines at 1.4 m/s, l = 4 m), run through ``usvctl.sim.simulate`` with
+two virtual leaders on parallel lines at 1.4 m/s, l = 4 m), run through ``usvctl.offline.sim.simulate`` with
 ``evaluation="continuous"`` and dt = 0.005 s for 30 s. The gains are distinct (lambda1 != lambda2) so
 that a law applying lambda1 to the second output, or lambda2 to the first, fails: the two exponentials
 differ by a factor exp(-|lambda1 - lambda2| t) ~ e^-3 within 10 s, many orders above the tolerance.
 
 e0 is the first recorded error (the law's own report at t = 0); e0' is computed here from the initial
 state and the leaders' path data with plain kinematics (p' = R(theta) [u, v + d r]), independent of
-``usvctl.laws``.
+``usvctl.core.laws``.
 
 Tolerance 1e-6 |e0|: with continuous evaluation the closed loop is a smooth ODE whose output errors obey
 the linear ODE above exactly, so the only deviation is the integrator's. Classical RK4 has global error
@@ -31,8 +31,10 @@ import numpy as np
 import pytest
 import yaml
 
-from usvctl import config, sim
-from usvctl.frames import wrap_pi
+from usvctl import config
+
+from usvctl.offline import sim
+from usvctl.core.frames import wrap_pi
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 DT = 0.005

@@ -15,7 +15,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from usvctl import config, formation
+from usvctl import config
+
+from usvctl.core import formation
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 SCENARIO_FILES = sorted(SCENARIO_DIR.glob("*.yaml")) + sorted(SCENARIO_DIR.glob("*.yml"))

@@ -1,4 +1,4 @@
-"""Tests of usvctl.figures: the four PNGs are written and valid, and importing the module is cheap."""
+"""Tests of usvctl.offline.figures: the four PNGs are written and valid, and importing the module is cheap."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from usvctl.config import scenario_from_dict
-from usvctl.figures import write_figures
-from usvctl.sim import simulate
+from usvctl.offline.figures import write_figures
+from usvctl.offline.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
@@ -53,6 +53,6 @@ def test_lpsi_and_shape_change(tmp_path):
 
 
 def test_import_does_not_import_matplotlib():
-    code = "import sys, usvctl.figures; print('matplotlib' in sys.modules)"
+    code = "import sys, usvctl.offline.figures; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -2,7 +2,7 @@
 
 import pytest
 
-from usvctl.fleet_up import REALTIME_SLACK_S, TICK_RATIO_HELD, RealTimeWatch, warmup_wall_s
+from usvctl.service.fleet_up import REALTIME_SLACK_S, TICK_RATIO_HELD, RealTimeWatch, warmup_wall_s
 
 START = 1_765_630_010.0   # fleet time of the schedule's t = 0
 WARMUP = 10.0             # SITL time of the schedule's t = 0

@@ -1,4 +1,4 @@
-"""Frames and angles (usvctl.frames) and the frame conventions of the vessel model (usvctl.model).
+"""Frames and angles (usvctl.core.frames) and the frame conventions of the vessel model (usvctl.core.model).
 
 Core: x East, y North, heading theta counter-clockwise from East; body u forward, v left, r CCW.
 MAVLink: NED, yaw clockwise from North; body FRD.
@@ -14,9 +14,9 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from usvctl import frames
-from usvctl.frames import TWO_PI
-from usvctl.model import FleetParams, VesselParams, rk4_step, rk4_step_scalar
+from usvctl.core import frames
+from usvctl.core.frames import TWO_PI
+from usvctl.core.model import FleetParams, VesselParams, rk4_step, rk4_step_scalar
 
 PI = math.pi
 angles = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)

@@ -10,11 +10,13 @@ from hypothesis import strategies as st
 
 from pathlib import Path
 
-from usvctl import laws, metrics
+from usvctl.core import laws
+
+from usvctl.offline import metrics
 from usvctl.config import scenario_from_dict
-from usvctl.laws import Desired, Neighbour, Own
-from usvctl.model import VesselParams
-from usvctl.sim import simulate
+from usvctl.core.laws import Desired, Neighbour, Own
+from usvctl.core.model import VesselParams
+from usvctl.offline.sim import simulate
 
 P = VesselParams()
 LAM = (0.4, 0.4)
@@ -114,7 +116,7 @@ def test_check_flags_an_ll_boat_that_settles_on_the_mirror_side():
 def test_a_boat_that_blows_up_under_continuous_evaluation_is_reported_not_fatal():
     """With gains far beyond what the thrust can follow, the boats diverge; inside RK4 a stage state can be
     infinite (math.cos raises on it). The run must end with both boats flagged as diverged."""
-    from usvctl.sim import simulate
+    from usvctl.offline.sim import simulate
 
     sc = scenario_from_dict(yaml.safe_load("""
 name: blow-up

@@ -11,7 +11,7 @@ time-derivative operator ``D`` built from these rules differentiates the outputs
 
     l = |p - qj|,   psi = atan2(p - qj) - thj,   p = (x2 + d cos th2, y2 + d sin th2)
 
-twice; the results are lambdified once per module and compared with ``usvctl.laws`` at a few hundred
+twice; the results are lambdified once per module and compared with ``usvctl.core.laws`` at a few hundred
 random numeric points. Because y'' is affine in (F, T) -- F and T enter Eq. 1 linearly and only in
 u', r' -- we can also read off f = y''(F = T = 0) and G = d y'' / d(F, T) exactly.
 
@@ -33,10 +33,12 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from usvctl import laws, model
-from usvctl.frames import wrap_pi
-from usvctl.laws import Desired, Neighbour, Own
-from usvctl.model import VesselParams
+from usvctl.core import laws
+
+from usvctl.core import model
+from usvctl.core.frames import wrap_pi
+from usvctl.core.laws import Desired, Neighbour, Own
+from usvctl.core.model import VesselParams
 
 REL = 1e-9
 N_POINTS = 300

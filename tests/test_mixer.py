@@ -1,4 +1,4 @@
-"""Tests of usvctl.mixer: round trips, the saturation policies, signs and the config errors."""
+"""Tests of usvctl.core.mixer: round trips, the saturation policies, signs and the config errors."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from usvctl.mixer import MixResult, PropellerRudder, ThrustCurve, TwinThrusters, mixer_from_config
+from usvctl.core.mixer import MixResult, PropellerRudder, ThrustCurve, TwinThrusters, mixer_from_config
 
 REL = 1e-9
 

@@ -3,7 +3,7 @@
 Convergence criteria come from the issue: every follower ends with |l - l^d| < 1 cm and |psi - psi^d| <
 1 mrad; with lambda = 0.4 the error envelope (e0 + (e0' + lambda e0) t) exp(-lambda t) of Eq. 8 falls
 below 1e-3 of a metre-sized start well before the end of each scenario, so these bounds leave margin
-for the zero-order hold of the 20 Hz controller. No boat may diverge (usvctl.metrics.judge).
+for the zero-order hold of the 20 Hz controller. No boat may diverge (usvctl.offline.metrics.judge).
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import yaml
 
-from usvctl import metrics
+from usvctl.offline import metrics
 from usvctl.config import load_scenario, scenario_from_dict
-from usvctl.sim import simulate
+from usvctl.offline.sim import simulate
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "config" / "scenarios"
 SEED = ["seed-4.1-lpsi-circle", "seed-4.2-ll-line", "seed-4.3a-rect-to-triangle", "seed-4.3b-triangle-to-rect"]

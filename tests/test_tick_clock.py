@@ -5,7 +5,7 @@ import math
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from usvctl.daemon import TickClock
+from usvctl.service.daemon import TickClock
 
 EPOCH = 1_765_630_000.0   # a Unix time of these days: fleet time = epoch + boot time, in floating point
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from usvctl.trajectory import Circle, HalfSine, Line, Parabola, Polyline, from_config
+from usvctl.core.trajectory import Circle, HalfSine, Line, Parabola, Polyline, from_config
 
 PATHS = {
     "line": Line((1.0, -2.0), 30.0, 1.4),

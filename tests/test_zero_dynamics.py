@@ -2,7 +2,7 @@
 
 With the outputs held, the heading difference delta = wrap(theta_leader - theta_follower) is not
 controlled; the seed shows it settles to an equilibrium: on a circle to delta_e of (corrected) Eq. 19,
-which ``usvctl.zero_dynamics.lpsi_circle_equilibrium`` computes with the steady surge u2 and sway v2,
+which ``usvctl.core.zero_dynamics.lpsi_circle_equilibrium`` computes with the steady surge u2 and sway v2,
 and on a straight line to 0 (Eq. 24 for l-psi, Eq. 39 for l-l).
 
 Settling tolerance 1e-4 rad (the brief's): the zero dynamics are a stable system driven by the output
@@ -30,10 +30,12 @@ import numpy as np
 import pytest
 import yaml
 
-from usvctl import config, sim
-from usvctl.frames import wrap_pi
-from usvctl.model import VesselParams
-from usvctl.zero_dynamics import lpsi_circle_equilibrium
+from usvctl import config
+
+from usvctl.offline import sim
+from usvctl.core.frames import wrap_pi
+from usvctl.core.model import VesselParams
+from usvctl.core.zero_dynamics import lpsi_circle_equilibrium
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 CIRCLE = SCENARIOS / "seed-4.1-lpsi-circle.yaml"

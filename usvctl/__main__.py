@@ -1,3 +1,3 @@
-from .cli import main
+from usvctl.cli import main
 import sys
 sys.exit(main())

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from .config import ConfigError, load_scenario
+from usvctl.config import ConfigError, load_scenario
 
 EPILOG = """examples:
   usvctl sim config/scenarios/seed-4.3a-rect-to-triangle.yaml --out runs/4.3a
@@ -156,8 +156,8 @@ def _load(path: Path, duration: float | None):
 
 
 def cmd_sim(args) -> int:
-    from . import report
-    from .sim import simulate
+    from usvctl.offline import report
+    from usvctl.offline.sim import simulate
 
     scenario = _load(args.scenario, args.duration)
     update, close = _progress(scenario.duration, not args.quiet)
@@ -184,8 +184,8 @@ def _summary(doc: dict) -> None:
 
 
 def cmd_check(args) -> int:
-    from . import metrics
-    from .sim import simulate
+    from usvctl.offline import metrics
+    from usvctl.offline.sim import simulate
 
     scenario = _load(args.scenario, args.duration)
     result = simulate(scenario)
@@ -210,7 +210,7 @@ def _logging(level: str) -> None:
 
 
 def cmd_run(args) -> int:
-    from .daemon import BoatDaemon
+    from usvctl.service.daemon import BoatDaemon
 
     _logging(args.log_level)
     scenario = load_scenario(args.fleet)
@@ -220,15 +220,16 @@ def cmd_run(args) -> int:
 
 
 def cmd_leader(args) -> int:
-    from .leader import run_leader
+    from usvctl.service.leader import run_leader
 
     _logging(args.log_level)
     return run_leader(load_scenario(args.fleet), args.boat, args.clock, args.start)
 
 
 def cmd_evaluate(args) -> int:
-    from . import deploy, report
-    from .evaluate import evaluate_trace
+    from usvctl.config import deploy
+    from usvctl.offline import report
+    from usvctl.offline.evaluate import evaluate_trace
 
     scenario = load_scenario(args.fleet)
     start = deploy.start_time(scenario, args.start)
@@ -242,14 +243,14 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_relay(args) -> int:
-    from .relay import run_relay
+    from usvctl.service.relay import run_relay
 
     _logging(args.log_level)
     return run_relay(load_scenario(args.fleet), args.boat, args.mavlink, args.sysid)
 
 
 def cmd_formation(args) -> int:
-    from . import formation_cmd
+    from usvctl.service import formation_cmd
 
     scenario = load_scenario(args.fleet)
     if args.formation_command == "show":
@@ -261,7 +262,7 @@ def cmd_formation(args) -> int:
 
 
 def cmd_fleet(args) -> int:
-    from .fleet_up import fleet_up
+    from usvctl.service.fleet_up import fleet_up
 
     return fleet_up(args.fleet, args.out, args.duration, args.speedup, figures=not args.no_figures)
 

@@ -34,8 +34,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from usvctl.config import load_scenario  # noqa: E402
-from usvctl.fleet_up import Processes, free_ports, local_fleet  # noqa: E402
-from usvctl.links.bus import BusConfig, FleetLink  # noqa: E402
+from usvctl.service.fleet_up import Processes, free_ports, local_fleet  # noqa: E402
+from usvctl.adapters.zenoh_bus import BusConfig, FleetLink  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SEED6 = REPO / "config" / "fleets" / "seed-6.yaml"

@@ -18,7 +18,7 @@ import pytest
 import zenoh
 
 from fleet_harness import MAV, LocalFleet, garbage, set_message_interval, set_param, wait_for
-from usvctl.links.state_codec import NeighbourState, encode, fleet_tag
+from usvctl.core.state_codec import NeighbourState, encode, fleet_tag
 
 SPEEDUP = 3.0
 TRIM = 1500

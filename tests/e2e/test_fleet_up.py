@@ -25,8 +25,8 @@ import pytest
 import yaml
 
 from usvctl.config import load_scenario
-from usvctl.report import read_trace
-from usvctl.sim import simulate
+from usvctl.offline.report import read_trace
+from usvctl.offline.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 FLEET = ROOT / "config" / "fleets" / "seed-6.yaml"
@@ -60,7 +60,7 @@ def last_seconds_rms(metrics_errors: np.ndarray, t: np.ndarray, seconds: float) 
 
 def follower_errors(out: Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """Per follower: (t, errors) recomputed from the run's trace.csv against the schedule it flew."""
-    from usvctl.evaluate import result_from_trace
+    from usvctl.offline.evaluate import result_from_trace
     sc = load_scenario(out / "scenario.resolved.yaml")
     header, table = read_trace(out / "trace.csv")
     result = result_from_trace(sc, header, table)

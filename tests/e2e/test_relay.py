@@ -10,9 +10,9 @@ from pathlib import Path
 
 import yaml
 
-from usvctl.fleet_up import free_ports, free_sitl_base
-from usvctl.links.bus import Bus, BusConfig
-from usvctl.report import read_trace
+from usvctl.service.fleet_up import free_ports, free_sitl_base
+from usvctl.adapters.zenoh_bus import Bus, BusConfig
+from usvctl.offline.report import read_trace
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -14,8 +14,8 @@ import signal
 import sys
 import time
 
-from usvctl.links.bus import Bus, BusConfig
-from usvctl.links.state_codec import NeighbourState
+from usvctl.adapters.zenoh_bus import Bus, BusConfig
+from usvctl.core.state_codec import NeighbourState
 
 
 def state(boat: int, t: float) -> NeighbourState:

@@ -11,8 +11,8 @@ from __future__ import annotations
 from hypothesis import given
 from hypothesis import strategies as st
 
-from usvctl.links.ardupilot_motors import pwm_to_control, skid_mix
-from usvctl.links.ardupilot_rc import STEERING_HIGH, THROTTLE_HIGH, RcChannel, skid_controls, skid_outputs, skid_override
+from usvctl.core.ardupilot_motors import pwm_to_control, skid_mix
+from usvctl.core.ardupilot_rc import STEERING_HIGH, THROTTLE_HIGH, RcChannel, skid_controls, skid_outputs, skid_override
 
 CH = RcChannel()
 unit = st.floats(-1.0, 1.0, allow_nan=False)
@@ -59,7 +59,7 @@ inner = st.floats(-0.97, 0.97, allow_nan=False)  # room for the residual inside 
 def test_output_shaping_removes_the_rounding_bias(c0, c1, frame):
     """Held commands: the mean of what the ESCs get over N ticks equals the command to (2 x 0.02) / N, the
     bound of a first-order shaper whose carried residual stays within SHAPING_LIMIT = 0.02."""
-    from usvctl.links.ardupilot_rc import OutputShaper, rudder_outputs, skid_outputs
+    from usvctl.core.ardupilot_rc import OutputShaper, rudder_outputs, skid_outputs
 
     shaper = OutputShaper(frame)
     outputs = skid_outputs if frame == "skid" else rudder_outputs

@@ -16,7 +16,7 @@ import time
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from usvctl.links.autopilot import AutopilotLink  # noqa: E402
+from usvctl.adapters.mavlink import AutopilotLink  # noqa: E402
 
 MAV = mavutil.mavlink
 

@@ -15,11 +15,11 @@ import pytest
 import zenoh
 
 from bus_helpers import free_port, read_line, spawn_peer, wait_until
-from usvctl.links.bus import (
+from usvctl.adapters.zenoh_bus import (
     FRESH, LOST, STALE, Bus, BusConfig, FleetLink, alive_key, formation_command_key, run_router,
     state_key, status_key,
 )
-from usvctl.links.state_codec import NeighbourState, encode, fleet_tag
+from usvctl.core.state_codec import NeighbourState, encode, fleet_tag
 
 FLEET = "alpha"
 TAG = fleet_tag(FLEET)
@@ -360,7 +360,7 @@ def test_router_command_line_serves_clients_and_stops_on_sigterm():
     import subprocess
     import sys
     p = free_port()
-    router = subprocess.Popen([sys.executable, "-m", "usvctl.links.bus", "router", "--fleet", FLEET,
+    router = subprocess.Popen([sys.executable, "-m", "usvctl.adapters.zenoh_bus", "router", "--fleet", FLEET,
                                "--listen", f"tcp/127.0.0.1:{p}"], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True)
     try:

@@ -8,8 +8,8 @@ import struct
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from usvctl.links import state_codec as sc
-from usvctl.links.state_codec import NeighbourState, decode, encode, fleet_tag
+from usvctl.core import state_codec as sc
+from usvctl.core.state_codec import NeighbourState, decode, encode, fleet_tag
 
 TAG = fleet_tag("alpha")
 F32_MAX = 3.0e38

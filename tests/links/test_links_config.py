@@ -7,7 +7,7 @@ import json
 import pytest
 import zenoh
 
-from usvctl.links.bus import BusConfig, parse_formation_command
+from usvctl.adapters.zenoh_bus import BusConfig, parse_formation_command
 
 
 def test_defaults():

@@ -8,7 +8,7 @@ import pymap3d
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from usvctl import frames
+from usvctl.core import frames
 
 from sitl.geo import Geodetic
 from sitl_helpers import Gcs, Sitl, mavutil
@@ -91,7 +91,7 @@ def test_latlon_is_pymap3d_of_local_position(rig):
 @given(st.lists(st.tuples(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3)), min_size=1, max_size=20),
        st.floats(-80, 80), st.floats(-179, 179))
 def test_vectorised_geodetic_equals_frames(points, lat0, lon0):
-    """sitl.geo calls pymap3d on arrays; it must agree with the scalar usvctl.frames reference."""
+    """sitl.geo calls pymap3d on arrays; it must agree with the scalar usvctl.core.frames reference."""
     origin = (lat0, lon0, 10.0)
     e = np.array([p[0] for p in points])
     n = np.array([p[1] for p in points])

@@ -1,5 +1,5 @@
 """A pymavlink GCS drives a simulated boat in MANUAL over a real TCP socket, and what the boat reports
-is what the core model (usvctl.model, usvctl.mixer) integrates for the same commands."""
+is what the core model (usvctl.core.model, usvctl.core.mixer) integrates for the same commands."""
 
 import math
 
@@ -7,9 +7,9 @@ import numpy as np
 import pymap3d
 import pytest
 
-from usvctl import frames
-from usvctl.mixer import ThrustCurve, TwinThrusters
-from usvctl.model import FleetParams, VesselParams, rk4_step
+from usvctl.core import frames
+from usvctl.core.mixer import ThrustCurve, TwinThrusters
+from usvctl.core.model import FleetParams, VesselParams, rk4_step
 
 from sitl_helpers import Gcs, Sitl, mavutil
 

@@ -7,7 +7,7 @@ import math
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from usvctl.links import ardupilot_motors as mu
+from usvctl.core import ardupilot_motors as mu
 
 # (steering -4500..4500, throttle -100..100, MOT_STR_THR_MIX, MOT_THST_ASYM) -> (left, right)
 GOLDEN = [

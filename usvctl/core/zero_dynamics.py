@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import math
 
-from .frames import wrap_pi
-from .model import VesselParams
+from usvctl.core.frames import wrap_pi
+from usvctl.core.model import VesselParams
 
 
 def lpsi_circle_equilibrium(p: VesselParams, d: float, s1: float, omega: float, l: float, psi: float

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Scenario
-from .frames import wrap_pi
-from .report import TRACE_FIELDS, read_trace
-from .sim import BoatTrace, FleetController, SimResult
+from usvctl.config import Scenario
+from usvctl.core.frames import wrap_pi
+from usvctl.offline.report import TRACE_FIELDS, read_trace
+from usvctl.offline.sim import BoatTrace, FleetController, SimResult
 
 _NAN2 = (math.nan, math.nan)
 

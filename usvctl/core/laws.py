@@ -27,8 +27,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .frames import wrap_pi
-from .model import VesselParams
+from usvctl.core.frames import wrap_pi
+from usvctl.core.model import VesselParams
 
 
 class Own(NamedTuple):

@@ -14,13 +14,13 @@ import math
 import threading
 import time
 
-from . import deploy
-from .config import Scenario
-from .links.bus import Bus
-from .links.state_codec import NeighbourState
-from .sim import FleetController
+from usvctl.config import deploy
+from usvctl.config import Scenario
+from usvctl.adapters.zenoh_bus import Bus
+from usvctl.core.state_codec import NeighbourState
+from usvctl.offline.sim import FleetController
 
-log = logging.getLogger("usvctl.leader")
+log = logging.getLogger("usvctl.service.leader")
 
 
 class Clock:
@@ -32,7 +32,7 @@ class Clock:
             return
         if not spec.startswith("mavlink:"):
             raise ValueError(f"--clock: 'system' or 'mavlink:URL', got {spec!r}")
-        from .links.autopilot import AutopilotLink
+        from usvctl.adapters.mavlink import AutopilotLink
         self.link = AutopilotLink(spec[len("mavlink:"):])
 
     def wait(self, period: float) -> float | None:

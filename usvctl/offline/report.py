@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import metrics
-from .sim import SimResult
+from usvctl.offline import metrics
+from usvctl.offline.sim import SimResult
 
 TRACE_FIELDS = ("x", "y", "theta", "u", "v", "r", "F", "T")
 
@@ -54,6 +54,6 @@ def write_run(result: SimResult, out_dir: Path, figures: bool = True, extra: dic
         "# the configuration this run used, defaults filled in and `over: auto` resolved\n"
         + yaml.safe_dump(result.scenario.raw, sort_keys=False))
     if figures:
-        from .figures import write_figures
+        from usvctl.offline.figures import write_figures
         write_figures(result, out_dir)
     return doc

@@ -47,7 +47,7 @@ import math
 import struct
 from dataclasses import dataclass, replace
 
-from usvctl.frames import wrap_pi
+from usvctl.core.frames import wrap_pi
 
 SCHEMA_VERSION = 1
 FLAG_ACCEL_VALID = 0x01

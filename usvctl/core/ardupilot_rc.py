@@ -7,7 +7,7 @@ throttle - steering (steering > 0 turns clockwise; negative outputs times MOT_TH
 each output as a whole-microsecond servo PWM (``SRV_Channel::pwm_from_angle``, truncated). This module
 inverts that chain, and shapes the rounding of its two integer stages so that, averaged over a few
 ticks, each thruster gets exactly the command the mixer asked for (``OutputShaper``). The chain itself
-is ``usvctl.links.ardupilot_motors`` (shared with the SITL). Defaults are ArduPilot's parameter
+is ``usvctl.core.ardupilot_motors`` (shared with the SITL). Defaults are ArduPilot's parameter
 defaults; with |left|, |right| <= 1, ArduPilot's own mix saturation never acts on what we send.
 """
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .ardupilot_motors import SERVO_MAX, esc_command, pwm_from_angle, pwm_to_control, scaled_throttle, skid_mix
+from usvctl.core.ardupilot_motors import SERVO_MAX, esc_command, pwm_from_angle, pwm_to_control, scaled_throttle, skid_mix
 
 STEERING_HIGH = SERVO_MAX
 THROTTLE_HIGH = 100

@@ -1,6 +1,6 @@
 """Offline fleet simulation: every boat of a scenario in one process, deterministic.
 
-Truth physics is seed Eq. 1 (``usvctl.model``) integrated with fixed-step RK4. The controllers run
+Truth physics is seed Eq. 1 (``usvctl.core.model``) integrated with fixed-step RK4. The controllers run
 either at their own rate with zero-order hold (``zoh``, as a daemon on a boat does: sample, compute,
 hold F and T until the next tick) or evaluated continuously at every RK4 stage (``continuous``, the
 idealised closed loop the seed analyses, used by the proofs). Each tick visits the boats in
@@ -15,11 +15,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import laws
-from .config import BoatConfig, Scenario
-from .laws import Neighbour, Own
-from .mixer import PropellerRudder, mixer_from_config
-from .model import FleetParams, derivatives, rk4_step, rk4_step_scalar, world_accelerations
+from usvctl.core import laws
+from usvctl.config import BoatConfig, Scenario
+from usvctl.core.laws import Neighbour, Own
+from usvctl.core.mixer import PropellerRudder, mixer_from_config
+from usvctl.core.model import FleetParams, derivatives, rk4_step, rk4_step_scalar, world_accelerations
 
 SCALAR_FLEET_MAX = 12   # up to this many boats plain-float RK4 beats numpy's per-call overhead
 _NAN2 = (math.nan, math.nan)

@@ -15,14 +15,14 @@ import math
 import threading
 import time
 
-from . import deploy
-from .config import Scenario
-from .frames import local_from_geodetic, theta_from_yaw
-from .links.autopilot import AutopilotLink
-from .links.bus import Bus
-from .links.state_codec import NeighbourState
+from usvctl.config import deploy
+from usvctl.config import Scenario
+from usvctl.core.frames import local_from_geodetic, theta_from_yaw
+from usvctl.adapters.mavlink import AutopilotLink
+from usvctl.adapters.zenoh_bus import Bus
+from usvctl.core.state_codec import NeighbourState
 
-log = logging.getLogger("usvctl.relay")
+log = logging.getLogger("usvctl.service.relay")
 
 
 def state_from_message(boat: int, msg, yaw: float | None, yawspeed: float, origin, stamp: float) -> NeighbourState:

@@ -24,8 +24,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .frames import wrap_pi
-from .laws import Desired
+from usvctl.core.frames import wrap_pi
+from usvctl.core.laws import Desired
 
 LAWS_FOLLOWER = ("lpsi", "ll")
 LAWS_ROOT = ("virtual", "track")

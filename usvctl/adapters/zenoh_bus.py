@@ -2,7 +2,7 @@
 
 Key expressions (``<fleet>`` is one key chunk of ``[A-Za-z0-9_.-]``, ``<boat>`` the decimal id 0-255)::
 
-    usv/<fleet>/<boat>/state      binary state, ``usvctl.links.state_codec`` (55 bytes, version 1),
+    usv/<fleet>/<boat>/state      binary state, ``usvctl.core.state_codec`` (55 bytes, version 1),
                                   published by each boat at its control rate (20-50 Hz)
     usv/<fleet>/<boat>/alive      liveliness token of each boat's daemon (declared by ``Bus``)
     usv/<fleet>/<boat>/status     JSON object (mode, law, errors, saturation, neighbours, failsafe...),
@@ -116,7 +116,7 @@ SIGTERM installs a handler that raises (``signal.signal(SIGTERM, lambda *_: sys.
 ``with Bus(...)``.
 
 Router: ``run_router(cfg)`` opens a session in router mode on ``cfg.listen`` (zenohd is not needed);
-``python -m usvctl.links.bus router --fleet F --listen tcp/0.0.0.0:7447 [--config fleet.yaml]`` runs
+``python -m usvctl.adapters.zenoh_bus router --fleet F --listen tcp/0.0.0.0:7447 [--config fleet.yaml]`` runs
 one until SIGINT/SIGTERM.
 
 Threading: Zenoh calls the callbacks on its own threads; the neighbour table is under a lock, and user
@@ -138,7 +138,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 import zenoh
 
-from usvctl.links.state_codec import (
+from usvctl.core.state_codec import (
     STATE_SIZE, ForeignPayload, NeighbourState, decode, encode, fleet_tag,
 )
 
@@ -917,7 +917,7 @@ class Bus(FleetLink):
 
 
 # --------------------------------------------------------------------------------------------------
-# python -m usvctl.links.bus router ...
+# python -m usvctl.adapters.zenoh_bus router ...
 
 def main(argv: list[str] | None = None) -> int:
     import argparse
@@ -925,7 +925,7 @@ def main(argv: list[str] | None = None) -> int:
     import sys
     import time
 
-    ap = argparse.ArgumentParser(prog="python -m usvctl.links.bus",
+    ap = argparse.ArgumentParser(prog="python -m usvctl.adapters.zenoh_bus",
                                  description="Run a Zenoh router for a usvctl fleet (instead of zenohd).")
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("router", help="run a router session until SIGINT/SIGTERM")

@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 
-from . import laws
-from .sim import SimResult
+from usvctl.core import laws
+from usvctl.offline.sim import SimResult
 
 ASTERN_SPEED = -0.1      # m/s
 ASTERN_TIME = 1.0        # s

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from ..frames import local_from_geodetic, theta_from_yaw  # noqa: E402
-from ..laws import Own  # noqa: E402
+from usvctl.core.frames import local_from_geodetic, theta_from_yaw  # noqa: E402
+from usvctl.core.laws import Own  # noqa: E402
 
 MAV = mavutil.mavlink
 ROVER_MODES = {"MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "FOLLOW": 6, "AUTO": 10,

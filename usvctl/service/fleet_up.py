@@ -32,7 +32,7 @@ from pathlib import Path
 
 import yaml
 
-from .config import Scenario, load_scenario
+from usvctl.config import Scenario, load_scenario
 
 GRACE_S = 5.0
 WARMUP_WALL_S = 4.0          # wall seconds for the daemons to connect before the schedule's t = 0, at least
@@ -222,12 +222,12 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
 def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figures: bool = True,
              progress: bool = True) -> int:
     """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise."""
-    from . import report
-    from .evaluate import evaluate_trace
-    from .deploy import daemon_policy
-    from .formation_cmd import ground_config
-    from .links.autopilot import AutopilotLink
-    from .links.bus import FleetLink
+    from usvctl.offline import report
+    from usvctl.offline.evaluate import evaluate_trace
+    from usvctl.config.deploy import daemon_policy
+    from usvctl.service.formation_cmd import ground_config
+    from usvctl.adapters.mavlink import AutopilotLink
+    from usvctl.adapters.zenoh_bus import FleetLink
 
     sc = load_scenario(path)
     duration = duration or sc.duration
@@ -331,7 +331,7 @@ def _trace_every(sc: Scenario) -> int:
 
 def _take_flown_schedule(sc: Scenario, answers: dict, start: float) -> None:
     """The schedule the daemons report (it includes `usvctl formation set` changes) replaces the file's."""
-    from .formation import ShapeChange
+    from usvctl.core.formation import ShapeChange
 
     for doc in answers.values():
         sc.formation.schedule = [ShapeChange(c["at"] - start, c["shape"], c["over"], c["profile"])

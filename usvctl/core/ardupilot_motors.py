@@ -1,7 +1,7 @@
 """ArduPilot Rover's RC input scaling and motor mix, transcribed (pure functions, no state).
 
 Used twice: by the SITL as the autopilot's behaviour, and by the daemon as its model of the autopilot
-it commands (``usvctl.links.ardupilot_rc``), so that what it sends makes the thrust it wants.
+it commands (``usvctl.core.ardupilot_rc``), so that what it sends makes the thrust it wants.
 
 Sources (ArduPilot master, read with the code search of this project):
 - RC input, ``RC_Channel::pwm_to_angle_dz_trim`` (libraries/RC_Channel/RC_Channel.cpp): the input is

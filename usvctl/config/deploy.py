@@ -5,7 +5,7 @@ A fleet file is a scenario file (``usvctl.config``) with these extra keys, so ``
 
     fleet: seed6                      # Zenoh key chunk: usv/<fleet>/...
     start: 1767225600.0               # fleet (Unix) time of the schedule's t = 0 (or --start)
-    zenoh: {listen: [...], connect: [...], lease_s: 2, tls: {...}, auth: {...}}   # usvctl.links.bus
+    zenoh: {listen: [...], connect: [...], lease_s: 2, tls: {...}, auth: {...}}   # usvctl.adapters.zenoh_bus
     daemon: {rate_hz: 20, take_manual: true, arm: true, disarm_on_exit: true,
              neighbour_timeout_s: 1.0, heartbeat_timeout_s: 2.0, command: rc_override}
     boats:
@@ -20,8 +20,8 @@ import signal
 import threading
 from dataclasses import dataclass
 
-from .config import ConfigError, Scenario
-from .links.bus import BusConfig
+from usvctl.config import ConfigError, Scenario
+from usvctl.adapters.zenoh_bus import BusConfig
 
 DEFAULT_FLEET = "fleet"
 

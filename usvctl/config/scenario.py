@@ -1,6 +1,6 @@
 """Scenario / fleet YAML -> validated objects. Every error names the file and the field.
 
-Structure is checked against ``usvctl.schema`` with jsonschema; then what needs the whole file:
+Structure is checked against ``usvctl.config.schema`` with jsonschema; then what needs the whole file:
 unique ids, each law's neighbours and values, unknown or missing neighbours, cycles, shapes and the
 schedule, l-l places that do not exist or are singular. Angles are degrees in YAML, radians inside.
 """
@@ -16,10 +16,10 @@ from pathlib import Path
 import jsonschema
 import yaml
 
-from . import schema
-from .formation import LAWS_ROOT, Formation, FormationError, Member, ShapeChange
-from .model import VesselParams
-from .trajectory import Trajectory, from_config as trajectory_from_config
+from usvctl.config import schema
+from usvctl.core.formation import LAWS_ROOT, Formation, FormationError, Member, ShapeChange
+from usvctl.core.model import VesselParams
+from usvctl.core.trajectory import Trajectory, from_config as trajectory_from_config
 
 DEFAULT_D = 1.0
 DEFAULT_LAMBDA = (0.4, 0.4)

@@ -25,17 +25,19 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from . import deploy, laws
-from .config import Scenario
-from .formation_cmd import apply_command
-from .frames import wrap_pi
-from .laws import Desired, Neighbour
-from .links.ardupilot_rc import OutputShaper
-from .links.autopilot import AutopilotLink
-from .links.bus import Bus
-from .links.state_codec import NeighbourState
-from .mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
-from .model import world_accelerations
+from usvctl.config import deploy
+
+from usvctl.core import laws
+from usvctl.config import Scenario
+from usvctl.service.formation_cmd import apply_command
+from usvctl.core.frames import wrap_pi
+from usvctl.core.laws import Desired, Neighbour
+from usvctl.core.ardupilot_rc import OutputShaper
+from usvctl.adapters.mavlink import AutopilotLink
+from usvctl.adapters.zenoh_bus import Bus
+from usvctl.core.state_codec import NeighbourState
+from usvctl.core.mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
+from usvctl.core.model import world_accelerations
 
 log = logging.getLogger("usvctl.run")
 STOPPED_SPEED = 0.2            # m/s: in hold_heading below this, neutral

@@ -13,10 +13,10 @@ import json
 import threading
 import time
 
-from . import deploy
-from .config import ConfigError, Scenario, auto_over
-from .formation import ShapeChange
-from .links.bus import BusConfig, FleetLink
+from usvctl.config import deploy
+from usvctl.config import ConfigError, Scenario, auto_over
+from usvctl.core.formation import ShapeChange
+from usvctl.adapters.zenoh_bus import BusConfig, FleetLink
 
 LEAD_S = 3.0          # default: the change starts this long after the fleet's "now"
 LISTEN_S = 2.5        # how long to listen for statuses to learn the fleet's clock and epoch
