@@ -24,7 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from usvctl.adapters.zenoh_bus import Bus, BusConfig  # noqa: E402
+from usvctl.adapters.zenoh_bus import Bus  # noqa: E402
+from usvctl.config.bus import BusConfig  # noqa: E402
 from usvctl.core.state_codec import STATE_SIZE, NeighbourState  # noqa: E402
 
 FLEET = "bench"
@@ -59,18 +60,21 @@ def publisher(connect: str, rate: float, count: int) -> None:
 # ---- subscriber side -------------------------------------------------------------------------------
 
 class TimedBus(Bus):
-    """Boat 1's bus, noting when each state of boat 2 has been taken in."""
+    """Boat 1's bus, noting when each state of boat 2 has been taken in (the loop below polls every 0.5 ms,
+    so the figure is Zenoh's delivery plus at most that)."""
 
     def __init__(self, *a, **kw):
         self.arrivals: list[tuple[float, float]] = []   # (receive time, sender stamp)
         super().__init__(*a, **kw)
+        take = self.table.on_payload
 
-    def _on_state(self, n, payload):
-        super()._on_state(n, payload)
-        now = time.monotonic()
-        s = self.last_state(n)
-        if s is not None:
-            self.arrivals.append((now, s.stamp))
+        def timed(boat, payload):
+            accepted = take(boat, payload)
+            if accepted:
+                self.arrivals.append((time.monotonic(), self.table.last_state(boat).stamp))
+            return accepted
+
+        self.table.on_payload = timed
 
 
 class Relay:
@@ -127,6 +131,7 @@ def run(count: int, rate: float, via_relay: bool) -> dict:
             marks = []
             deadline = time.monotonic() + count / rate + 20.0
             while len(bus.arrivals) < count and time.monotonic() < deadline:
+                bus.poll()
                 if relay and len(bus.arrivals) in (1, count) and (not marks or marks[-1][0] != len(bus.arrivals)):
                     marks.append((len(bus.arrivals), relay.up))
                 time.sleep(0.0005)

@@ -64,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--tlog", metavar="DIR", help="write DIR/vessel<sysid>.tlog per boat")
     rec.add_argument("--trace", metavar="CSV", help="write the truth trace (usvctl sim format)")
     rec.add_argument("--trace-every", type=int, default=1, metavar="K", help="one trace row every K ticks")
+    rec.add_argument("--trace-hz", type=float, metavar="HZ", help="trace rows per simulated second instead "
+                     "(rounded to whole ticks of the physics rate)")
     rec.add_argument("--status-interval", type=float, default=5.0, metavar="S",
                      help="status line on stderr every S wall seconds (0 = only at exit)")
     return p
@@ -119,6 +121,7 @@ def configure(args: argparse.Namespace) -> tuple:
     _check_range(args.status_interval, 0.0, 1e6, "--status-interval")
     if args.trace_every < 1:
         raise FleetError(f"--trace-every: must be >= 1, got {args.trace_every}")
+    _check_range(args.trace_hz, 1e-3, 1e6, "--trace-hz")
     if args.seed is not None:
         if args.seed < 0:
             raise FleetError("--seed: must be >= 0")
@@ -158,10 +161,11 @@ def configure(args: argparse.Namespace) -> tuple:
         bad = [k for k in out_boats if not 0 <= k < n]
         if bad:
             raise FleetError(f"--out-boats: boat {bad[0]} does not exist (boats are 0..{n - 1})")
+    trace_every = args.trace_every if args.trace_hz is None else max(1, round(s.rate_hz / args.trace_hz))
     opts = Options(base_port=args.base_port, outs=outs, out_stride=args.out_stride, out_boats=out_boats,
                    lockstep=args.lockstep,
                    control_port=args.control_port, speedup=args.speedup, epoch_s=args.epoch, tlog_dir=args.tlog,
-                   trace_path=args.trace, trace_every=args.trace_every, status_interval=args.status_interval,
+                   trace_path=args.trace, trace_every=trace_every, status_interval=args.status_interval,
                    duration=args.duration)
     return fleet, opts
 

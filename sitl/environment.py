@@ -11,7 +11,7 @@ order, so that a lockstep run is bit-for-bit repeatable:
       current: {east: 0.0, north: 0.0}        # uniform water current, world frame [m/s]
       wind: {speed: 0.0, from_deg: 0.0, coeff: 1.0}
             # a constant force coeff * speed^2 [N] on every hull, blowing FROM from_deg (clockwise
-            # from North, meteorological); rotated into the body frame as model.external[:, :2]
+            # from North, meteorological), on every hull (usvctl.core.plant.Water)
       noise: {position_m: 0.0, heading_deg: 0.0}  # 1-sigma Gaussian on reported position / heading
       latency_s: 0.0            # every outgoing frame is delivered this much simulated time later
       loss: 0.0                 # probability that an outgoing frame is dropped (per frame, per link)
@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-SITL_KEYS = ("rate_hz", "seed", "current", "wind", "noise", "latency_s", "loss", "thruster_tau_s", "sysids")
+from usvctl.core.plant import Water
+
 
 
 @dataclass
@@ -44,11 +45,9 @@ class SimSettings:
     thruster_tau_s: float = 0.0
     sysids: dict[int, int] = field(default_factory=dict)
 
-    def wind_force_en(self) -> tuple[float, float]:
-        """World (east, north) wind force [N]: it pushes toward from_deg + 180."""
-        f = self.wind_coeff * self.wind_speed ** 2
-        to = math.radians(self.wind_from_deg + 180.0)  # compass bearing the force points to
-        return f * math.sin(to), f * math.cos(to)
+    def water(self) -> Water:
+        """The current and wind of these settings, as the core plant takes them."""
+        return Water(tuple(self.current_en), self.wind_speed, self.wind_from_deg, self.wind_coeff)
 
     @property
     def dt_us(self) -> int:

@@ -23,17 +23,17 @@ not a hull) are skipped. Every error is a ``FleetError`` that names the file and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import yaml
 
 from usvctl.core.mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
+from usvctl.config import DEFAULT_ORIGIN, schema
 from usvctl.core.model import VesselParams
 
-from sitl.environment import SITL_KEYS, SimSettings
+from sitl.environment import SimSettings
 
-CMAC_HOME = (-35.363262, 149.165237, 584.0)
-VESSEL_KEYS = tuple(f.name for f in fields(VesselParams))
+CMAC_HOME = DEFAULT_ORIGIN   # ArduPilot SITL's home, the origin of a file that names none
 
 
 class FleetError(ValueError):
@@ -67,37 +67,6 @@ class FleetSpec:
     source: str = "<flags>"
 
 
-def _num(value, where: str, fail, lo: float = -math.inf, hi: float = math.inf) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise fail(where, f"must be a finite number, got {value!r}")
-    if not lo <= value <= hi:
-        raise fail(where, f"must be in [{lo:g}, {hi:g}], got {value!r}")
-    return float(value)
-
-
-def _mapping(value, where: str, fail, allowed: tuple[str, ...] | None = None) -> dict:
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise fail(where, f"must be a mapping, got {value!r}")
-    if allowed is not None:
-        for key in value:
-            if key not in allowed:
-                raise fail(f"{where}.{key}", f"unknown key (allowed: {', '.join(allowed)})")
-    return value
-
-
-def _vessel(raw, base: dict, where: str, fail) -> tuple[VesselParams, dict]:
-    raw = _mapping(raw, where, fail, VESSEL_KEYS)
-    merged = dict(base)
-    for key, value in raw.items():
-        merged[key] = _num(value, f"{where}.{key}", fail, lo=1e-12)
-    try:
-        return VesselParams(**merged), merged
-    except ValueError as err:
-        raise fail(where, str(err)) from None
-
-
 def _mixer(raw, where: str, fail):
     try:
         return mixer_from_config(raw)
@@ -105,36 +74,37 @@ def _mixer(raw, where: str, fail):
         raise fail(where, str(err)) from None
 
 
-def _settings(raw, fail) -> SimSettings:
-    raw = _mapping(raw, "sitl", fail, SITL_KEYS)
+def _settings(raw: dict | None) -> SimSettings:
+    """SimSettings of a ``sitl:`` block that ``usvctl.config.schema`` has validated."""
+    raw = raw or {}
     s = SimSettings()
-    if "rate_hz" in raw:
-        s.rate_hz = _num(raw["rate_hz"], "sitl.rate_hz", fail, 1.0, 2000.0)
-    if "seed" in raw:
-        if isinstance(raw["seed"], bool) or not isinstance(raw["seed"], int) or raw["seed"] < 0:
-            raise fail("sitl.seed", f"must be an integer >= 0, got {raw['seed']!r}")
-        s.seed = raw["seed"]
-    cur = _mapping(raw.get("current"), "sitl.current", fail, ("east", "north"))
-    s.current_en = (_num(cur.get("east", 0.0), "sitl.current.east", fail),
-                    _num(cur.get("north", 0.0), "sitl.current.north", fail))
-    wind = _mapping(raw.get("wind"), "sitl.wind", fail, ("speed", "from_deg", "coeff"))
-    s.wind_speed = _num(wind.get("speed", 0.0), "sitl.wind.speed", fail, 0.0, 100.0)
-    s.wind_from_deg = _num(wind.get("from_deg", 0.0), "sitl.wind.from_deg", fail)
-    s.wind_coeff = _num(wind.get("coeff", 1.0), "sitl.wind.coeff", fail, 0.0)
-    noise = _mapping(raw.get("noise"), "sitl.noise", fail, ("position_m", "heading_deg"))
-    s.noise_position_m = _num(noise.get("position_m", 0.0), "sitl.noise.position_m", fail, 0.0, 1000.0)
-    s.noise_heading_deg = _num(noise.get("heading_deg", 0.0), "sitl.noise.heading_deg", fail, 0.0, 180.0)
-    s.latency_s = _num(raw.get("latency_s", 0.0), "sitl.latency_s", fail, 0.0, 10.0)
-    s.loss = _num(raw.get("loss", 0.0), "sitl.loss", fail, 0.0, 1.0)
-    s.thruster_tau_s = _num(raw.get("thruster_tau_s", 0.0), "sitl.thruster_tau_s", fail, 0.0, 10.0)
-    sysids = _mapping(raw.get("sysids"), "sitl.sysids", fail)
-    for k, v in sysids.items():
-        if isinstance(k, bool) or not isinstance(k, int) or isinstance(v, bool) or not isinstance(v, int):
-            raise fail(f"sitl.sysids.{k}", f"boat id and sysid must be integers, got {k!r}: {v!r}")
-        if not 1 <= v <= 254:
-            raise fail(f"sitl.sysids.{k}", f"sysid must be in 1..254 (255 is the GCS), got {v}")
-    s.sysids = dict(sysids)
+    s.rate_hz = float(raw.get("rate_hz", s.rate_hz))
+    s.seed = int(raw.get("seed", s.seed))
+    cur, wind, noise = raw.get("current", {}), raw.get("wind", {}), raw.get("noise", {})
+    s.current_en = (float(cur.get("east", 0.0)), float(cur.get("north", 0.0)))
+    s.wind_speed = float(wind.get("speed", 0.0))
+    s.wind_from_deg = float(wind.get("from_deg", 0.0))
+    s.wind_coeff = float(wind.get("coeff", 1.0))
+    s.noise_position_m = float(noise.get("position_m", 0.0))
+    s.noise_heading_deg = float(noise.get("heading_deg", 0.0))
+    s.latency_s = float(raw.get("latency_s", 0.0))
+    s.loss = float(raw.get("loss", 0.0))
+    s.thruster_tau_s = float(raw.get("thruster_tau_s", 0.0))
+    s.sysids = {int(k): int(v) for k, v in raw.get("sysids", {}).items()}
     return s
+
+
+def _validated(data: dict, which: dict, fail) -> dict:
+    """``data`` checked against the project's one schema (boat ids as text keys, as JSON wants them)."""
+    data = dict(data)
+    sitl = data.get("sitl")
+    if isinstance(sitl, dict) and isinstance(sitl.get("sysids"), dict):
+        data["sitl"] = dict(sitl, sysids={str(k): v for k, v in sitl["sysids"].items()})
+    try:
+        schema.validate(data, which)
+    except schema.SchemaViolation as err:
+        raise fail(err.field or "(top)", err.message) from None
+    return data
 
 
 def _assign_sysids(boats: list[BoatSpec], settings: SimSettings, fail) -> None:
@@ -159,51 +129,30 @@ def fleet_from_dict(data, source: str = "<fleet>") -> FleetSpec:
         raise fail("(top)", f"a fleet file must be a mapping, got {type(data).__name__}")
     if "name" in data and "duration" in data:
         return _from_scenario(data, source, fail)
-    org = _mapping(data.get("origin"), "origin", fail)
-    origin = CMAC_HOME
-    if org:
-        for key in org:
-            if key not in ("lat", "lon", "alt"):
-                raise fail(f"origin.{key}", "unknown key (allowed: lat, lon, alt)")
-        if "lat" not in org or "lon" not in org:
-            raise fail("origin", "needs lat and lon")
-        origin = (_num(org["lat"], "origin.lat", fail, -90, 90), _num(org["lon"], "origin.lon", fail, -180, 180),
-                  _num(org.get("alt", 0.0), "origin.alt", fail, -1e4, 1e5))
-    _, vessel_base = _vessel(data.get("vessel"), {}, "vessel", fail)
+    data = _validated(data, schema.SITL_FLEET, fail)
+    org = data.get("origin")
+    origin = (org["lat"], org["lon"], org.get("alt", 0.0)) if org else DEFAULT_ORIGIN
+    vessel_base = data.get("vessel") or {}
     act_base = data.get("actuators") or DEFAULT_ACTUATORS
     _mixer(act_base, "actuators", fail)
-    boats_raw = data.get("boats")
-    if not isinstance(boats_raw, list) or not boats_raw:
-        raise fail("boats", "must be a non-empty list")
     boats: list[BoatSpec] = []
     seen = set()
-    for i, raw in enumerate(boats_raw):
+    for i, raw in enumerate(data["boats"]):
         where = f"boats[{i}]"
-        if not isinstance(raw, dict):
-            raise fail(where, f"must be a mapping, got {raw!r}")
         if raw.get("law") == "virtual":
             continue
-        bid = raw.get("id")
-        if isinstance(bid, bool) or not isinstance(bid, int):
-            raise fail(f"{where}.id", f"must be an integer, got {bid!r}")
-        if bid in seen:
-            raise fail(f"{where}.id", f"duplicate boat id {bid}")
-        seen.add(bid)
-        init = _mapping(raw.get("initial"), f"{where}.initial", fail)
-        missing = [k for k in ("x", "y", "heading_deg") if k not in init]
-        if missing:
-            raise fail(f"{where}.initial", f"the simulator needs an absolute x, y, heading_deg (missing "
-                                           f"{', '.join(missing)})")
-        state = tuple(_num(init.get(k, 0.0), f"{where}.initial.{k}", fail)
-                      for k in ("x", "y", "heading_deg", "u", "v", "r"))
-        state = (state[0], state[1], math.radians(state[2]), state[3], state[4], state[5])
-        vessel, _ = _vessel(raw.get("vessel"), vessel_base, f"{where}.vessel", fail)
+        if raw["id"] in seen:
+            raise fail(f"{where}.id", f"duplicate boat id {raw['id']}")
+        seen.add(raw["id"])
+        init = raw["initial"]
+        state = (float(init["x"]), float(init["y"]), math.radians(init["heading_deg"]), float(init.get("u", 0.0)),
+                 float(init.get("v", 0.0)), float(init.get("r", 0.0)))
+        vessel = VesselParams(**{**vessel_base, **(raw.get("vessel") or {})})
         act = raw.get("actuators") or act_base
-        mixer = _mixer(act, f"{where}.actuators", fail)
-        boats.append(BoatSpec(bid, 0, state, vessel, act, mixer))
+        boats.append(BoatSpec(raw["id"], 0, state, vessel, act, _mixer(act, f"{where}.actuators", fail)))
     if not boats:
         raise fail("boats", "no boat to simulate (only virtual ones)")
-    settings = _settings(data.get("sitl"), fail)
+    settings = _settings(data.get("sitl"))
     _assign_sysids(boats, settings, fail)
     return FleetSpec(origin, boats, settings, source)
 
@@ -225,7 +174,7 @@ def _from_scenario(data: dict, source: str, fail) -> FleetSpec:
         boats.append(BoatSpec(b.id, 0, tuple(b.initial), b.vessel, act, _mixer(act, f"boats[{k}].actuators", fail)))
     if not boats:
         raise fail("boats", "no boat to simulate (only virtual ones)")
-    settings = _settings(data.get("sitl"), fail)
+    settings = _settings(sc.raw.get("sitl"))
     _assign_sysids(boats, settings, fail)
     return FleetSpec(sc.origin, boats, settings, source)
 

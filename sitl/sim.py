@@ -2,7 +2,7 @@
 
 One tick of dt (1 / rate_hz, integer microseconds, so simulated time is exact):
   1. every autopilot updates at the current time (RC input, mode, mix -> servo PWM);
-  2. the fleet physics steps dt with the actuator commands of those PWMs (``sitl.vessels``);
+  2. the fleet physics steps dt with the actuator commands of those PWMs (``usvctl.core.plant``);
   3. time advances; sensor noise is drawn; every boat builds the messages now due;
   4. outgoing frames go through loss / latency and are delivered (sockets, tlog); a trace row.
 Input is applied between ticks: in real time as it arrives, in lockstep at step boundaries.
@@ -11,9 +11,9 @@ Input is applied between ticks: in real time as it arrives, in lockstep at step 
 from __future__ import annotations
 
 import collections
-import signal
 import struct
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -21,6 +21,9 @@ import numpy as np
 
 from usvctl.core import frames
 from usvctl.core.mixer import mixer_from_config
+from usvctl.core.plant import Plant
+from usvctl.offline.trace import TraceWriter
+from usvctl.service.signals import stop_on_signals
 
 from sitl import commands, telemetry
 from sitl.autopilot import Autopilot
@@ -32,8 +35,7 @@ from sitl.link import Links
 from sitl.lockstep import ControlServer, parse, stats_reply
 from sitl.mav import new_encoder
 from sitl.params import Params, param_table
-from sitl.record import Tlog, Trace, tlog_paths
-from sitl.vessels import Fleet
+from sitl.record import Tlog, tlog_paths
 
 LOCKSTEP_EPOCH_S = 1767225600  # 2026-01-01T00:00:00Z: a fixed Unix time base makes lockstep repeatable
 
@@ -82,9 +84,9 @@ class Boat:
             curve["max_forward"] = self.params["SIM_THRUST_FWD"]
             curve["max_reverse"] = self.params["SIM_THRUST_REV"]
             spec[key] = curve
-            self.sim.fleet.set_mixer(self.k, mixer_from_config(spec))
+            self.sim.plant.set_mixer(self.k, mixer_from_config(spec))
         elif name == "SIM_THR_TC":
-            self.sim.fleet.tau[self.k] = self.params["SIM_THR_TC"]
+            self.sim.plant.tau[self.k] = self.params["SIM_THR_TC"]
 
 
 class Simulator:
@@ -97,13 +99,14 @@ class Simulator:
         self.tick_count = 0
         self.t_us = 0
         self.counters = Counters()
-        self.fleet = Fleet(fleet.boats, fleet.settings)
+        self.plant = Plant([b.vessel for b in fleet.boats], [b.mixer for b in fleet.boats],
+                           [b.initial for b in fleet.boats], fleet.settings.water(), fleet.settings.thruster_tau_s)
         self.boats = [Boat(k, b, self) for k, b in enumerate(fleet.boats)]
         self.noise = Noise(fleet.settings, len(self.boats))
         self.faults = LinkFaults(fleet.settings)
         self.geo = Geodetic(fleet.origin)
         self.alt = fleet.origin[2]
-        self.ekf_origin_en = self.fleet.state[:, :2].copy()
+        self.ekf_origin_en = self.plant.state[:, :2].copy()
         self.origin_latlon_e7 = []
         for b in fleet.boats:
             lat, lon, _ = frames.geodetic_from_local(b.initial[0], b.initial[1], 0.0, fleet.origin)
@@ -114,8 +117,8 @@ class Simulator:
             self.epoch_us = LOCKSTEP_EPOCH_S * 1_000_000 if opts.lockstep else int(time.time() * 1e6)
         self.links: Links | None = None
         self.control: ControlServer | None = None
-        self.trace: Trace | None = None
-        self._stop = False
+        self.trace: TraceWriter | None = None
+        self._stop_event = threading.Event()
         self._last_status = time.monotonic()
 
     # -- set-up / tear-down ---------------------------------------------------------------------------
@@ -128,8 +131,8 @@ class Simulator:
             for boat, path in zip(self.boats, tlog_paths(self.opts.tlog_dir, [b.sysid for b in self.boats])):
                 boat.tlog = Tlog(path)
         if self.opts.trace_path:
-            self.trace = Trace(self.opts.trace_path, [b.spec.id for b in self.boats], self.opts.trace_every)
-            self.trace.row(0, 0.0, self.fleet.state, self.fleet.F, self.fleet.T)
+            self.trace = TraceWriter(self.opts.trace_path, [b.spec.id for b in self.boats])
+            self.trace.row(0.0, self.plant.state, self.plant.F, self.plant.T)
 
     def open_sockets(self) -> None:
         self.links = Links(self.ports(), self.opts.outs, self.counters, lockstep=self.opts.lockstep,
@@ -203,16 +206,16 @@ class Simulator:
         for k, b in enumerate(self.boats):
             b.ap.update(now, self.dt)
             target[k] = b.ap.actuator_command()
-        self.fleet.step(target, self.dt)
+        self.plant.step(target, self.dt)
         self.tick_count += 1
         self.t_us = self.tick_count * self.dt_us
         noise = self.noise.draw()
         due = [b.streams.due(self.t_us) for b in self.boats]
         if any(due):
-            st = self.fleet.state
+            st = self.plant.state
             pos = st[:, :2] + noise[:, :2] if self.noise.enabled else st[:, :2]
             theta = st[:, 2] + noise[:, 2] if self.noise.enabled else st[:, 2]
-            snap = telemetry.Snapshot(self.t_us, self.epoch_us, pos, self.fleet.ground_velocity(), theta,
+            snap = telemetry.Snapshot(self.t_us, self.epoch_us, pos, self.plant.ground_velocity(), theta,
                                       st[:, 5], self.ekf_origin_en, self.geo)
             for k, names in enumerate(due):
                 b = self.boats[k]
@@ -222,8 +225,8 @@ class Simulator:
                     except (struct.error, ValueError, OverflowError):  # a value the field cannot hold
                         self.counters["telemetry_error"] += 1
         self.flush()
-        if self.trace is not None:
-            self.trace.row(self.tick_count, self.t_us / 1e6, self.fleet.state, self.fleet.F, self.fleet.T)
+        if self.trace is not None and self.tick_count % self.opts.trace_every == 0:
+            self.trace.row(self.t_us / 1e6, self.plant.state, self.plant.F, self.plant.T)
 
     def status(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -233,14 +236,8 @@ class Simulator:
             print(self.counters.line(self.t_us / 1e6, len(self.boats)), file=sys.stderr, flush=True)
 
     # -- modes of running -----------------------------------------------------------------------------
-    def _install_signals(self) -> None:
-        def stop(signum, frame):
-            self._stop = True
-        signal.signal(signal.SIGTERM, stop)
-        signal.signal(signal.SIGINT, stop)
-
     def run(self) -> int:
-        self._install_signals()
+        stop_on_signals(self._stop_event)
         try:
             return self.run_lockstep() if self.opts.lockstep else self.run_realtime()
         finally:
@@ -251,7 +248,7 @@ class Simulator:
         period = self.dt / self.opts.speedup
         start = time.monotonic()
         end_tick = None if self.opts.duration is None else int(round(self.opts.duration / self.dt))
-        while not self._stop:
+        while not self._stop_event.is_set():
             if end_tick is not None and self.tick_count >= end_tick:
                 break
             target = start + self.tick_count * period
@@ -270,7 +267,7 @@ class Simulator:
 
     def run_lockstep(self) -> int:
         ctl = self.control
-        while not self._stop:
+        while not self._stop_event.is_set():
             _, ready = self.links.poll(1.0)
             for kind, sock in ready:
                 if kind == "accept":

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from usvctl.offline.report import TRACE_FIELDS, read_trace
+from usvctl.offline.trace import TRACE_FIELDS, read_trace
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"

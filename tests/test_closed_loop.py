@@ -1,5 +1,5 @@
 """Closed-loop proof of the error dynamics: with the laws evaluated continuously (at every RK4 stage) and
-no actuator limits, every output error follows the exact solution of Eq. 8 / Eq. 31,
+actuators that never saturate, every output error follows the exact solution of Eq. 8 / Eq. 31,
 
     e'' + 2 lambda e' + lambda^2 e = 0   =>   e(t) = (e0 + (e0' + lambda e0) t) exp(-lambda t).
 
@@ -40,6 +40,10 @@ SCENARIOS = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 DT = 0.005
 DURATION = 30.0
 TOL = 1e-6
+# Linear thrusters far beyond anything asked here (the seed's idealisation): the mixer is then exact (F, T
+# to commands and back is the identity to rounding, ~1e-16 relative), and _check asserts that they never
+# saturated, which is the premise of the proof.
+PROOF_ACTUATORS = {"frame": "skid", "separation": 2.0, "thruster": {"max_forward": 1e6, "max_reverse": 1e6}}
 
 
 def _scenario(name: str, lam, **initial):
@@ -47,13 +51,13 @@ def _scenario(name: str, lam, **initial):
     data["duration"] = DURATION
     data["sim"] = {"dt": DT, "evaluation": "continuous", "record_every": 1}
     data["defaults"]["lambda"] = list(lam)
-    data["defaults"].pop("actuators", None)
+    data["defaults"]["actuators"] = PROOF_ACTUATORS
     for b in data["boats"]:
-        b.pop("actuators", None)  # no actuator limits: the laws' F, T are applied as they are
+        b.pop("actuators", None)
         if initial and b["law"] != "virtual":
             b["initial"] = dict(initial)
     sc = config.scenario_from_dict(data, name)
-    assert all(b.actuators is None for b in sc.boats)
+    assert all(b.actuators == PROOF_ACTUATORS for b in sc.boats if b.law != "virtual")
     return sc
 
 
@@ -79,7 +83,7 @@ def _closed_form(t, e0, e0_dot, lam):
 def _check(res, boat_id, e0_dot, lam, angle=(False, False)):
     tr = res.boats[boat_id]
     assert all(g is None for g in tr.guards), f"a guard acted: {set(tr.guards)}"
-    assert not any(tr.saturated)
+    assert len(tr.saturated) == len(res.t) and not any(tr.saturated), "the actuators saturated: no proof"
     t = res.t
     assert len(t) == round(DURATION / DT) + 1 and abs(t[-1] - DURATION) < 1e-9
     errors = np.array(tr.errors)

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from usvctl.core import frames
 from usvctl.core.frames import TWO_PI
-from usvctl.core.model import FleetParams, VesselParams, rk4_step, rk4_step_scalar
+from usvctl.core.model import FleetParams, VesselParams, rk4_step
 
 PI = math.pi
 angles = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
@@ -341,9 +341,11 @@ states = st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(-10.0, 
 forces = st.tuples(st.floats(-2000.0, 2000.0), st.floats(-500.0, 500.0))
 
 
-@settings(max_examples=300, deadline=None)
-@given(st.lists(st.tuples(vessels, states, forces), min_size=1, max_size=6), st.floats(1e-3, 0.2))
-def test_vectorised_step_agrees_with_scalar(boats, dt):
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(vessels, states, forces), min_size=2, max_size=6), st.floats(1e-3, 0.2))
+def test_vectorised_step_keeps_the_boats_apart(boats, dt):
+    """Each row of the fleet step is that boat stepped alone with its own parameters and forces, bit for
+    bit: nothing of one boat (its mass, its force, its state) leaks into another's row."""
     params = [b[0] for b in boats]
     state = np.array([b[1] for b in boats], dtype=float)
     F = np.array([b[2][0] for b in boats])
@@ -351,13 +353,39 @@ def test_vectorised_step_agrees_with_scalar(boats, dt):
     out = rk4_step(state, F, T, FleetParams(params), dt)
     assert out.shape == state.shape
     for k, (p, s, (f, t)) in enumerate(boats):
-        scalar = np.array(rk4_step_scalar(p, s, f, t, dt))
-        # The same arithmetic in another order (numpy's sin/cos may differ from math's by an ulp): each
-        # component agrees to rounding of the largest quantity in the step, which for a boat with a tiny
-        # m33 and a large torque can be 1e9 while a position component is 40 (cancellation). Norm-wise,
-        # then: a wrong term would be off by O(1) of that scale.
-        scale = max(1.0, float(np.max(np.abs(scalar))))
-        np.testing.assert_allclose(out[k], scalar, rtol=0.0, atol=1e-12 * scale)
+        alone = rk4_step(np.array([s], dtype=float), np.array([f]), np.array([t]), FleetParams([p]), dt)[0]
+        np.testing.assert_array_equal(out[k], alone)
+
+
+def _exact_surge_and_yaw(t: float, theta0: float, u0: float, r0: float, F: float, T: float):
+    """Eq. 1 solved in closed form for two motions that do not couple: straight surge (v = r = 0: u' =
+    (F - d11 u) / m11) and turning on the spot (u = v = 0: r' = (T - d33 r) / m33)."""
+    a, b = P.d11 / P.m11, P.d33 / P.m33
+    u_inf, r_inf = F / P.d11, T / P.d33
+    u = u_inf + (u0 - u_inf) * math.exp(-a * t)
+    s = u_inf * t + (u0 - u_inf) * (1 - math.exp(-a * t)) / a          # distance run
+    r = r_inf + (r0 - r_inf) * math.exp(-b * t)
+    theta = theta0 + r_inf * t + (r0 - r_inf) * (1 - math.exp(-b * t)) / b
+    return (s * math.cos(theta0), s * math.sin(theta0), theta0, u, 0.0, 0.0), (0.0, 0.0, theta, 0.0, 0.0, r)
+
+
+@pytest.mark.parametrize("motion", [0, 1], ids=["surge", "yaw"])
+def test_rk4_converges_at_fourth_order_to_the_exact_solution(motion):
+    """Against the closed-form solution, halving the step divides the error at t = 4 s by 2^4 = 16 (to 10 %:
+    the next term of the error expansion is O(h) smaller; measured 16.5 and 16.9 at these steps). A wrong stage or weight makes the
+    scheme first or second order (ratio 2 or 4) or leaves an O(1) error."""
+    theta0, u0, r0, F, T = 0.7, 0.5, -0.3, 300.0, 60.0
+    start = [[0.0, 0.0, theta0, u0, 0.0, 0.0], [0.0, 0.0, theta0, 0.0, 0.0, r0]][motion]
+    forces = [(F, 0.0), (0.0, T)][motion]
+    exact = np.array(_exact_surge_and_yaw(4.0, theta0, u0, r0, F, T)[motion])
+    errors = []
+    for h in (0.2, 0.1):
+        x = np.array([start])
+        for _ in range(int(round(4.0 / h))):
+            x = rk4_step(x, np.array([forces[0]]), np.array([forces[1]]), FP, h)
+        errors.append(np.linalg.norm(x[0] - exact))
+    assert errors[1] < 1e-5
+    assert 16 * 0.9 < errors[0] / errors[1] < 16 * 1.1, errors
 
 
 def test_vectorised_step_does_not_modify_its_input():

@@ -114,14 +114,16 @@ def test_check_flags_an_ll_boat_that_settles_on_the_mirror_side():
 
 
 def test_a_boat_that_blows_up_under_continuous_evaluation_is_reported_not_fatal():
-    """With gains far beyond what the thrust can follow, the boats diverge; inside RK4 a stage state can be
-    infinite (math.cos raises on it). The run must end with both boats flagged as diverged."""
+    """With gains far beyond reason and thrusters that deliver whatever is asked, the boats diverge; inside
+    RK4 a stage state can be infinite (math.cos raises on it). The run must end with both boats flagged as
+    diverged."""
     from usvctl.offline.sim import simulate
 
     sc = scenario_from_dict(yaml.safe_load("""
 name: blow-up
 duration: 10
-defaults: {d: 1.0, lambda: [40.0, 40.0]}
+defaults: {d: 1.0, lambda: [40.0, 40.0],
+           actuators: {frame: skid, separation: 1.0, thruster: {max_forward: 1.0e+12, max_reverse: 1.0e+12}}}
 boats:
   - {id: 1, law: virtual, trajectory: {kind: line, start: [0, 0], heading_deg: 0, speed: 1.0}}
   - {id: 2, law: lpsi, neighbours: [1], initial: {x: -5, y: -20, heading_deg: 180, u: 0}}

@@ -47,8 +47,15 @@ def test_seed_scenario_converges(name):
             assert np.max(np.abs(e0)) > 0.1, f"boat {b.id} started in formation: {e0}"
 
 
+# The seed's boats have no thrust limit. At 3 m/s the Sec. 4.3 maneuvers ask more than the fleet files'
+# 400 N thrusters give (usvctl check says so); these variants test the laws and the transitions, so they
+# fly the seed's idealisation: thrusters far beyond what is asked.
+SEED_ACTUATORS = {"frame": "skid", "separation": 2.0, "thruster": {"max_forward": 4000, "max_reverse": 4000}}
+
+
 def _variant(stem: str, speed: float, seed: int, magnitude: float = 1.0, heading_deg: float = 10.0) -> dict:
     data = yaml.safe_load((SCENARIOS / f"{stem}.yaml").read_text())
+    data["defaults"]["actuators"] = SEED_ACTUATORS
     data["boats"][0]["trajectory"]["speed"] = speed
     rng = random.Random(seed)
     for b in data["boats"][1:]:

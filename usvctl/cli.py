@@ -90,9 +90,19 @@ def _parser() -> argparse.ArgumentParser:
     fset = form_sub.add_parser("set", help="change to SHAPE")
     fset.add_argument("shape", help="a shape named in the fleet file")
     fset.add_argument("--at", type=float, help="schedule time [s after start] of the change; default: in 3 s")
-    fset.add_argument("--over", default="auto", help="transition time [s] or 'auto' (default: from the leader's speed)")
+    fset.add_argument("--over", default="auto", type=_over,
+                      help="transition time [s] or 'auto' (default: from the leader's speed)")
     fset.add_argument("--profile", default="slots", choices=("slots", "values", "step"), help="transition profile")
     form_sub.add_parser("show", help="print each daemon's formation schedule")
+
+    router = sub.add_parser("router", help="a Zenoh router for fleets whose members run in client mode",
+                            description="Run a Zenoh router (instead of zenohd) for a fleet whose boats and ground "
+                                        "tools connect in client mode: the fleet file's TLS, user/password and lease, "
+                                        "the listen endpoints given. Stops on SIGTERM / Ctrl-C.")
+    router.add_argument("--fleet", type=Path, help="fleet YAML whose `zenoh:` section (tls, auth, lease) is used")
+    router.add_argument("--name", help="fleet name (default: the fleet file's `fleet:`)")
+    router.add_argument("--listen", action="append", default=[], required=True,
+                        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
 
     ev = sub.add_parser("evaluate", help="judge a networked run from a SITL or field trace.csv",
                         description="Compute metrics.json, trace.csv and figures from the trace of a real run "
@@ -122,6 +132,19 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument("--speedup", type=_positive, default=1.0, help="SITL real-time factor (default 1)")
     up.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     return ap
+
+
+def _over(text: str):
+    """``--over``: 'auto' or a number of seconds >= 0."""
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds or 'auto': {text!r}") from None
+    if not (value >= 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be >= 0 seconds, got {text}")
+    return value
 
 
 def _positive(text: str) -> float:
@@ -184,24 +207,12 @@ def _summary(doc: dict) -> None:
 
 
 def cmd_check(args) -> int:
-    from usvctl.offline import metrics
-    from usvctl.offline.sim import simulate
+    from usvctl.offline.check import check
 
-    scenario = _load(args.scenario, args.duration)
-    result = simulate(scenario)
-    failed = False
-    for b in scenario.boats:
-        if b.law == "virtual":
-            continue
-        problems = metrics.judge(result, b.id)
-        if not problems:
-            print(f"boat {b.id} ({b.law}): ok")
-            continue
-        failed = True
-        for t, kind, why in problems:
-            print(f"boat {b.id} ({b.law}): FAIL at t = {t:.1f} s: {kind}: {why}")
-    print("predicted failure" if failed else "maneuver looks sound")
-    return 1 if failed else 0
+    ok, lines = check(_load(args.scenario, args.duration))
+    for line in lines:
+        print(line)
+    return 0 if ok else 1
 
 
 def _logging(level: str) -> None:
@@ -255,10 +266,24 @@ def cmd_formation(args) -> int:
     scenario = load_scenario(args.fleet)
     if args.formation_command == "show":
         return formation_cmd.show(scenario)
-    over = args.over
-    if over != "auto":
-        over = _positive(over)
-    return formation_cmd.set_shape(scenario, args.shape, args.at, over, args.profile, args.start)
+    return formation_cmd.set_shape(scenario, args.shape, args.at, args.over, args.profile, args.start)
+
+
+def cmd_router(args) -> int:
+    from usvctl.config import deploy
+    from usvctl.config.bus import BusConfig
+    from usvctl.service.router import run_router
+
+    section, base, name = {}, None, args.name
+    if args.fleet:
+        sc = load_scenario(args.fleet)
+        section = {k: v for k, v in (sc.raw.get("zenoh") or {}).items() if k != "connect"}
+        base = args.fleet.parent
+        name = name or deploy.fleet_name(sc)
+    section.update(mode="router", listen=args.listen)
+    cfg = BusConfig.from_mapping(section, str(args.fleet or "command line") + ": zenoh", fleet=name or "fleet",
+                                 base_dir=base)
+    return run_router(cfg)
 
 
 def cmd_fleet(args) -> int:
@@ -272,10 +297,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return {"sim": cmd_sim, "check": cmd_check, "run": cmd_run, "leader": cmd_leader,
                 "fleet": cmd_fleet, "evaluate": cmd_evaluate,
-                "formation": cmd_formation, "relay": cmd_relay}[args.command](args)
+                "formation": cmd_formation, "relay": cmd_relay, "router": cmd_router}[args.command](args)
     except ValueError as exc:  # ConfigError and the daemon's own refusals
         print(f"usvctl: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:     # a port taken, no router, a file that cannot be written
+        print(f"usvctl: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("usvctl: interrupted", file=sys.stderr)
         return 130

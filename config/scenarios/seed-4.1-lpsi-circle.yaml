@@ -6,6 +6,9 @@ duration: 40
 defaults:
   d: 1.0
   lambda: [0.4, 0.4]
+  # at 9.42 m/s the seed's boat asks up to 3.3 kN and 2.6 kN m (usvctl sim of this file): thrusters of
+  # 4 kN each way, 2 m apart, deliver that without saturating, so the laws act as the seed assumes
+  actuators: {frame: skid, separation: 2.0, thruster: {max_forward: 4000, max_reverse: 4000}}
 boats:
   - id: 1
     law: virtual

@@ -3,7 +3,7 @@
 - ``LocalFleet``: lays a fleet file on free loopback ports with ``fleet_up.local_fleet``, starts the SITL
   (real time, ``--speedup``), the virtual leader and one daemon per real boat with ``fleet_up.Processes``,
   and stops every one of them in ``stop()`` (SIGTERM, then SIGKILL after a grace period).
-- ``StatusWatch``: every daemon's 1 Hz status JSON through ``FleetLink.subscribe_statuses``.
+- ``StatusWatch``: every daemon's 1 Hz status JSON through ``FleetLink.statuses``.
 - ``MavMonitor``: a pymavlink reader of the SITL's UDP ``--out`` stream (every boat, by sysid) on a thread:
   HEARTBEAT, SERVO_OUTPUT_RAW, simulated time.
 - ``TcpRelay``: a byte relay between a daemon and its SITL port that can be cut (both sides closed, new
@@ -35,7 +35,8 @@ from pymavlink import mavutil  # noqa: E402
 
 from usvctl.config import load_scenario  # noqa: E402
 from usvctl.service.fleet_up import Processes, free_ports, local_fleet  # noqa: E402
-from usvctl.adapters.zenoh_bus import BusConfig, FleetLink  # noqa: E402
+from usvctl.adapters.zenoh_bus import FleetLink  # noqa: E402
+from usvctl.config.bus import BusConfig  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SEED6 = REPO / "config" / "fleets" / "seed-6.yaml"
@@ -167,7 +168,8 @@ def set_param(port: int, sysid: int, name: str, value: float, timeout: float = 5
 # statuses
 
 class StatusWatch:
-    """Every daemon's status (``usv/<fleet>/*/status``), kept as (wall time, doc) per boat."""
+    """Every daemon's status (``usv/<fleet>/*/status``), kept as (wall time, doc) per boat. A thread drains
+    the ground link every 20 ms (it is the link's only user), so the wall times are those of arrival."""
 
     def __init__(self, fleet: str, connect: list[str]):
         cfg = BusConfig.from_mapping({"mode": "peer", "connect": list(connect), "lease_s": 2.0}, "status watch",
@@ -175,11 +177,18 @@ class StatusWatch:
         self.lock = threading.Lock()
         self.docs: dict[int, list[tuple[float, dict]]] = {}
         self.link = FleetLink(cfg)
-        self.link.subscribe_statuses(self._on)
+        self.link.watch_statuses()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._drain, daemon=True)
+        self._thread.start()
 
-    def _on(self, boat: int, doc: dict) -> None:
-        with self.lock:
-            self.docs.setdefault(boat, []).append((time.monotonic(), doc))
+    def _drain(self) -> None:
+        while not self._stop.wait(0.02):
+            got = self.link.statuses()
+            now = time.monotonic()
+            with self.lock:
+                for boat, doc in got:
+                    self.docs.setdefault(boat, []).append((now, doc))
 
     def history(self, boat: int, since_wall: float = -math.inf) -> list[dict]:
         with self.lock:
@@ -191,6 +200,8 @@ class StatusWatch:
             return h[-1][1] if h else None
 
     def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
         self.link.close()
 
 

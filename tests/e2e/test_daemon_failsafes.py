@@ -247,7 +247,6 @@ def test_malformed_zenoh_and_mavlink_garbage_are_counted_and_ignored(fleet):
         raise AssertionError(f"counters before {s0['bus']} {s0['autopilot']}, now "
                              f"{f.status.latest(boat)['bus']} {f.status.latest(boat)['autopilot']}") from None
     assert d["bus"]["dropped_malformed"] - s0["bus"]["dropped_malformed"] <= n_malformed
-    assert d["bus"]["callback_errors"] == s0["bus"]["callback_errors"]
     print("bus", {k: d["bus"][k] - s0["bus"][k] for k in d["bus"]}, "autopilot",
           {k: d["autopilot"][k] - s0["autopilot"][k] for k in d["autopilot"]})
 

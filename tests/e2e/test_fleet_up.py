@@ -25,7 +25,7 @@ import pytest
 import yaml
 
 from usvctl.config import load_scenario
-from usvctl.offline.report import read_trace
+from usvctl.offline.trace import read_trace
 from usvctl.offline.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -11,8 +11,9 @@ from pathlib import Path
 import yaml
 
 from usvctl.service.fleet_up import free_ports, free_sitl_base
-from usvctl.adapters.zenoh_bus import Bus, BusConfig
-from usvctl.offline.report import read_trace
+from usvctl.adapters.zenoh_bus import Bus
+from usvctl.config.bus import BusConfig
+from usvctl.offline.trace import read_trace
 
 ROOT = Path(__file__).resolve().parents[2]
 

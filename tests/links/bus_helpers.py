@@ -6,9 +6,11 @@ always sets it off).
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -30,6 +32,26 @@ def wait_until(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
         if v or time.monotonic() > deadline:
             return v
         time.sleep(period)
+
+
+@contextlib.contextmanager
+def polling(*buses, period: float = 0.01):
+    """Poll ``buses`` from a thread for the duration of the block (a daemon's loop does it on a boat):
+    formation queries are answered only while their bus is polled."""
+    stop = threading.Event()
+
+    def run():
+        while not stop.wait(period):
+            for bus in buses:
+                bus.poll()
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(timeout=5)
 
 
 def _openssl(*args: str, cwd: Path) -> None:

@@ -3,7 +3,7 @@
     peer_proc.py publish FLEET BOAT CONNECT LEASE_S   publish BOAT's state at 50 Hz (stamp = time.time())
     peer_proc.py exit-close PORT                      two buses talk, close(), return
     peer_proc.py exit-sigterm PORT                    publish inside ``with Bus``; SIGTERM -> sys.exit
-    peer_proc.py exit-forgot PORT                     two buses, never closed (the exit safety net)
+    peer_proc.py exit-forgot PORT                     two buses, never closed (nothing holds the exit)
 
 Prints ``ready`` once set up; ``closed`` / ``done`` before returning.
 """
@@ -14,7 +14,8 @@ import signal
 import sys
 import time
 
-from usvctl.adapters.zenoh_bus import Bus, BusConfig
+from usvctl.adapters.zenoh_bus import Bus
+from usvctl.config.bus import BusConfig
 from usvctl.core.state_codec import NeighbourState
 
 
@@ -26,8 +27,8 @@ def state(boat: int, t: float) -> NeighbourState:
 def pair(port: int) -> tuple[Bus, Bus]:
     a = Bus(BusConfig(fleet="exit", listen=(f"tcp/127.0.0.1:{port}",)), 1, [2])
     b = Bus(BusConfig(fleet="exit", connect=(f"tcp/127.0.0.1:{port}",)), 2, [1])
-    a.on_formation(lambda cmd: None)
-    b.subscribe_statuses(lambda boat, doc: None)
+    a.take_formation_commands()
+    b.watch_statuses()
     b.serve_formation(lambda: {"shape": "line"})
     return a, b
 
@@ -56,7 +57,6 @@ def main(argv: list[str]) -> int:
         signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
         with Bus(BusConfig(fleet="exit", listen=(f"tcp/127.0.0.1:{port}",)), 1, [2]) as a, \
                 Bus(BusConfig(fleet="exit", connect=(f"tcp/127.0.0.1:{port}",)), 2, [1]) as b:
-            a.on_formation(lambda cmd: None)
             print("ready", flush=True)
             i = 0
             while True:

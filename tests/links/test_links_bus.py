@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import zenoh
 
-from bus_helpers import free_port, read_line, spawn_peer, wait_until
-from usvctl.adapters.zenoh_bus import (
-    FRESH, LOST, STALE, Bus, BusConfig, FleetLink, alive_key, formation_command_key, run_router,
-    state_key, status_key,
-)
+from bus_helpers import free_port, polling, read_line, spawn_peer, wait_until
+from usvctl.adapters.zenoh_bus import Bus, FleetLink, open_router, zenoh_config
+from usvctl.config.bus import BusConfig
+from usvctl.core.bus_messages import alive_key, formation_command_key, state_key, status_key
+from usvctl.core.neighbours import FRESH, LOST, STALE
 from usvctl.core.state_codec import NeighbourState, encode, fleet_tag
 
 FLEET = "alpha"
@@ -43,7 +43,7 @@ def connect_cfg(port: int, **kw) -> BusConfig:
 
 def raw_session(port: int) -> zenoh.Session:
     """A bare Zenoh session (an impostor or a test probe) connected to 127.0.0.1:port."""
-    return zenoh.open(connect_cfg(port).zenoh_config())
+    return zenoh.open(zenoh_config(connect_cfg(port)))
 
 
 @pytest.fixture
@@ -78,7 +78,7 @@ def test_peers_exchange_states_and_each_gets_exactly_its_neighbours():
         b1, b2, b3 = buses
         assert wait_until(lambda: b1.alive(2) and b2.alive(1) and b2.alive(3) and b3.alive(2))
         spy_got = []
-        spy = zenoh.open(connect_cfg(ports[0]).zenoh_config())
+        spy = zenoh.open(zenoh_config(connect_cfg(ports[0])))
         spy_sub = spy.declare_subscriber(f"usv/{FLEET}/*/state", lambda s: spy_got.append(str(s.key_expr)))
         time.sleep(0.3)
         for k in range(20):
@@ -92,7 +92,7 @@ def test_peers_exchange_states_and_each_gets_exactly_its_neighbours():
         assert b2.counters["received"] == 40
         for bus in buses:
             c = bus.counters
-            assert all(c[k] == 0 for k in DROPS + ("seq_gaps", "callback_errors")), c
+            assert all(c[k] == 0 for k in DROPS + ("seq_gaps",)), c
         assert b1.last_state(2).seq == 19 and b3.last_state(2).seq == 19
         assert b2.last_state(1).seq == 19 and b2.last_state(3).seq == 19
         with pytest.raises(KeyError):
@@ -141,7 +141,7 @@ def test_malformed_and_foreign_payloads_are_dropped_and_counted():
             c = a.counters
             for k, payloads in bad.items():
                 assert c[k] == len(payloads), (k, c)
-            assert c["callback_errors"] == 0 and a.last_drop
+            assert a.last_drop
             s, status = a.neighbour(2, 50.1)
             assert status == FRESH and s.stamp == 50.1
             pub.put(encode(st(2, 50.5, seq=1), TAG))    # the subscriber still works
@@ -255,7 +255,7 @@ def test_status_documents_and_the_fleet_status_helper(pair):
     ground_cfg = BusConfig(fleet=FLEET, listen=(f"tcp/127.0.0.1:{free_port()}",),
                            connect=(f"tcp/127.0.0.1:{p}",))     # listens: reachable by the probe
     with FleetLink(ground_cfg) as ground:
-        ground.subscribe_statuses(lambda boat, doc: got.append((boat, doc)))
+        ground.watch_statuses()
         imp = raw_session(p)
         try:
             time.sleep(0.3)
@@ -266,7 +266,8 @@ def test_status_documents_and_the_fleet_status_helper(pair):
             imp.put(status_key(FLEET, 9), b"[1, 2]")
             imp.put(status_key(FLEET, 9), b"\xff\xfe")
             a.publish_status({"mode": "hold"})
-            assert wait_until(lambda: len(got) == 2 and ground.counters["status_dropped"] == 3)
+            assert wait_until(lambda: got.extend(ground.statuses()) or (len(got) == 2
+                                                                        and ground.counters["status_dropped"] == 3))
         finally:
             imp.close()
     docs = dict(got)
@@ -280,13 +281,6 @@ def test_status_documents_and_the_fleet_status_helper(pair):
 def test_formation_commands_validated_dropped_and_counted(pair):
     a, b, p = pair
     got_a, got_b = [], []
-
-    def bad_callback(cmd):
-        raise RuntimeError("daemon bug")
-
-    a.on_formation(got_a.append)
-    b.on_formation(bad_callback)
-    b.on_formation(got_b.append)            # still called after the failing one
     with FleetLink(connect_cfg(p)) as ground:
         imp = raw_session(p)
         try:
@@ -298,17 +292,20 @@ def test_formation_commands_validated_dropped_and_counted(pair):
                 imp.put(formation_command_key(FLEET), junk)
             sent = ground.publish_formation({"shape": "triangle", "at": 120, "over": 30,
                                              "profile": "values", "epoch": 4})
-            assert wait_until(lambda: got_a and got_b)
+            second = ground.publish_formation({"shape": "line", "at": 130, "epoch": 5})
+            assert wait_until(lambda: got_a.extend(a.take_formation_commands()) or got_b.extend(
+                b.take_formation_commands()) or (len(got_a) == 2 and len(got_b) == 2))
         finally:
             imp.close()
     assert sent == {"shape": "triangle", "at": 120.0, "over": 30.0, "profile": "values", "epoch": 4}
-    assert got_a == [sent] and got_b == [sent]
+    assert got_a == [sent, second] and got_b == [sent, second]    # every boat, each once, in order
+    assert a.take_formation_commands() == []                      # taken means gone
     for bus in (a, b):
-        assert bus.counters["formation_dropped"] == 5 and bus.counters["formation_received"] == 1
-    assert b.counters["callback_errors"] == 1 and a.counters["callback_errors"] == 0
+        assert bus.counters["formation_dropped"] == 5 and bus.counters["formation_received"] == 2
 
 
 def test_formation_queryable(pair):
+    """Queries are answered from the owner's loop (``poll``), here a thread that polls both buses."""
     a, b, p = pair
     a.serve_formation(lambda: {"shape": "rectangle", "epoch": 2, "at": 0.0})
 
@@ -316,7 +313,7 @@ def test_formation_queryable(pair):
         raise RuntimeError("no formation yet")
 
     b.serve_formation(broken)
-    with FleetLink(connect_cfg(p)) as ground:
+    with FleetLink(connect_cfg(p)) as ground, polling(a, b):
         time.sleep(0.3)
         assert ground.query_formation(timeout=2.0) == {1: {"shape": "rectangle", "epoch": 2, "at": 0.0}}
         assert ground.counters["query_errors"] == 1
@@ -330,7 +327,7 @@ def test_formation_queryable(pair):
 
 def test_client_mode_through_a_router_session():
     p = free_port()
-    with run_router(BusConfig(fleet=FLEET, mode="router", listen=(f"tcp/127.0.0.1:{p}",))):
+    with open_router(BusConfig(fleet=FLEET, mode="router", listen=(f"tcp/127.0.0.1:{p}",))):
         cfg = BusConfig(fleet=FLEET, mode="client", connect=(f"tcp/127.0.0.1:{p}",))
         with Bus(cfg, 1, [2]) as a, Bus(cfg, 2, [1]) as b:
             assert wait_until(lambda: a.alive(2) and b.alive(1))
@@ -360,7 +357,7 @@ def test_router_command_line_serves_clients_and_stops_on_sigterm():
     import subprocess
     import sys
     p = free_port()
-    router = subprocess.Popen([sys.executable, "-m", "usvctl.adapters.zenoh_bus", "router", "--fleet", FLEET,
+    router = subprocess.Popen([sys.executable, "-m", "usvctl", "router", "--name", FLEET,
                                "--listen", f"tcp/127.0.0.1:{p}"], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True)
     try:
@@ -446,7 +443,7 @@ def test_close_is_idempotent_and_the_bus_refuses_use_after_close():
     with pytest.raises(RuntimeError):
         bus.publish_state(st(1, 0.0))
     with pytest.raises(RuntimeError):
-        bus.on_formation(print)
+        bus.serve_formation(dict)
 
 
 def test_bad_boat_ids_refused_before_opening_a_session():
@@ -458,8 +455,8 @@ def test_bad_boat_ids_refused_before_opening_a_session():
 
 @pytest.mark.parametrize("mode, marker", [("exit-close", "closed"), ("exit-forgot", "done")])
 def test_a_process_using_the_bus_exits_promptly(mode, marker):
-    # exit-close: closes its buses; exit-forgot: never closes them (the exit safety net does;
-    # without it the interpreter waits forever for Zenoh's callback thread)
+    # exit-close: closes its buses; exit-forgot: never closes them (the bus declares no Python callback,
+    # so no Zenoh thread holds the interpreter; a callback subscriber would make it wait forever)
     child = spawn_peer(mode, str(free_port()))
     try:
         out, err = child.communicate(timeout=30)

@@ -7,7 +7,9 @@ import json
 import pytest
 import zenoh
 
-from usvctl.adapters.zenoh_bus import BusConfig, parse_formation_command
+from usvctl.adapters.zenoh_bus import zenoh_config
+from usvctl.config.bus import BusConfig
+from usvctl.core.bus_messages import parse_formation_command
 
 
 def test_defaults():
@@ -30,7 +32,7 @@ def test_every_key_is_a_zenoh_1x_key_and_reads_back(pki):
     settings = c.zenoh_settings()
     assert settings["transport/link/tx/lease"] == 1500
     assert settings["transport/link/tls/root_ca_certificate"] == str(pki / "fleet-ca.pem")
-    zc = c.zenoh_config()      # zenoh.Config.insert_json5 raises on an unknown key
+    zc = zenoh_config(c)       # zenoh.Config.insert_json5 raises on an unknown key
     for key, value in settings.items():
         assert json.loads(zc.get_json(key)) == value, key
     # the keys of zenoh 0.x that 1.x renamed are refused, so the test above means something

@@ -153,7 +153,7 @@ def test_negative_home_without_equals_sign(monkeypatch):
 
     def fake_open(self):
         seen["origin"] = self.spec.origin
-        seen["theta"] = self.fleet.state[0, 2]
+        seen["theta"] = self.plant.state[0, 2]
         raise Stop
 
     monkeypatch.setattr(cli.Simulator, "open_records", fake_open)

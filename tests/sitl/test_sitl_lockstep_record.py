@@ -114,7 +114,7 @@ def test_tlog_and_trace_format(tmp_path):
 
 
 def test_trace_reads_with_usvctl_report(tmp_path):
-    from usvctl.offline.report import read_trace, trace_header
+    from usvctl.offline.trace import read_trace, trace_header
     run = tmp_path / "r"
     run.mkdir()
     scripted_run(run)

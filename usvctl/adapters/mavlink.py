@@ -7,9 +7,8 @@ What it does, as ArduPilot expects a companion computer to behave:
   (MAV_TYPE_ONBOARD_CONTROLLER) once a second;
 - waits for the autopilot's heartbeat and asks for the streams it needs at the control rate with
   MAV_CMD_SET_MESSAGE_INTERVAL (GLOBAL_POSITION_INT, ATTITUDE; SYSTEM_TIME at 1 Hz);
-- turns telemetry (NED, yaw clockwise from North, body FRD, 1e-7 deg, cm/s) into the core's frames:
-  ENU plane of the fleet origin via pymap3d, theta = pi/2 - yaw, r = -yawspeed, body u forward,
-  v left from the ground velocity;
+- turns telemetry (NED, yaw clockwise from North, body FRD, 1e-7 deg, cm/s) into the core's
+  ``Measurement`` (ENU plane of the fleet origin via pymap3d, ``usvctl.core.frames.core_from_nav``);
 - commands the thrusters through RC_CHANNELS_OVERRIDE (channel 1 steering, channel 3 throttle; 0
   releases a channel) or MANUAL_CONTROL, and sets MANUAL / HOLD and arms through COMMAND_LONG.
 
@@ -28,12 +27,11 @@ from dataclasses import dataclass
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from usvctl.core.frames import local_from_geodetic, theta_from_yaw  # noqa: E402
-from usvctl.core.laws import Own  # noqa: E402
+from usvctl.core.controller import Measurement  # noqa: E402
+from usvctl.core.frames import core_from_nav, local_from_geodetic  # noqa: E402
 
 MAV = mavutil.mavlink
-ROVER_MODES = {"MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "FOLLOW": 6, "AUTO": 10,
-               "RTL": 11, "SMART_RTL": 12, "GUIDED": 15}
+ROVER_MODES = {name: number for number, name in mavutil.mode_mapping_rover.items()}   # ArduPilot Rover's
 STREAMS = (MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAV.MAVLINK_MSG_ID_ATTITUDE)  # at the control rate
 CLOCK_STREAM_HZ = 1.0   # SYSTEM_TIME only maps boot time to Unix time: once a second is plenty
 RECV_CHUNK = 65536     # bytes per socket read in poll()
@@ -52,6 +50,7 @@ class Telemetry:
     ve: float = math.nan             # m/s East
     yaw: float = math.nan            # rad, clockwise from North
     yawspeed: float = math.nan       # rad/s, FRD (clockwise positive)
+    hdg: float = math.nan            # rad, GLOBAL_POSITION_INT's heading (NaN when the vehicle sends none)
     pos_boot_s: float = math.nan
     att_boot_s: float = math.nan
     unix_s: float = math.nan         # SYSTEM_TIME time_unix_usec
@@ -62,14 +61,10 @@ class Telemetry:
     def complete(self) -> bool:
         return all(math.isfinite(v) for v in (self.lat, self.lon, self.vn, self.ve, self.yaw, self.yawspeed))
 
-    def core_state(self, origin: tuple[float, float, float]) -> Own:
-        """The boat in the core frame: ENU plane of origin, theta CCW from East, body FLU velocities."""
+    def measurement(self, origin: tuple[float, float, float]) -> Measurement:
+        """The boat in the core frame: ENU plane of origin, theta CCW from East, ground velocity, r CCW."""
         east, north, _ = local_from_geodetic(self.lat, self.lon, self.alt, origin)
-        theta = theta_from_yaw(self.yaw)
-        c, s = math.cos(theta), math.sin(theta)
-        u = self.ve * c + self.vn * s
-        v = -self.ve * s + self.vn * c
-        return Own(east, north, theta, u, v, -self.yawspeed)
+        return Measurement(east, north, *core_from_nav(self.yaw, self.vn, self.ve, self.yawspeed))
 
     def fleet_time(self) -> float:
         """Unix time of the newest sample on the autopilot's clock (boot time when SYSTEM_TIME is absent)."""
@@ -80,7 +75,10 @@ class AutopilotLink:
     """One autopilot over pymavlink; ``poll()`` reads what arrived, the ``send_*`` methods command it."""
 
     def __init__(self, url: str, *, sysid: int = 255, compid: int = MAV.MAV_COMP_ID_ONBOARD_COMPUTER,
-                 baud: int = 57600, target_system: int | None = None):
+                 baud: int = 57600, target_system: int | None = None, adopt: str = "boat"):
+        """``adopt``: whom to take as the vehicle when ``target_system`` is None: the first boat autopilot
+        heard ("boat", a daemon's own autopilot) or the first vehicle that reports a position
+        ("position", a relayed vehicle of any kind)."""
         self.url = url
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, baud=baud,
                                                dialect="ardupilotmega", autoreconnect=False,
@@ -91,6 +89,7 @@ class AutopilotLink:
         if hasattr(self.conn, "handle_eof"):
             self.conn.handle_eof = self.conn.handle_disconnect = self._closed
         self.target_system = target_system
+        self.adopt = adopt
         self.target_component = 1
         self.tm = Telemetry()
         self.counters = {"messages": 0, "bad_data": 0, "foreign": 0, "heartbeats": 0}
@@ -136,8 +135,10 @@ class AutopilotLink:
             self.counters["bad_data"] += 1
             return 0
         src = msg.get_srcSystem()
-        if kind == "HEARTBEAT" and self.target_system is None and msg.type == MAV.MAV_TYPE_SURFACE_BOAT:
-            self.target_system = src  # the first boat autopilot heard is ours
+        if self.target_system is None and (
+                (self.adopt == "boat" and kind == "HEARTBEAT" and msg.type == MAV.MAV_TYPE_SURFACE_BOAT)
+                or (self.adopt == "position" and kind == "GLOBAL_POSITION_INT")):
+            self.target_system = src  # the first boat autopilot (or vehicle with a position) heard is ours
         if src != self.target_system:
             self.counters["foreign"] += 1
             return 0
@@ -153,6 +154,7 @@ class AutopilotLink:
         elif kind == "GLOBAL_POSITION_INT":
             tm.lat, tm.lon, tm.alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
             tm.vn, tm.ve = msg.vx * 0.01, msg.vy * 0.01
+            tm.hdg = math.radians(msg.hdg * 0.01) if msg.hdg != 65535 else math.nan
             tm.pos_boot_s = msg.time_boot_ms * 1e-3
             tm.boot_s = max(_nan_to(tm.boot_s, 0.0), tm.pos_boot_s)
             return 1
@@ -230,10 +232,11 @@ class AutopilotLink:
     def release_overrides(self) -> None:
         self.conn.mav.rc_channels_override_send(self.target_system or 1, self.target_component, 0, 0, 0, 0, 0, 0, 0, 0)
 
-    def send_manual_control(self, steering: float, throttle: float) -> None:
-        """MANUAL_CONTROL with y = steering and z = throttle in [-1, 1] (scaled to +-1000)."""
-        y = int(round(max(-1.0, min(1.0, steering)) * 1000))
-        z = int(round(max(-1.0, min(1.0, throttle)) * 1000))
+    def send_manual_control_pwm(self, ch1: int, ch3: int) -> None:
+        """MANUAL_CONTROL carrying the pulses ch1 (steering) and ch3 (throttle): ArduPilot maps y, z in
+        +-1000 linearly onto RC_MIN..RC_MAX (1000-2000 us by default), so y = 2 (ch1 - 1500)."""
+        y = max(-1000, min(1000, 2 * (int(ch1) - 1500)))
+        z = max(-1000, min(1000, 2 * (int(ch3) - 1500)))
         self.conn.mav.manual_control_send(self.target_system or 1, 0, y, z, 0, 0)
 
     def _command(self, command: int, *params: float) -> None:

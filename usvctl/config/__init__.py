@@ -6,6 +6,5 @@ naming the file and the field.
 """
 
 from usvctl.config.scenario import (  # noqa: F401
-    AUTO_OVER_FACTOR, DEFAULT_ORIGIN, BoatConfig, ConfigError, Scenario, auto_over, load_scenario,
-    scenario_from_dict,
+    DEFAULT_ORIGIN, BoatConfig, ConfigError, Scenario, load_scenario, scenario_from_dict,
 )

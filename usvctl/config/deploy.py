@@ -16,12 +16,10 @@ A fleet file is a scenario file (``usvctl.config``) with these extra keys, so ``
 
 from __future__ import annotations
 
-import signal
-import threading
 from dataclasses import dataclass
 
 from usvctl.config import ConfigError, Scenario
-from usvctl.adapters.zenoh_bus import BusConfig
+from usvctl.config.bus import BusConfig
 
 DEFAULT_FLEET = "fleet"
 
@@ -54,6 +52,12 @@ def start_time(sc: Scenario, override: float | None) -> float:
     raise ConfigError(sc.source, "start", "no start time: give `start:` (fleet Unix time of t = 0) or --start")
 
 
+def freshness_thresholds(sc: Scenario) -> tuple[float, float]:
+    """(stale_after_s, lost_after_s) of the fleet's ``zenoh:`` section (BusConfig's defaults otherwise)."""
+    z = sc.raw.get("zenoh") or {}
+    return (float(z.get("stale_after_s", BusConfig.stale_after_s)), float(z.get("lost_after_s", BusConfig.lost_after_s)))
+
+
 def boat_raw(sc: Scenario, boat_id: int) -> dict:
     return next(b for b in sc.raw["boats"] if b["id"] == boat_id)
 
@@ -76,13 +80,3 @@ def mavlink_url(sc: Scenario, boat_id: int, override: str | None) -> str:
     if not url:
         raise ConfigError(sc.source, f"boats[id={boat_id}].mavlink", "no autopilot link: give `mavlink:` or --mavlink")
     return url
-
-
-def stop_on_signals(stop: threading.Event) -> None:
-    """SIGTERM and SIGINT set ``stop`` (the process then goes neutral and closes its links itself);
-    outside the main thread (tests) the signals are left alone."""
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        try:
-            signal.signal(sig, lambda *_: stop.set())
-        except ValueError:
-            pass

@@ -9,23 +9,19 @@ from __future__ import annotations
 
 import copy
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import jsonschema
 import yaml
 
 from usvctl.config import schema
-from usvctl.core.formation import LAWS_ROOT, Formation, FormationError, Member, ShapeChange
+from usvctl.core.formation import LAWS_ROOT, Formation, FormationError, Member, ShapeChange, auto_over
+from usvctl.core.mixer import DEFAULT_ACTUATORS
 from usvctl.core.model import VesselParams
 from usvctl.core.trajectory import Trajectory, from_config as trajectory_from_config
 
 DEFAULT_D = 1.0
 DEFAULT_LAMBDA = (0.4, 0.4)
-AUTO_OVER_FACTOR = 4.0   # over = factor * longest slot path / leader speed: peak slot speed (1.875 x mean
-#                          for the quintic smoothstep) stays below half the leader's, so no boat backs up
-AUTO_OVER_MIN = 5.0
 DEFAULT_ORIGIN = (-35.363262, 149.165237, 584.0)  # ArduPilot SITL's home (CMAC), when a file names none
 
 
@@ -52,6 +48,17 @@ class BoatConfig:
     initial: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
+@dataclass(frozen=True)
+class Fault:
+    """A boat taken off the bus in ``usvctl sim`` / ``check`` (see ``usvctl.offline.sim``): ``silent`` (its
+    states stop reaching the others) or ``killed`` (its daemon dies), from ``at`` for ``duration`` s."""
+
+    boat: int
+    at: float
+    kind: str
+    duration: float = math.inf
+
+
 @dataclass
 class Scenario:
     name: str
@@ -68,33 +75,10 @@ class Scenario:
     tolerance_angle: float = 0.001
     origin: tuple[float, float, float] = DEFAULT_ORIGIN
     check_limits: dict = field(default_factory=dict)
+    faults: list[Fault] = field(default_factory=list)
 
     def boat(self, boat_id: int) -> BoatConfig:
         return next(b for b in self.boats if b.id == boat_id)
-
-
-def _path_str(path) -> str:
-    out = ""
-    for part in path:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def _schema_message(err: jsonschema.ValidationError) -> tuple[str, str]:
-    """A short, field-named message for the most specific schema error."""
-    if err.context:  # oneOf / anyOf: report the branch that went deepest
-        err = max(err.context, key=lambda e: len(e.absolute_path))
-    where = _path_str(err.absolute_path)
-    if err.validator == "additionalProperties":
-        patterns = err.schema.get("patternProperties", {})
-        extra = sorted(k for k in err.instance if k not in err.schema.get("properties", {})
-                       and not any(re.search(p, k) for p in patterns))
-        return where, f"unknown key{'s' if len(extra) > 1 else ''} {', '.join(map(repr, extra))}"
-    if err.validator == "required":
-        return where, err.message.replace("is a required property", "is missing")
-    if err.validator == "exclusiveMinimum":
-        return where, f"must be > {err.validator_value}, got {err.instance!r}"
-    return where, err.message
 
 
 class _DuplicateKey(yaml.YAMLError):
@@ -116,18 +100,6 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                 raise _DuplicateKey(f"line {mark.line + 1}, column {mark.column + 1}", f"key {key!r} given twice")
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
-
-
-def _non_finite_path(data, path=()) -> tuple | None:
-    """Path of the first NaN or infinity in a parsed document (YAML's .nan / .inf), or None."""
-    if isinstance(data, float) and not math.isfinite(data):
-        return path
-    items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(data, list) else ()
-    for k, v in items:
-        found = _non_finite_path(v, path + (k,))
-        if found is not None:
-            return found
-    return None
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -158,14 +130,12 @@ def scenario_from_dict(data, source: str = "<scenario>") -> Scenario:
     if isinstance(data.get("shapes"), dict):  # YAML reads `2: {...}` with an integer key; JSON Schema wants text
         data["shapes"] = {name: {str(k): v for k, v in entries.items()} if isinstance(entries, dict) else entries
                           for name, entries in data["shapes"].items()}
-    bad = _non_finite_path(data)
-    if bad is not None:
-        raise ConfigError(source, _path_str(bad), "must be a finite number")
-    validator = jsonschema.Draft202012Validator(schema.SCENARIO)
-    errors = sorted(validator.iter_errors(data), key=lambda e: (list(map(str, e.absolute_path)), e.message))
-    if errors:
-        where, message = _schema_message(jsonschema.exceptions.best_match(errors))
-        raise ConfigError(source, where, message)
+    if isinstance((data.get("sitl") or {}).get("sysids"), dict):  # boat ids as keys, like the shapes
+        data["sitl"]["sysids"] = {str(k): v for k, v in data["sitl"]["sysids"].items()}
+    try:
+        schema.validate(data, schema.SCENARIO)
+    except schema.SchemaViolation as exc:
+        raise ConfigError(source, exc.field, exc.message) from None
     try:
         return _resolve(data, source)
     except FormationError as exc:
@@ -265,7 +235,7 @@ def _resolve(data: dict, source: str) -> Scenario:
     roots = _root_places(members, trajectories)
     provisional = [ShapeChange(c.at, c.shape, 0.0 if c.over == "auto" else float(c.over), c.profile)
                    for c in schedule]
-    formation = Formation(members, shapes, provisional, roots)
+    formation = Formation(members, shapes, provisional, roots, {i: trajectories[i] for i in roots})
     formation.schedule = _resolve_auto_over(formation, schedule, trajectories)
     for k, c in enumerate(data.get("schedule", [])):
         c["over"] = formation.schedule[k].over if "over" in c else 0.0
@@ -276,14 +246,22 @@ def _resolve(data: dict, source: str) -> Scenario:
         m = members[b["id"]]
         vessel = VesselParams(**{**base_vessel, **b.get("vessel", {})})
         lam = tuple(b.get("lambda", defaults.get("lambda", DEFAULT_LAMBDA)))
-        actuators = b.get("actuators", defaults.get("actuators"))
+        actuators = None if m.law == "virtual" else (b.get("actuators") or defaults.get("actuators")
+                                                     or DEFAULT_ACTUATORS)
         boats.append(BoatConfig(m.id, m.law, m.neighbours, m.d, lam, vessel, actuators, m.side,
                                 trajectories.get(m.id)))
-        b.update({"lambda": list(lam), "vessel": vessel.__dict__.copy(), "actuators": actuators})
+        b.update({"lambda": list(lam), "vessel": vessel.__dict__.copy()})
+        if actuators is not None:
+            b["actuators"] = actuators
         if m.law != "virtual":  # a virtual vehicle has no offset point: d stays out of the resolved file
             b["d"] = m.d
     _place_initial(boats, boats_raw, formation, trajectories, fail)
 
+    faults = []
+    for k, f in enumerate(data.get("faults", [])):
+        if f["boat"] not in members:
+            raise fail(f"faults[{k}].boat", f"unknown boat {f['boat']} (boats are {sorted(members)})")
+        faults.append(Fault(f["boat"], float(f["at"]), f["kind"], float(f.get("duration", math.inf))))
     sim = data.get("sim", {})
     tol = data.get("tolerance", {})
     origin = data.get("origin")
@@ -293,7 +271,7 @@ def _resolve(data: dict, source: str) -> Scenario:
         evaluation=sim.get("evaluation", "zoh"), record_every=int(sim.get("record_every", 1)),
         tolerance_l=float(tol.get("l", 0.01)), tolerance_angle=float(tol.get("angle", 0.001)),
         origin=(origin["lat"], origin["lon"], origin.get("alt", 0.0)) if origin else DEFAULT_ORIGIN,
-        check_limits=data.get("check", {}),
+        check_limits=data.get("check", {}), faults=faults,
     )
 
 
@@ -311,13 +289,6 @@ def _root_places(members, trajectories) -> dict[int, tuple[float, float]]:
         off = members[i].d
         places[i] = (c * dx + s * dy - off, -s * dx + c * dy)
     return places
-
-
-def auto_over(formation: Formation, from_shape: str, to_shape: str, leader: Trajectory, at: float) -> float:
-    """``over: auto`` in seconds: AUTO_OVER_FACTOR * longest slot path / leader speed at the change."""
-    move = formation.transition_path_length(from_shape, to_shape)
-    q = leader.at(at)
-    return max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / max(math.hypot(q.vx, q.vy), 1e-3))
 
 
 def _resolve_auto_over(formation: Formation, schedule: list[ShapeChange], trajectories) -> list[ShapeChange]:

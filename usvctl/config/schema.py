@@ -1,20 +1,38 @@
-"""JSON Schema (draft 2020-12) of a scenario or fleet YAML file, checked with the jsonschema library.
+"""JSON Schema (draft 2020-12) of every section of a scenario or fleet file, checked with jsonschema.
+
+One schema serves usvctl and the SITL alike: the scenario (``SCENARIO``) with its deployment sections
+(``ZENOH``, ``DAEMON``, ``SITL``, per-boat ``mavlink`` / ``zenoh``), the SITL's own fleet files
+(``SITL_FLEET``), and the formation command that travels on the bus (``FORMATION_COMMAND``).
 
 Structure only: types, ranges, required and unknown keys. What needs the whole file (neighbours that
-exist, cycles, singular l-l places) is checked by ``usvctl.config`` after this.
+exist, cycles, singular l-l places, files that exist) is checked by the code that resolves it.
+``validate`` raises ``SchemaViolation`` with the dotted field (``boats[2].vessel.m11``) and a short
+message; the callers prefix the file.
 """
 
 from __future__ import annotations
 
+import math
+import re
+
+import jsonschema
+
 _num = {"type": "number"}
 _pos = {"type": "number", "exclusiveMinimum": 0}
 _nonneg = {"type": "number", "minimum": 0}
+_bool = {"type": "boolean"}
 _xy = {"type": "array", "items": _num, "minItems": 2, "maxItems": 2}
 _pair_pos = {"type": "array", "items": _pos, "minItems": 2, "maxItems": 2}
+_text = {"type": "string", "minLength": 1}
 
 
-def _obj(properties: dict, required: tuple[str, ...] = ()) -> dict:
-    return {"type": "object", "properties": properties, "required": list(required), "additionalProperties": False}
+def _range(lo: float, hi: float) -> dict:
+    return {"type": "number", "minimum": lo, "maximum": hi}
+
+
+def _obj(properties: dict, required: tuple[str, ...] = (), **extra) -> dict:
+    return {"type": "object", "properties": properties, "required": list(required), "additionalProperties": False,
+            **extra}
 
 
 VESSEL = _obj({k: _pos for k in ("m11", "m22", "m33", "d11", "d22", "d33")})
@@ -56,6 +74,42 @@ TRAJECTORY = {
 INITIAL = _obj({"x": _num, "y": _num, "heading_deg": _num, "u": _num, "v": _num, "r": _num,
                 "slot_offset": _xy, "heading_offset_deg": _num})
 
+# ---- the Zenoh bus (usvctl.config.bus) ------------------------------------------------------------------
+FLEET_NAME = {"type": "string", "pattern": "^[A-Za-z0-9_][A-Za-z0-9_.-]*$"}
+ENDPOINT = {"type": "string", "pattern": r"^(tcp|tls|udp|quic|ws|unixsock-stream|unixpipe|vsock|serial)/\S+$"}
+_endpoints = {"type": "array", "items": ENDPOINT}
+TLS = _obj({"root_ca": _text, "certificate": _text, "private_key": _text, "mutual": _bool, "verify_name": _bool},
+           ("root_ca",), dependentRequired={"certificate": ["private_key"], "private_key": ["certificate"]},
+           **{"if": {"properties": {"mutual": {"const": True}}, "required": ["mutual"]},
+              "then": {"required": ["certificate"]}})
+AUTH = _obj({"user": _text, "password": _text, "dictionary_file": _text}, minProperties=1,
+            dependentRequired={"user": ["password"], "password": ["user"]})
+ZENOH = _obj({
+    "fleet": FLEET_NAME, "mode": {"enum": ["peer", "client", "router"]}, "listen": _endpoints, "connect": _endpoints,
+    "lease_s": {"type": "number", "minimum": 0.001}, "keep_alive": {"type": "integer", "minimum": 1},
+    "stale_after_s": _pos, "lost_after_s": _pos, "accel_filter_s": _nonneg, "tls": TLS, "auth": AUTH,
+})
+BOAT_ZENOH = _obj({"listen": _endpoints, "connect": _endpoints, "tls": TLS, "auth": AUTH})
+
+# ---- the daemon's policy (usvctl.config.deploy) ---------------------------------------------------------
+DAEMON = _obj({"rate_hz": _range(1, 50), "take_manual": _bool, "arm": _bool, "disarm_on_exit": _bool,
+               "neighbour_timeout_s": _pos, "command": {"enum": ["rc_override", "manual_control"]},
+               "heartbeat_timeout_s": _pos})
+
+# ---- the simulator's own settings (sitl.environment) ------------------------------------------------------
+SITL = _obj({
+    "rate_hz": _range(1, 2000),
+    "seed": {"type": "integer", "minimum": 0},
+    "current": _obj({"east": _num, "north": _num}),
+    "wind": _obj({"speed": _range(0, 100), "from_deg": _num, "coeff": _nonneg}),
+    "noise": _obj({"position_m": _range(0, 1000), "heading_deg": _range(0, 180)}),
+    "latency_s": _range(0, 10), "loss": _range(0, 1), "thruster_tau_s": _range(0, 10),
+    "sysids": {"type": "object", "patternProperties": {"^[0-9]+$": {"type": "integer", "minimum": 1, "maximum": 254}},
+               "additionalProperties": False},
+})
+
+ORIGIN = _obj({"lat": _range(-90, 90), "lon": _range(-180, 180), "alt": _range(-1e4, 1e5)}, ("lat", "lon"))
+
 BOAT = _obj({
     "id": {"type": "integer", "minimum": 1, "maximum": 250},
     "law": {"enum": ["virtual", "track", "lpsi", "ll"]},
@@ -67,18 +121,17 @@ BOAT = _obj({
     "initial": INITIAL,
     "vessel": VESSEL,
     "actuators": ACTUATORS,
-    "mavlink": {"type": "string", "minLength": 1},
-    "zenoh": {"type": "object"},
+    "mavlink": _text,
+    "zenoh": BOAT_ZENOH,
 }, ("id", "law"))
 
 SHAPE_VALUES = _obj({"l": {"oneOf": [_pos, _pair_pos]}, "psi_deg": _num})
 
 SCENARIO = _obj({
-    "name": {"type": "string", "minLength": 1},
+    "name": _text,
     "description": {"type": "string"},
     "duration": _pos,
-    "origin": _obj({"lat": {"type": "number", "minimum": -90, "maximum": 90},
-                    "lon": {"type": "number", "minimum": -180, "maximum": 180}, "alt": _num}, ("lat", "lon")),
+    "origin": ORIGIN,
     "sim": _obj({"dt": _pos, "controller_rate_hz": {"type": "number", "exclusiveMinimum": 0, "maximum": 1000},
                  "evaluation": {"enum": ["zoh", "continuous"]}, "record_every": {"type": "integer", "minimum": 1}}),
     "tolerance": _obj({"l": _pos, "angle": _pos}),
@@ -90,14 +143,115 @@ SCENARIO = _obj({
     "schedule": {"type": "array", "minItems": 1, "items": _obj({
         "at": _nonneg, "shape": {"type": "string"}, "over": {"oneOf": [_nonneg, {"const": "auto"}]},
         "profile": {"enum": ["step", "values", "slots"]}}, ("at", "shape"))},
-    "fleet": {"type": "string", "pattern": "^[A-Za-z0-9_.-]+$"},
-    "sitl": {"type": "object"},  # simulator-only settings, validated by sitl.environment
+    "fleet": FLEET_NAME,
+    "sitl": SITL,
     "start": _nonneg,
-    "zenoh": {"type": "object"},
-    "daemon": _obj({"rate_hz": {"type": "number", "minimum": 1, "maximum": 50}, "take_manual": {"type": "boolean"},
-                    "arm": {"type": "boolean"}, "disarm_on_exit": {"type": "boolean"},
-                    "neighbour_timeout_s": _pos, "command": {"enum": ["rc_override", "manual_control"]},
-                    "heartbeat_timeout_s": _pos}),
-    "check": _obj({"max_abs_r": _pos, "max_sway": _pos, "min_separation": _nonneg, "max_saturated_fraction": {"type": "number",
-                                                                                     "minimum": 0, "maximum": 1}}),
+    "zenoh": ZENOH,
+    "daemon": DAEMON,
+    "faults": {"type": "array", "items": _obj({"boat": {"type": "integer"}, "at": _nonneg,
+                                               "kind": {"enum": ["silent", "killed"]}, "duration": _pos},
+                                              ("boat", "at", "kind"))},
+    "check": _obj({"max_abs_r": _pos, "max_sway": _pos, "min_separation": _nonneg,
+                   "max_saturated_fraction": _range(0, 1)}),
 }, ("name", "duration", "boats"))
+
+# A fleet file of the SITL alone (no name / duration): hulls at absolute places. Keys it does not know are
+# left alone at the top and in a boat, so that other tools' files can be given as they are.
+SITL_FLEET = {
+    "type": "object",
+    "properties": {
+        "origin": ORIGIN, "vessel": VESSEL, "actuators": ACTUATORS, "sitl": SITL,
+        "boats": {"type": "array", "minItems": 1, "items": {
+            "type": "object", "required": ["id"],
+            "properties": {
+                "id": {"type": "integer"}, "law": {"type": "string"}, "vessel": VESSEL, "actuators": ACTUATORS,
+                "initial": _obj({"x": _num, "y": _num, "heading_deg": _num, "u": _num, "v": _num, "r": _num},
+                                ("x", "y", "heading_deg")),
+            },
+            "if": {"not": {"properties": {"law": {"const": "virtual"}}, "required": ["law"]}},
+            "then": {"required": ["initial"]}}},
+    },
+    "required": ["boats"],
+}
+
+FORMATION_COMMAND = _obj({"shape": _text, "at": _nonneg, "over": {"oneOf": [_nonneg, {"const": "auto"}]},
+                          "profile": {"enum": ["step", "values", "slots"]},
+                          "epoch": {"type": "integer", "minimum": 0, "maximum": 65535}}, ("shape", "at", "epoch"))
+
+
+class SchemaViolation(ValueError):
+    """``field`` (dotted path, "" for the top) and ``message`` of the first problem found."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(f"{field}: {message}" if field else message)
+        self.field, self.message = field, message
+
+
+def path_str(path) -> str:
+    """``boats[2].vessel.m11`` of a path of keys and indices."""
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _join(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _message(err: jsonschema.ValidationError) -> tuple[str, str]:
+    """A short, field-named message for the most specific schema error."""
+    if err.context:  # oneOf / anyOf: report the branch that went deepest
+        err = max(err.context, key=lambda e: len(e.absolute_path))
+    where = path_str(err.absolute_path)
+    if err.validator == "additionalProperties":
+        patterns = err.schema.get("patternProperties", {})
+        extra = sorted(k for k in err.instance if k not in err.schema.get("properties", {})
+                       and not any(re.search(p, k) for p in patterns))
+        if len(extra) == 1:
+            return _join(where, extra[0]), f"unknown key {extra[0]!r}"
+        return where, f"unknown keys {', '.join(map(repr, extra))}"
+    if err.validator == "required":
+        missing = next(k for k in err.validator_value if k not in err.instance)
+        return _join(where, missing), f"{missing!r} is missing"
+    if err.validator == "dependentRequired":
+        for key, needs in err.validator_value.items():
+            lacking = [k for k in needs if key in err.instance and k not in err.instance]
+            if lacking:
+                return _join(where, lacking[0]), f"{key} and {lacking[0]} go together: {lacking[0]!r} is missing"
+    if err.validator == "exclusiveMinimum":
+        return where, f"must be > {err.validator_value}, got {err.instance!r}"
+    if err.validator == "minProperties" and err.validator_value == 1:
+        return where, "must not be empty"
+    return where, err.message
+
+
+def non_finite_path(data, path=()) -> tuple | None:
+    """Path of the first NaN or infinity in a parsed document (YAML's .nan / .inf, JSON's NaN), or None."""
+    if isinstance(data, float) and not math.isfinite(data):
+        return path
+    items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(data, list) else ()
+    for k, v in items:
+        found = non_finite_path(v, path + (k,))
+        if found is not None:
+            return found
+    return None
+
+
+_validators: dict[int, jsonschema.Draft202012Validator] = {}
+
+
+def validate(instance, schema: dict) -> None:
+    """Raise ``SchemaViolation`` for the first problem of ``instance`` against ``schema`` (non-finite numbers
+    first: NaN fails no comparison and infinity passes "> 0")."""
+    bad = non_finite_path(instance)
+    if bad is not None:
+        raise SchemaViolation(path_str(bad), "must be a finite number")
+    v = _validators.get(id(schema))
+    if v is None:
+        v = _validators[id(schema)] = jsonschema.Draft202012Validator(schema)
+    # a missing key first (it explains the others), then by place and message: the same input, the same error
+    errors = sorted(v.iter_errors(instance),
+                    key=lambda e: (list(map(str, e.absolute_path)), e.validator != "required", e.message))
+    if errors:
+        raise SchemaViolation(*_message(jsonschema.exceptions.best_match(errors)))

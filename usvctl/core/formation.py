@@ -31,6 +31,9 @@ LAWS_FOLLOWER = ("lpsi", "ll")
 LAWS_ROOT = ("virtual", "track")
 PROFILES = ("step", "values", "slots")
 SIN_MIN_GEOMETRY = 0.2   # an l-l slot closer than this to collinear with its neighbours is refused
+AUTO_OVER_FACTOR = 4.0   # over = factor * longest slot path / leader speed: peak slot speed (1.875 x mean
+#                          for the quintic smoothstep) stays below half the leader's, so no boat backs up
+AUTO_OVER_MIN = 5.0
 
 
 class FormationError(ValueError):
@@ -132,6 +135,7 @@ class Formation:
     shapes: dict[str, dict[int, dict]]
     schedule: list[ShapeChange]
     roots: dict[int, tuple[float, float]] = field(default_factory=dict)
+    trajectories: dict = field(default_factory=dict)   # the leaders' paths (for ``over: auto``)
 
     def __post_init__(self) -> None:
         self.order = topological_order(self.members)
@@ -179,6 +183,18 @@ class Formation:
             prev = places
         longest = max(lengths.values(), default=0.0)
         return longest
+
+    def command(self, shape: str, at: float, over, profile: str, leader) -> ShapeChange:
+        """Change to ``shape`` at schedule time ``at`` over ``over`` seconds (or "auto", from the ``leader``
+        path's speed then); later entries of the schedule are replaced by it (a new command overrides what
+        was planned after it). ``ValueError`` for an unknown shape."""
+        if shape not in self.shapes:
+            raise ValueError(f"unknown shape {shape!r} (shapes are {sorted(self.shapes)})")
+        if over == "auto":
+            over = auto_over(self, self.active(at)[1].shape, shape, leader, at)
+        change = ShapeChange(at, shape, float(over), profile)
+        self.schedule = sorted([c for c in self.schedule if c.at < at] + [change], key=lambda c: c.at)
+        return change
 
     # ---- desired values in time ---------------------------------------------------------------------------
     def active(self, t: float) -> tuple[ShapeChange | None, ShapeChange]:
@@ -279,3 +295,10 @@ def _distance_and_angle(p, q) -> tuple[Desired, Desired]:
     ang_dot = (rx * vy - ry * vx) / (l * l)
     ang_dd = (rx * ay - ry * ax) / (l * l) - 2.0 * l_dot * ang_dot / l
     return Desired(l, l_dot, l_dd), Desired(math.atan2(ry, rx), ang_dot, ang_dd)
+
+
+def auto_over(formation: Formation, from_shape: str, to_shape: str, leader, at: float) -> float:
+    """``over: auto`` in seconds: AUTO_OVER_FACTOR * longest slot path / leader speed at the change."""
+    move = formation.transition_path_length(from_shape, to_shape)
+    q = leader.at(at)
+    return max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / max(math.hypot(q.vx, q.vy), 1e-3))

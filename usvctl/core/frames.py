@@ -24,6 +24,12 @@ def wrap_2pi(angle: float) -> float:
     return 0.0 if r >= TWO_PI else r
 
 
+def offset_point(x: float, y: float, theta: float, d: float) -> tuple[float, float]:
+    """The point p at offset d ahead of the centre of mass (x, y) along the heading theta: the point every
+    law of the seed controls (p = c + d e(theta))."""
+    return x + d * math.cos(theta), y + d * math.sin(theta)
+
+
 def yaw_from_theta(theta: float) -> float:
     """NED yaw (clockwise from North, wrapped to [-pi, pi)) of a core heading theta (CCW from East)."""
     return wrap_pi(math.pi / 2.0 - theta)
@@ -52,6 +58,29 @@ def frd_from_flu(forward: float, left: float, up: float = 0.0) -> tuple[float, f
 def flu_from_frd(forward: float, right: float, down: float = 0.0) -> tuple[float, float, float]:
     """(forward, left, up) of a body FRD vector."""
     return forward, -right, -down
+
+
+def body_velocity(theta: float, vx: float, vy: float) -> tuple[float, float]:
+    """(u forward, v left) in the body frame at heading theta of a world (east, north) velocity."""
+    c, s = math.cos(theta), math.sin(theta)
+    return c * vx + s * vy, -s * vx + c * vy
+
+
+def core_from_nav(yaw: float, vn: float, ve: float, yawspeed: float) -> tuple[float, float, float, float]:
+    """(theta, vx, vy, r) of the core from what an ArduPilot autopilot reports (ATTITUDE yaw and yawspeed,
+    GLOBAL_POSITION_INT velocity): heading CCW from East, ground velocity (east, north), yaw rate CCW.
+    The one MAVLink-to-core conversion: the daemon, the relay and (inverted) the SITL use it."""
+    east, north, _ = enu_from_ned(vn, ve, 0.0)
+    _, _, r = flu_from_frd(0.0, 0.0, yawspeed)   # a rate about the down axis is minus the rate about up
+    return theta_from_yaw(yaw), east, north, r
+
+
+def nav_from_core(theta: float, vx: float, vy: float, r: float) -> tuple[float, float, float, float]:
+    """(yaw, vn, ve, yawspeed) as an autopilot reports them, of a core heading, ground velocity and yaw rate:
+    the inverse of ``core_from_nav``."""
+    vn, ve, _ = ned_from_enu(vx, vy, 0.0)
+    _, _, yawspeed = frd_from_flu(0.0, 0.0, r)
+    return yaw_from_theta(theta), vn, ve, yawspeed
 
 
 def local_from_geodetic(lat_deg: float, lon_deg: float, alt_m: float,

@@ -43,7 +43,9 @@ class Own(NamedTuple):
 
 
 class Neighbour(NamedTuple):
-    """A reference body's centre of mass: position, velocity and acceleration (world), heading and its rates."""
+    """A reference body's centre of mass: position, velocity and acceleration (world), heading and its rates.
+
+    The laws read these by name, so a bus ``NeighbourState`` (same field names) serves as well."""
 
     x: float
     y: float
@@ -117,7 +119,7 @@ def _relative(k: PointKinematics, nb: Neighbour):
     """p seen from a neighbour's centre of mass (Eq. 12-13, 34): distance l, unit direction (ca, sa), l',
     alpha', the input-free relative acceleration (dax, day), and cos, sin of gamma = alpha - theta."""
     px, py, pvx, pvy, bx, by, c, s = k
-    nx, ny, nvx, nvy, nax, nay = nb[:6]
+    nx, ny, nvx, nvy, nax, nay = nb.x, nb.y, nb.vx, nb.vy, nb.ax, nb.ay
     rx, ry = px - nx, py - ny
     wx, wy = pvx - nvx, pvy - nvy
     l = math.hypot(rx, ry)

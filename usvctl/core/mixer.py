@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 KINDS = ("linear", "quadratic")
 TWIN_PRIORITIES = ("torque", "force", "scale")
@@ -76,9 +77,9 @@ class ThrustCurve:
 
     def thrust(self, cmd: float) -> float:
         """Thrust [N] for a command, clipped to [-1, 1] (NaN gives NaN)."""
-        if math.isnan(cmd):
+        if cmd != cmd:
             return math.nan
-        c = _clip(cmd, -1.0, 1.0)
+        c = -1.0 if cmd < -1.0 else 1.0 if cmd > 1.0 else cmd
         shape = c if self.kind == "linear" else c * abs(c)
         return shape * (self.max_forward if c >= 0 else self.max_reverse)
 
@@ -93,8 +94,7 @@ class ThrustCurve:
         return (c if thrust >= 0 else -c), saturated
 
 
-@dataclass(frozen=True)
-class MixResult:
+class MixResult(NamedTuple):
     """Commands (twin: (left, right); rudder: (throttle, rudder)) and the F, T they really produce."""
 
     commands: tuple[float, float]

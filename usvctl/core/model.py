@@ -11,7 +11,7 @@ World frame: a local East-North plane, heading theta counter-clockwise from East
 A state is the row ``[x, y, theta, u, v, r]``; a fleet is an array of shape (N, 6). ``u`` and ``v`` are
 velocities through the water: a uniform current (world frame) only adds to the kinematics, which is
 Fossen's relative-velocity form of Eq. 1 for an irrotational current. External forces (wind) are
-body-frame ``[Fx, Fy, Mz]`` added to the right-hand sides.
+world-frame forces turned into the body frame and added to the right-hand sides.
 """
 
 from __future__ import annotations
@@ -54,6 +54,10 @@ class FleetParams:
         self.m11, self.m22, self.m33 = as_array("m11"), as_array("m22"), as_array("m33")
         self.d11, self.d22, self.d33 = as_array("d11"), as_array("d22"), as_array("d33")
         self.inv_m11, self.inv_m22, self.inv_m33 = 1 / self.m11, 1 / self.m22, 1 / self.m33
+        # Eq. 1 divided through by the inertias, the coefficients the vectorised step uses
+        self.a_u, self.b_u = self.m22 / self.m11, self.d11 / self.m11      # u' = F/m11 + a_u v r - b_u u
+        self.a_v, self.b_v = self.m11 / self.m22, self.d22 / self.m22      # v' = Fy/m22 - a_v u r - b_v v
+        self.a_r, self.b_r = (self.m22 - self.m11) / self.m33, self.d33 / self.m33   # r' = T/m33 - a_r u v - b_r r
 
 
 def body_accelerations(p: VesselParams, u: float, v: float, r: float, F: float, T: float) -> tuple[float, float, float]:
@@ -79,10 +83,12 @@ def world_accelerations(p: VesselParams, theta: float, u: float, v: float, r: fl
 
 
 def derivatives(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetParams,
-                current: np.ndarray | None = None, external: np.ndarray | None = None) -> np.ndarray:
+                current: np.ndarray | None = None, wind_en: np.ndarray | None = None) -> np.ndarray:
     """Time derivative of a fleet state (N, 6) under Eq. 1, vectorised over the N boats.
 
-    ``current`` is a world-frame (2,) or (N, 2) water velocity; ``external`` a body-frame (N, 3) force.
+    ``current`` is a world-frame (2,) or (N, 2) water velocity (it adds to the kinematics only: u, v are
+    through the water); ``wind_en`` a world-frame (2,) or (N, 2) force [N] on each hull, turned into the body
+    frame at the state's heading (it adds to the surge and sway equations).
     """
     x_t = state.T
     theta, u, v, r = x_t[THETA], x_t[U], x_t[V], x_t[R]
@@ -92,10 +98,15 @@ def derivatives(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetParams
     o[X] = u * c - v * s
     o[Y] = u * s + v * c
     o[THETA] = r
-    fx, fy, mz = (F, 0.0, T) if external is None else (F + external[:, 0], external[:, 1], T + external[:, 2])
-    o[U] = (fx + fp.m22 * v * r - fp.d11 * u) * fp.inv_m11
-    o[V] = (fy - fp.m11 * u * r - fp.d22 * v) * fp.inv_m22
-    o[R] = (mz - (fp.m22 - fp.m11) * u * v - fp.d33 * r) * fp.inv_m33
+    fx = F * fp.inv_m11
+    if wind_en is not None:
+        w = np.asarray(wind_en, dtype=float).reshape(-1, 2)
+        fx = fx + (w[:, 0] * c + w[:, 1] * s) * fp.inv_m11
+        o[V] = (-w[:, 0] * s + w[:, 1] * c) * fp.inv_m22 - fp.a_v * u * r - fp.b_v * v
+    else:
+        o[V] = -(fp.a_v * u * r + fp.b_v * v)
+    o[U] = fx + fp.a_u * v * r - fp.b_u * u
+    o[R] = T * fp.inv_m33 - fp.a_r * u * v - fp.b_r * r
     if current is not None:
         cur = np.asarray(current, dtype=float).reshape(-1, 2)
         o[X] += cur[:, 0]
@@ -103,37 +114,22 @@ def derivatives(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetParams
     return out
 
 
-def rk4_step(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetParams, dt: float,
-             current: np.ndarray | None = None, external: np.ndarray | None = None) -> np.ndarray:
-    """One classical fourth-order Runge-Kutta step of length dt with F, T held (zero-order hold)."""
-    k1 = derivatives(state, F, T, fp, current, external)
-    k2 = derivatives(state + (0.5 * dt) * k1, F, T, fp, current, external)
-    k3 = derivatives(state + (0.5 * dt) * k2, F, T, fp, current, external)
-    k4 = derivatives(state + dt * k3, F, T, fp, current, external)
-    return state + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-
-
-def rk4_step_scalar(p: VesselParams, state, F: float, T: float, dt: float) -> tuple[float, ...]:
-    """``rk4_step`` for one vessel on plain floats (F, T held): the fast path of small fleets.
-
-    The same Eq. 1 as ``derivatives``, unrolled, because for a handful of boats numpy's per-call overhead
-    costs more than the arithmetic (tests check that both agree).
-    """
-    x, y, th, u, v, r = state
-    m11, m22, m33, d11, d22, d33 = p.m11, p.m22, p.m33, p.d11, p.d22, p.d33
-    md = m22 - m11
-
-    def f(th, u, v, r):
-        c, s = math.cos(th), math.sin(th)
-        return (u * c - v * s, u * s + v * c, r, (F + m22 * v * r - d11 * u) / m11,
-                (-m11 * u * r - d22 * v) / m22, (T - md * u * v - d33 * r) / m33)
-
+def rk4(f, t: float, x: np.ndarray, dt: float) -> np.ndarray:
+    """One classical fourth-order Runge-Kutta step of x' = f(t, x): the one integrator of the project
+    (the plant with forces held, and the closed loop with the controllers evaluated at every stage)."""
     h = 0.5 * dt
-    a = f(th, u, v, r)
-    b = f(th + h * a[2], u + h * a[3], v + h * a[4], r + h * a[5])
-    c = f(th + h * b[2], u + h * b[3], v + h * b[4], r + h * b[5])
-    d = f(th + dt * c[2], u + dt * c[3], v + dt * c[4], r + dt * c[5])
-    w = dt / 6.0
-    return (x + w * (a[0] + 2.0 * (b[0] + c[0]) + d[0]), y + w * (a[1] + 2.0 * (b[1] + c[1]) + d[1]),
-            th + w * (a[2] + 2.0 * (b[2] + c[2]) + d[2]), u + w * (a[3] + 2.0 * (b[3] + c[3]) + d[3]),
-            v + w * (a[4] + 2.0 * (b[4] + c[4]) + d[4]), r + w * (a[5] + 2.0 * (b[5] + c[5]) + d[5]))
+    k = f(t, x)
+    acc = k.copy()
+    k = f(t + h, x + h * k)
+    acc += 2.0 * k
+    k = f(t + h, x + h * k)
+    acc += 2.0 * k
+    k = f(t + dt, x + dt * k)
+    acc += k
+    return x + (dt / 6.0) * acc
+
+
+def rk4_step(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetParams, dt: float,
+             current: np.ndarray | None = None, wind_en: np.ndarray | None = None) -> np.ndarray:
+    """``rk4`` of Eq. 1 over dt with F, T held (zero-order hold)."""
+    return rk4(lambda _t, x: derivatives(x, F, T, fp, current, wind_en), 0.0, state, dt)

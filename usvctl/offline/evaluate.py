@@ -15,8 +15,9 @@ import numpy as np
 
 from usvctl.config import Scenario
 from usvctl.core.frames import wrap_pi
-from usvctl.offline.report import TRACE_FIELDS, read_trace
-from usvctl.offline.sim import BoatTrace, FleetController, SimResult
+from usvctl.offline.trace import TRACE_FIELDS, read_trace
+from usvctl.core.controller import virtual_vehicle
+from usvctl.offline.sim import BoatTrace, SimResult
 
 _NAN2 = (math.nan, math.nan)
 
@@ -32,7 +33,7 @@ def result_from_trace(sc: Scenario, header: list[str], table: np.ndarray, t_offs
     for k, b in enumerate(sc.boats):
         if b.law == "virtual":
             for i, ti in enumerate(t):
-                states[i, k] = FleetController.virtual_state(b, float(ti))[0]
+                states[i, k] = virtual_vehicle(b.trajectory, float(ti))[0]
             continue
         names = [f"{f}_{b.id}" for f in TRACE_FIELDS]
         missing = [n for n in names if n not in col]
@@ -58,6 +59,7 @@ def result_from_trace(sc: Scenario, header: list[str], table: np.ndarray, t_offs
                 tr.errors.append(_NAN2)
             tr.guards.append(None)
             tr.saturated.append(False)
+            tr.modes.append("none")
     return SimResult(sc, t, states, F, T, F.copy(), T.copy(), traces, ids)
 
 

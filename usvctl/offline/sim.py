@@ -1,11 +1,22 @@
 """Offline fleet simulation: every boat of a scenario in one process, deterministic.
 
-Truth physics is seed Eq. 1 (``usvctl.core.model``) integrated with fixed-step RK4. The controllers run
-either at their own rate with zero-order hold (``zoh``, as a daemon on a boat does: sample, compute,
-hold F and T until the next tick) or evaluated continuously at every RK4 stage (``continuous``, the
-idealised closed loop the seed analyses, used by the proofs). Each tick visits the boats in
-topological order, so a follower sees its neighbours' accelerations for the forces they command at
-that same instant (what a neighbour publishes on the bus, seed Eq. 2).
+The water is the core plant (``usvctl.core.plant``: seed Eq. 1, RK4, the boats' actuators) and every boat
+is flown by the per-boat controller the daemons run (``usvctl.core.controller``), so ``sim`` and ``check``
+run the very maneuver the daemons fly. Two evaluations:
+
+- ``zoh`` (default): each controller at its rate with zero-order hold, as a daemon on a boat does
+  (sample, compute, hold the actuator commands until the next tick);
+- ``continuous``: the controllers evaluated at every RK4 stage, the idealised closed loop the seed
+  analyses (used by the proofs), with the forces the mixers make.
+
+Each tick visits the boats in topological order, so a follower sees its neighbours' accelerations for
+the forces they command at that same instant (what a neighbour publishes on the bus, seed Eq. 2).
+
+Faults (the scenario's ``faults:``, zoh only) take a boat off the bus at a time:
+``silent`` (its states stop reaching the others: stale, then lost), ``killed`` (its daemon dies: its token
+goes at once, its autopilot holds the last commands for ``RC_OVERRIDE_TIME_S`` and then goes neutral). The
+boats then hear each other through the pure neighbour table (``usvctl.core.neighbours``) with the fleet's
+freshness thresholds, and their failsafes act as they would on the water.
 """
 
 from __future__ import annotations
@@ -15,26 +26,44 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usvctl.core import laws
-from usvctl.config import BoatConfig, Scenario
-from usvctl.core.laws import Neighbour, Own
-from usvctl.core.mixer import PropellerRudder, mixer_from_config
-from usvctl.core.model import FleetParams, derivatives, rk4_step, rk4_step_scalar, world_accelerations
+from usvctl.config import Scenario
+from usvctl.config.deploy import daemon_policy, freshness_thresholds
+from usvctl.core.controller import BoatController, ControlOutput, Measurement
+from usvctl.core.neighbours import NeighbourTable
+from usvctl.core.plant import Plant
+from usvctl.core.state_codec import NeighbourState
 
-SCALAR_FLEET_MAX = 12   # up to this many boats plain-float RK4 beats numpy's per-call overhead
+RC_OVERRIDE_TIME_S = 3.0   # ArduPilot's default: how long an autopilot holds the last override of a dead daemon
 _NAN2 = (math.nan, math.nan)
 _NAN6 = (math.nan,) * 6
 
 
 @dataclass
 class BoatTrace:
-    """Per boat, per recorded instant: outputs, desired values, errors, guards, saturation."""
+    """Per boat, per recorded instant: outputs, desired values, errors, guards, saturation, failsafe mode."""
 
     outputs: list = field(default_factory=list)
     desired: list = field(default_factory=list)
     errors: list = field(default_factory=list)
     guards: list = field(default_factory=list)
     saturated: list = field(default_factory=list)
+    modes: list = field(default_factory=list)
+
+    def add(self, out: ControlOutput | None) -> None:
+        if out is None or out.result is None:    # a virtual vehicle, or a boat whose daemon is dead
+            self.outputs.append(_NAN2)
+            self.desired.append(_NAN2)
+            self.errors.append(_NAN2)
+            self.guards.append(None)
+            self.saturated.append(False)
+            self.modes.append("none" if out is not None else "killed")
+            return
+        self.outputs.append(out.result.outputs)
+        self.desired.append(out.desired)
+        self.errors.append(out.result.errors)
+        self.guards.append(out.result.guard)
+        self.saturated.append(out.saturated)
+        self.modes.append(out.mode)
 
 
 @dataclass
@@ -53,82 +82,132 @@ class SimResult:
         return self.ids.index(boat_id)
 
 
-class FleetController:
-    """All boats' laws for one scenario: ``step(t, states) -> (F, T)``, remembering what each law saw.
+class _Bus:
+    """The bus between the simulated boats when faults are injected: one neighbour table everyone hears."""
 
-    ``states`` is a list of per-boat state tuples (plain floats: the laws are scalar code); virtual
-    vehicles' entries are replaced by their states on their paths.
-    """
+    def __init__(self, sc: Scenario):
+        stale, lost = freshness_thresholds(sc)
+        self.table = NeighbourTable([b.id for b in sc.boats], 0, stale, lost)
+        for b in sc.boats:
+            self.table.on_alive(b.id, True)
+        self.seq = {b.id: 0 for b in sc.boats}
 
-    def __init__(self, scenario: Scenario):
-        self.sc = scenario
-        self.ids = [b.id for b in scenario.boats]
+    def publish(self, boat: int, t: float, nb) -> None:
+        if not math.isfinite(nb.x):
+            return
+        self.seq[boat] += 1
+        self.table.on_state(NeighbourState(boat, 0, self.seq[boat], t, nb.x, nb.y, nb.theta, nb.vx, nb.vy,
+                                           nb.omega, nb.ax, nb.ay, nb.alpha, True))
+
+    def views(self, t: float, neighbours) -> dict:
+        return {j: self.table.neighbour(j, t) for j in neighbours}
+
+
+class _Fleet:
+    """The controllers of a scenario around one plant; ``control(t)`` runs every boat's tick."""
+
+    def __init__(self, sc: Scenario):
+        self.sc = sc
+        self.ids = [b.id for b in sc.boats]
         index = {i: k for k, i in enumerate(self.ids)}
-        self.order = [index[i] for i in scenario.formation.order]
-        self.boats = scenario.boats
-        self.mixers = [mixer_from_config(b.actuators) if b.actuators else None for b in scenario.boats]
+        self.order = [index[i] for i in sc.formation.order]
+        self.timeout = daemon_policy(sc).neighbour_timeout_s
+        self.ctrls = [BoatController(b, sc.formation, 0.0, self.timeout) for b in sc.boats]
+        self.real = [k for k, b in enumerate(sc.boats) if b.law != "virtual"]
+        self.plant = Plant([sc.boats[k].vessel for k in self.real], [self.ctrls[k].mixer for k in self.real],
+                           [sc.boats[k].initial for k in self.real])
         n = len(self.ids)
-        self.F, self.T = [0.0] * n, [0.0] * n
-        self.F_law, self.T_law = [0.0] * n, [0.0] * n
-        self.last: dict[int, tuple] = {}
+        self.states: list = [tuple(map(float, b.initial)) for b in sc.boats]
+        self.outs: list[ControlOutput | None] = [None] * n
+        self.commands = np.zeros((len(self.real), 2))
+        self.faults = sorted(sc.faults, key=lambda f: f.at)
+        self.bus = _Bus(sc) if self.faults else None
+        self.dead_since: dict[int, float] = {}
 
-    @staticmethod
-    def virtual_state(boat: BoatConfig, t: float) -> tuple[tuple, Neighbour]:
-        """State and neighbour data of a virtual vehicle: on its path, heading tangent (seed Eq. 15)."""
-        q = boat.trajectory.at(t)
-        th, om, al = q.heading()
-        return (q.x, q.y, th, math.hypot(q.vx, q.vy), 0.0, om), Neighbour(q.x, q.y, q.vx, q.vy, q.ax, q.ay, th, om, al)
+    # ---- faults
+    def _silent(self, boat: int, t: float) -> bool:
+        return any(f.boat == boat and f.at <= t < f.at + f.duration for f in self.faults)
 
-    def step(self, t: float, states: list) -> tuple[list, list]:
-        """Every boat's F, T at time t, in topological order so each sees its neighbours' commanded accelerations."""
-        seen: dict[int, Neighbour] = {}
-        desired = self.sc.formation.desired
+    def _killed(self, k: int, t: float) -> bool:
+        boat = self.ids[k]
+        dead = any(f.boat == boat and f.kind == "killed" and f.at <= t < f.at + f.duration for f in self.faults)
+        if dead and boat not in self.dead_since:
+            self.dead_since[boat] = t
+            self.bus.table.on_alive(boat, False)
+        elif not dead and boat in self.dead_since:   # the daemon restarts: a new controller, a new token
+            del self.dead_since[boat]
+            self.ctrls[k] = BoatController(self.sc.boats[k], self.sc.formation, 0.0, self.timeout)
+            self.bus.table.on_alive(boat, True)
+        return dead
+
+    # ---- one control tick
+    def control(self, t: float) -> None:
+        """Every boat's controller at time t, in topological order; actuator commands for the plant."""
+        seen: dict[int, object] = {}
+        bus = self.bus
         for k in self.order:
-            b = self.boats[k]
-            if b.law == "virtual":
-                states[k], seen[b.id] = self.virtual_state(b, t)
-                self.last[b.id] = (None, None, False)
+            b, ctrl = self.sc.boats[k], self.ctrls[k]
+            if bus is not None and self._killed(k, t):
+                self.outs[k] = None
                 continue
-            own = Own(*states[k])
-            if b.law == "track":
-                q = b.trajectory.at(t)
-                res = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam)
-                want = ((q.x, q.y), None)
-            elif b.law == "lpsi":
-                want = desired(b.id, t)
-                res = laws.lpsi(own, seen[b.neighbours[0]], want[0], want[1], b.vessel, b.d, b.lam)
+            if ctrl.virtual:
+                out = ctrl.step(t, None, {})
+                nb = out.published
+                self.states[k] = (nb.x, nb.y, nb.theta, math.hypot(nb.vx, nb.vy), 0.0, nb.omega)
             else:
-                want = desired(b.id, t)
-                res = laws.ll(own, seen[b.neighbours[0]], seen[b.neighbours[1]], want[0], want[1],
-                              b.vessel, b.d, b.lam)
-            F, T, saturated = res.F, res.T, False
-            mixer = self.mixers[k]
-            if mixer is not None:
-                mix = mixer.to_commands(F, T, own.u) if isinstance(mixer, PropellerRudder) else mixer.to_commands(F, T)
-                F, T, saturated = mix.F, mix.T, mix.saturated
-            self.F_law[k], self.T_law[k], self.F[k], self.T[k] = res.F, res.T, F, T
-            x, y, th, u, v, r = own
-            if not math.isfinite(th):  # a diverged boat (an RK4 stage may hold an infinity): NaN to its followers
-                seen[b.id] = Neighbour(*(math.nan,) * 9)
-                self.last[b.id] = (res, want, saturated)
-                continue
-            ax, ay, al = world_accelerations(b.vessel, th, u, v, r, F, T)
-            c, s = math.cos(th), math.sin(th)
-            seen[b.id] = Neighbour(x, y, u * c - v * s, u * s + v * c, ax, ay, th, r, al)
-            self.last[b.id] = (res, want, saturated)
-        return self.F, self.T
+                views = bus.views(t, b.neighbours) if bus is not None else {j: (seen[j], "fresh") for j in b.neighbours}
+                out = ctrl.step(t, Measurement.of_state(self.states[k]), views)
+            self.outs[k] = out
+            seen[b.id] = out.published
+            if bus is not None and not self._silent(b.id, t):
+                bus.publish(b.id, t, out.published)
+        for r, k in enumerate(self.real):
+            out = self.outs[k]
+            if out is not None:
+                self.commands[r] = out.commands
+            elif t - self.dead_since[self.ids[k]] >= RC_OVERRIDE_TIME_S:
+                self.commands[r] = (0.0, 0.0)   # the autopilot's override timed out: neutral
+
+    def forces(self, t: float, x: np.ndarray) -> tuple[list, list]:
+        """F, T of the real hulls with every controller evaluated on plant state x at time t (continuous)."""
+        rows = np.where(np.isfinite(x).all(axis=1)[:, None], x, math.nan).tolist()   # an RK4 stage may hold inf
+        for r, k in enumerate(self.real):
+            self.states[k] = tuple(rows[r])
+        self.control(t)
+        return [self.outs[k].F for k in self.real], [self.outs[k].T for k in self.real]
+
+    def take_plant_state(self) -> bool:
+        """Copy the plant's rows into the fleet's states (a hull that stopped being finite becomes all
+        NaN, never an infinity, so its followers go neutral); False once every hull has diverged."""
+        st = self.plant.state
+        finite = np.isfinite(st).all(axis=1)
+        if not finite.all():
+            st[~finite] = math.nan
+        rows = st.tolist()
+        for r, k in enumerate(self.real):
+            self.states[k] = tuple(rows[r])
+        return bool(finite.any())
+
+    def applied(self) -> tuple[list, list, list, list]:
+        """Per boat: applied F, T (what the plant gets) and the law's F, T."""
+        n = len(self.ids)
+        F, T, Fl, Tl = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+        for r, k in enumerate(self.real):
+            F[k], T[k] = float(self.plant.F[r]), float(self.plant.T[r])
+            out = self.outs[k]
+            if out is not None:
+                Fl[k], Tl[k] = out.F_law, out.T_law
+        return F, T, Fl, Tl
 
 
 def simulate(scenario: Scenario, evaluation: str | None = None, progress=None) -> SimResult:
     """Run a scenario for its duration; ``progress(t)`` is called now and then when given."""
     sc = scenario
     mode = evaluation or sc.evaluation
-    ctrl = FleetController(sc)
-    real_idx = [k for k, b in enumerate(sc.boats) if b.law != "virtual"]
-    scalar = len(real_idx) <= SCALAR_FLEET_MAX
-    fp = FleetParams([b.vessel for b in sc.boats])
-    states = [tuple(map(float, b.initial)) for b in sc.boats]
-    ctrl.step(0.0, states)  # places the virtual vehicles
+    if mode == "continuous" and sc.faults:
+        raise ValueError("faults need the controllers' own rate: use evaluation zoh")
+    fleet = _Fleet(sc)
+    plant = fleet.plant
     dt = sc.dt
     tick = 1.0 / sc.controller_rate_hz
     substeps = max(1, round(tick / dt)) if mode == "zoh" else 1
@@ -136,45 +215,37 @@ def simulate(scenario: Scenario, evaluation: str | None = None, progress=None) -
         dt = tick / substeps  # the physics step divides the controller period exactly
     n_steps = int(round(sc.duration / dt))
     every = sc.record_every * substeps
-
     rec_t, rec_x, rec_F, rec_T, rec_Fl, rec_Tl = [], [], [], [], [], []
     traces = {b.id: BoatTrace() for b in sc.boats}
 
     def record(t: float) -> None:
+        F, T, Fl, Tl = fleet.applied()
         rec_t.append(t)
-        rec_x.append(list(states))
-        rec_F.append(list(ctrl.F))
-        rec_T.append(list(ctrl.T))
-        rec_Fl.append(list(ctrl.F_law))
-        rec_Tl.append(list(ctrl.T_law))
-        for bid, (res, want, sat) in ctrl.last.items():
-            tr = traces[bid]
-            if res is None:
-                tr.outputs.append(_NAN2)
-                tr.desired.append(_NAN2)
-                tr.errors.append(_NAN2)
-                tr.guards.append(None)
-                tr.saturated.append(False)
-                continue
-            tr.outputs.append(res.outputs)
-            tr.desired.append(want[0] if want[1] is None else (want[0].value, want[1].value))
-            tr.errors.append(res.errors)
-            tr.guards.append(res.guard)
-            tr.saturated.append(sat)
-
-    def controls(t: float, x: np.ndarray):
-        return ctrl.step(t, [tuple(row) for row in x.tolist()])
+        rec_x.append(list(fleet.states))
+        rec_F.append(F)
+        rec_T.append(T)
+        rec_Fl.append(Fl)
+        rec_Tl.append(Tl)
+        for bid, out in zip(fleet.ids, fleet.outs):
+            traces[bid].add(out)
 
     for step in range(n_steps + 1):
         t = step * dt
         if step % substeps == 0:
-            ctrl.step(t, states)
+            fleet.control(t)
+            plant.actuate(fleet.commands, 0.0 if mode == "continuous" else dt)
             if step % every == 0:
                 record(t)
+        elif mode == "zoh":
+            plant.actuate(fleet.commands, dt)
         if step == n_steps:
             break
-        _advance(mode, scalar, states, real_idx, ctrl, sc, fp, t, dt, controls)
-        if not any(math.isfinite(sum(states[k])) for k in real_idx):  # every boat has diverged
+        if mode == "continuous":
+            plant.advance(dt, forces=lambda tau, x: fleet.forces(t + tau, x))
+        else:
+            plant.advance(dt)
+        if not fleet.take_plant_state():  # every boat has diverged
+            fleet.control(t + dt)
             record(t + dt)
             break
         if progress is not None and step % 500 == 0:
@@ -182,42 +253,4 @@ def simulate(scenario: Scenario, evaluation: str | None = None, progress=None) -
     if progress is not None:
         progress(sc.duration)
     return SimResult(sc, np.array(rec_t), np.array(rec_x), np.array(rec_F), np.array(rec_T), np.array(rec_Fl),
-                     np.array(rec_Tl), traces, ctrl.ids)
-
-
-def _advance(mode, scalar, states, real_idx, ctrl, sc, fp, t, dt, controls) -> None:
-    """One physics step of every real boat, in place: ZOH (plain-float or numpy RK4) or continuous.
-
-    A boat whose state stops being finite becomes all-NaN (never an infinity), so that the laws of its
-    followers go neutral (guard ``non_finite``) and the rest of the fleet runs on.
-    """
-    if scalar and mode == "zoh":
-        F, T, boats = ctrl.F, ctrl.T, sc.boats
-        for k in real_idx:
-            try:
-                nxt = rk4_step_scalar(boats[k].vessel, states[k], F[k], T[k], dt)
-            except (ValueError, OverflowError):  # math.cos of an infinity
-                nxt = _NAN6
-            states[k] = nxt if math.isfinite(sum(nxt)) else _NAN6
-        return
-    with np.errstate(all="ignore"):
-        if mode == "continuous":
-            rows = _rk4_closed_loop(np.array(states), t, dt, fp, controls).tolist()
-        else:
-            rows = rk4_step(np.array(states), np.array(ctrl.F), np.array(ctrl.T), fp, dt).tolist()
-    for k in real_idx:
-        states[k] = tuple(rows[k]) if math.isfinite(sum(rows[k])) else _NAN6
-
-
-def _rk4_closed_loop(x: np.ndarray, t: float, dt: float, fp: FleetParams, controls) -> np.ndarray:
-    """RK4 with the controllers evaluated at every stage (continuous evaluation)."""
-
-    def f(tt, xx):
-        F, T = controls(tt, xx)
-        return derivatives(xx, np.array(F), np.array(T), fp)
-
-    k1 = f(t, x)
-    k2 = f(t + dt / 2, x + dt / 2 * k1)
-    k3 = f(t + dt / 2, x + dt / 2 * k2)
-    k4 = f(t + dt, x + dt * k3)
-    return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                     np.array(rec_Tl), traces, fleet.ids)

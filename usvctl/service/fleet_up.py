@@ -26,13 +26,13 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import yaml
 
 from usvctl.config import Scenario, load_scenario
+from usvctl.service.signals import stop_on_signals
 
 GRACE_S = 5.0
 WARMUP_WALL_S = 4.0          # wall seconds for the daemons to connect before the schedule's t = 0, at least
@@ -57,13 +57,12 @@ class RealTimeWatch:
     - The daemons: ticks run / ticks due between a boat's first status after t = 0 and its last (status
       documents carry ``ticks`` and fleet ``time``). A daemon that cannot keep up ticks on the newest
       telemetry and skips the rest. Held if every ratio >= TICK_RATIO_HELD.
-    Thread-safe: ``status`` is called on Zenoh's threads."""
+    """
 
     def __init__(self, speedup: float, from_sim_s: float, from_fleet_s: float, rate_hz: float):
         self.speedup, self.from_sim_s, self.from_fleet_s, self.rate_hz = speedup, from_sim_s, from_fleet_s, rate_hz
         self.ref: tuple[float, float] | None = None
         self.max_lag_s = self.max_lead_s = 0.0
-        self._lock = threading.Lock()
         self._ticks: dict[int, list[tuple[float, int]]] = {}   # boat -> [first, last] (fleet time, ticks)
 
     def sample(self, sim_s: float, wall_s: float) -> None:
@@ -81,13 +80,11 @@ class RealTimeWatch:
         if not isinstance(t, (int, float)) or not isinstance(ticks, int) or not math.isfinite(t) \
                 or t < self.from_fleet_s or doc.get("mode") != "running":
             return
-        with self._lock:
-            seen = self._ticks.setdefault(boat, [(t, ticks)])
-            seen[1:] = [(t, ticks)]
+        seen = self._ticks.setdefault(boat, [(t, ticks)])
+        seen[1:] = [(t, ticks)]
 
     def tick_ratios(self) -> dict[int, float]:
-        with self._lock:
-            spans = {b: (v[0], v[-1]) for b, v in self._ticks.items()}
+        spans = {b: (v[0], v[-1]) for b, v in self._ticks.items()}
         return {b: (t1[1] - t0[1]) / ((t1[0] - t0[0]) * self.rate_hz)
                 for b, (t0, t1) in spans.items() if t1[0] - t0[0] >= 5.0}
 
@@ -248,13 +245,14 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     monitor = ground = None
     status = 1
     interrupted = False
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    previous = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    stop_on_signals(interrupt=True)
     try:
         procs.start("sitl", [py, "-m", "sitl", "--fleet", str(fleet_file), "--base-port", str(base),
                              "--epoch", str(epoch), "--speedup", str(speedup), "--trace", str(sitl_trace),
                              "--out", f"127.0.0.1:{clock_port}", "--out", f"127.0.0.1:{monitor_port}",
                              "--out-boats", "0",    # one boat's telemetry is a clock; all of them cost CPU
-                             "--trace-every", str(_trace_every(sc))])
+                             "--trace-hz", str(TRACE_HZ)])
         monitor = AutopilotLink(f"udpin:127.0.0.1:{monitor_port}")
         if any(b.law == "virtual" for b in sc.boats):
             procs.start("leader", [py, "-m", "usvctl", "leader", "--fleet", str(fleet_file), "--clock",
@@ -269,7 +267,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         ground = FleetLink(ground_config(load_scenario(fleet_file)))  # asks the boats what they flew
         bar = _bar(duration, progress)
         watch = RealTimeWatch(speedup, warmup, start, daemon_policy(sc).rate_hz)
-        ground.subscribe_statuses(watch.status)
+        ground.watch_statuses()
         sim_t = 0.0
         while sim_t < end_sim:
             dead = procs.died()
@@ -279,6 +277,8 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
                 return 1
             monitor.wait_readable(0.2)
             monitor.poll()
+            for boat, doc in ground.statuses():
+                watch.status(boat, doc)
             tm = monitor.tm
             if math.isfinite(tm.boot_s):
                 sim_t = tm.boot_s
@@ -312,21 +312,14 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         print("usvctl fleet up: interrupted; stopping the fleet", file=sys.stderr)
         status = 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGTERM, previous[0])
+        signal.signal(signal.SIGINT, previous[1])
         if monitor is not None:
             monitor.close()
         if ground is not None:
             ground.close()
         procs.stop()
     return 130 if interrupted else status
-
-
-def _trace_every(sc: Scenario) -> int:
-    """SITL ticks per trace row for TRACE_HZ (its physics rate is the fleet's ``sitl.rate_hz``, else 50 Hz)."""
-    from sitl.environment import SimSettings
-
-    rate = float((sc.raw.get("sitl") or {}).get("rate_hz", SimSettings.rate_hz))
-    return max(1, round(rate / TRACE_HZ))
 
 
 def _take_flown_schedule(sc: Scenario, answers: dict, start: float) -> None:
@@ -339,10 +332,6 @@ def _take_flown_schedule(sc: Scenario, answers: dict, start: float) -> None:
         sc.raw["schedule"] = [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile}
                               for c in sc.formation.schedule]
         return
-
-
-def _raise_interrupt(*_) -> None:
-    raise KeyboardInterrupt
 
 
 def _bar(total: float, enabled: bool):

@@ -10,13 +10,12 @@ network as a peer connecting to every boat's listen endpoint (or through the fle
 from __future__ import annotations
 
 import json
-import threading
 import time
+from dataclasses import replace
 
-from usvctl.config import deploy
-from usvctl.config import ConfigError, Scenario, auto_over
-from usvctl.core.formation import ShapeChange
-from usvctl.adapters.zenoh_bus import BusConfig, FleetLink
+from usvctl.adapters.zenoh_bus import FleetLink
+from usvctl.config import ConfigError, Scenario, deploy
+from usvctl.config.bus import BusConfig
 
 LEAD_S = 3.0          # default: the change starts this long after the fleet's "now"
 LISTEN_S = 2.5        # how long to listen for statuses to learn the fleet's clock and epoch
@@ -30,47 +29,27 @@ def ground_config(sc: Scenario) -> BusConfig:
         for ep in b.get("zenoh", {}).get("listen", []):
             endpoints.append(ep.replace("0.0.0.0", "127.0.0.1"))
     connect = tuple(dict.fromkeys(base.connect + tuple(endpoints)))
-    from dataclasses import replace
     return replace(base, mode="client" if base.mode == "client" else "peer", listen=(), connect=connect)
 
 
 def _fleet_clock(link: FleetLink) -> tuple[float | None, int]:
     """(latest fleet time any daemon reported, highest formation epoch seen) after listening a moment."""
-    seen = {"time": None, "epoch": 0}
-    lock = threading.Lock()
-
-    def on_status(boat: int, doc: dict) -> None:
-        with lock:
+    link.watch_statuses()
+    latest = None
+    deadline = time.monotonic() + LISTEN_S
+    while time.monotonic() < deadline:
+        time.sleep(0.1)
+        for _, doc in link.statuses():
             t = doc.get("time")
-            if isinstance(t, (int, float)) and (seen["time"] is None or t > seen["time"]):
-                seen["time"] = float(t)
-
-    link.subscribe_statuses(on_status)
-    time.sleep(LISTEN_S)
+            if isinstance(t, (int, float)) and (latest is None or t > latest):
+                latest = float(t)
+    epoch = 0
     try:
         for doc in link.query_formation(timeout=2.0).values():
-            seen["epoch"] = max(seen["epoch"], int(doc.get("epoch", 0)))
+            epoch = max(epoch, int(doc.get("epoch", 0)))
     except (OSError, ValueError, TypeError):
         pass
-    return seen["time"], seen["epoch"]
-
-
-def apply_command(sc: Scenario, cmd: dict, start: float) -> ShapeChange:
-    """Put a formation command (fleet time ``at``) into the scenario's schedule, as every daemon does.
-
-    Later entries of the schedule are replaced by it (a new command overrides what was planned after it).
-    ValueError for an unknown shape."""
-    f = sc.formation
-    if cmd["shape"] not in f.shapes:
-        raise ValueError(f"unknown shape {cmd['shape']!r} (shapes are {sorted(f.shapes)})")
-    at = float(cmd["at"]) - start
-    over = cmd.get("over", "auto")
-    if over == "auto":
-        leader = next(b.trajectory for b in sc.boats if b.trajectory is not None)
-        over = auto_over(f, f.active(at)[1].shape, cmd["shape"], leader, at)
-    change = ShapeChange(at, cmd["shape"], float(over), cmd.get("profile", "slots"))
-    f.schedule = sorted([c for c in f.schedule if c.at < at] + [change], key=lambda c: c.at)
-    return change
+    return latest, epoch
 
 
 def set_shape(sc: Scenario, shape: str, at: float | None, over, profile: str, start: float | None) -> int:

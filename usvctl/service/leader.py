@@ -14,13 +14,13 @@ import math
 import threading
 import time
 
-from usvctl.config import deploy
-from usvctl.config import Scenario
 from usvctl.adapters.zenoh_bus import Bus
+from usvctl.config import Scenario, deploy
+from usvctl.core.controller import BoatController
 from usvctl.core.state_codec import NeighbourState
-from usvctl.offline.sim import FleetController
+from usvctl.service.signals import stop_on_signals
 
-log = logging.getLogger("usvctl.service.leader")
+log = logging.getLogger("usvctl.leader")
 
 
 class Clock:
@@ -32,7 +32,7 @@ class Clock:
             return
         if not spec.startswith("mavlink:"):
             raise ValueError(f"--clock: 'system' or 'mavlink:URL', got {spec!r}")
-        from usvctl.adapters.mavlink import AutopilotLink
+        from usvctl.adapters.mavlink import AutopilotLink   # only a MAVLink clock needs pymavlink
         self.link = AutopilotLink(spec[len("mavlink:"):])
 
     def wait(self, period: float) -> float | None:
@@ -53,14 +53,14 @@ class Clock:
 def run_leader(sc: Scenario, boats: list[int] | None, clock_spec: str, start: float | None,
                stop: threading.Event | None = None) -> int:
     """Publish the virtual boats' states until stopped; returns the exit status."""
-    stop = stop or threading.Event()
-    deploy.stop_on_signals(stop)
+    stop = stop_on_signals(stop)
     t0 = deploy.start_time(sc, start)
     virtual = [b for b in sc.boats if b.law == "virtual" and (not boats or b.id in boats)]
     if not virtual:
         raise ValueError("no virtual leader in the fleet file" + (f" among boats {boats}" if boats else ""))
     period = 1.0 / deploy.daemon_policy(sc).rate_hz
     clock = Clock(clock_spec)
+    ctrls = [BoatController(b, sc.formation, t0) for b in virtual]
     buses = [Bus(deploy.bus_config(sc, b.id), b.id, []) for b in virtual]
     log.info("virtual leader(s) %s on fleet %s, t = 0 at fleet time %.3f", [b.id for b in virtual],
              deploy.fleet_name(sc), t0)
@@ -71,10 +71,10 @@ def run_leader(sc: Scenario, boats: list[int] | None, clock_spec: str, start: fl
             if now is None or now <= last_now:
                 continue
             last_now = now
-            for b, bus in zip(virtual, buses):
-                (x, y, th, speed, _, om), nb = FleetController.virtual_state(b, now - t0)
-                bus.publish_state(NeighbourState(b.id, 0, 0, now, x, y, th, nb.vx, nb.vy, om, nb.ax, nb.ay,
-                                                 nb.alpha, True))
+            for b, ctrl, bus in zip(virtual, ctrls, buses):
+                p = ctrl.step(now, None, {}).published
+                bus.publish_state(NeighbourState(b.id, 0, 0, now, p.x, p.y, p.theta, p.vx, p.vy, p.omega, p.ax, p.ay,
+                                                 p.alpha, True))
     finally:
         for bus in buses:
             bus.close()

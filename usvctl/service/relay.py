@@ -4,8 +4,10 @@ follows any GLOBAL_POSITION_INT source).
 The vehicle's GLOBAL_POSITION_INT (position, ground velocity, heading ``hdg``) and, when it sends it,
 ATTITUDE (yaw, yaw rate) become a state on ``usv/<fleet>/<boat>/state`` for the fleet file's boat id, which
 the fleet file declares ``law: virtual`` with the path it is expected to follow (so ``usvctl check`` can
-plan with it). The state carries no acceleration (flag clear): receivers estimate it from successive
-states. Stamps are the vehicle's Unix time when it sends SYSTEM_TIME, else the time of arrival here.
+plan with it). The telemetry is read and turned into the core frame exactly as a daemon reads its own
+autopilot (``adapters.mavlink.AutopilotLink``, ``core.frames.core_from_nav``). The state carries no
+acceleration (flag clear): receivers estimate it from successive states. Stamps are the vehicle's Unix
+time when it sends SYSTEM_TIME, else the time of arrival here.
 """
 
 from __future__ import annotations
@@ -15,58 +17,49 @@ import math
 import threading
 import time
 
-from usvctl.config import deploy
-from usvctl.config import Scenario
-from usvctl.core.frames import local_from_geodetic, theta_from_yaw
-from usvctl.adapters.mavlink import AutopilotLink
+from usvctl.adapters.mavlink import AutopilotLink, Telemetry
 from usvctl.adapters.zenoh_bus import Bus
+from usvctl.config import Scenario, deploy
+from usvctl.core.frames import core_from_nav, local_from_geodetic
 from usvctl.core.state_codec import NeighbourState
+from usvctl.service.signals import stop_on_signals
 
-log = logging.getLogger("usvctl.service.relay")
+log = logging.getLogger("usvctl.relay")
 
 
-def state_from_message(boat: int, msg, yaw: float | None, yawspeed: float, origin, stamp: float) -> NeighbourState:
-    """A bus state from a GLOBAL_POSITION_INT (and the latest ATTITUDE yaw / yaw rate, if any)."""
-    east, north, _ = local_from_geodetic(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, origin)
-    if yaw is None:
-        yaw = math.radians(msg.hdg * 0.01) if msg.hdg != 65535 else math.atan2(msg.vy, msg.vx)
-    return NeighbourState(boat, 0, 0, stamp, east, north, theta_from_yaw(yaw), msg.vy * 0.01, msg.vx * 0.01,
-                          -yawspeed, accel_valid=False)
+def relayed_state(boat: int, tm: Telemetry, origin, stamp: float) -> NeighbourState:
+    """The bus state of a vehicle's latest telemetry: yaw from ATTITUDE if it sends it, else the heading of
+    GLOBAL_POSITION_INT, else the direction of its ground velocity."""
+    yaw = tm.yaw if math.isfinite(tm.yaw) else tm.hdg if math.isfinite(tm.hdg) else math.atan2(tm.ve, tm.vn)
+    yawspeed = tm.yawspeed if math.isfinite(tm.yawspeed) else 0.0
+    east, north, _ = local_from_geodetic(tm.lat, tm.lon, tm.alt, origin)
+    theta, vx, vy, r = core_from_nav(yaw, tm.vn, tm.ve, yawspeed)
+    return NeighbourState(boat, 0, 0, stamp, east, north, theta, vx, vy, r, accel_valid=False)
 
 
 def run_relay(sc: Scenario, boat: int, url: str, sysid: int | None, stop: threading.Event | None = None) -> int:
     """Publish the vehicle at ``url`` as boat ``boat`` until stopped."""
-    stop = stop or threading.Event()
-    deploy.stop_on_signals(stop)
+    stop = stop_on_signals(stop)
     if sc.boat(boat).law != "virtual":
         raise ValueError(f"boat {boat} is a {sc.boat(boat).law} boat: a relayed vehicle is declared law: virtual")
-    link = AutopilotLink(url, target_system=sysid)
-    kinds = ["GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME"]
-    target, yaw, yawspeed, unix_at_boot, sent = sysid, None, 0.0, None, 0
+    link = AutopilotLink(url, target_system=sysid, adopt="position")
+    sent, last_pos = 0, math.nan
     with Bus(deploy.bus_config(sc, boat), boat, []) as bus:
         log.info("relaying %s as boat %d of fleet %s", url, boat, deploy.fleet_name(sc))
         try:
             while not stop.is_set():
                 link.wait_readable(0.1)
-                try:
-                    msg = link.conn.recv_match(type=kinds, blocking=False)
-                except OSError:
+                link.poll()
+                tm = link.tm
+                if link.broken:
                     stop.wait(1.0)
                     continue
-                while msg is not None:
-                    kind = msg.get_type()
-                    if target is None and kind == "GLOBAL_POSITION_INT":
-                        target = msg.get_srcSystem()  # the first vehicle that reports a position
-                    if msg.get_srcSystem() == target:
-                        if kind == "ATTITUDE":
-                            yaw, yawspeed = msg.yaw, msg.yawspeed
-                        elif kind == "SYSTEM_TIME" and msg.time_unix_usec:
-                            unix_at_boot = msg.time_unix_usec * 1e-6 - msg.time_boot_ms * 1e-3
-                        elif kind == "GLOBAL_POSITION_INT":
-                            stamp = msg.time_boot_ms * 1e-3 + unix_at_boot if unix_at_boot else time.time()
-                            bus.publish_state(state_from_message(boat, msg, yaw, yawspeed, sc.origin, stamp))
-                            sent += 1
-                    msg = link.conn.recv_match(type=kinds, blocking=False)
+                if not math.isfinite(tm.pos_boot_s) or tm.pos_boot_s == last_pos:
+                    continue
+                last_pos = tm.pos_boot_s
+                stamp = tm.pos_boot_s + tm.unix_at_boot_s if math.isfinite(tm.unix_at_boot_s) else time.time()
+                bus.publish_state(relayed_state(boat, tm, sc.origin, stamp))
+                sent += 1
         finally:
             link.close()
     log.info("relay stopped after %d states", sent)

@@ -1,0 +1,229 @@
+"""The per-boat controller: what one boat does at each control tick, pure (no I/O, no clock).
+
+Inputs: the fleet time ``now``; the boat's own measurement (core frame: position, heading, velocity over
+the ground, yaw rate: what GPS and the attitude estimate give); its neighbours as the bus sees them,
+``{id: (state or None, "fresh" | "stale" | "lost")}`` (any object with x, y, vx, vy, ax, ay, theta,
+omega, alpha: a ``laws.Neighbour`` or a bus ``NeighbourState`` extrapolated to ``now``).
+
+Outputs (``ControlOutput``): the law's F and T, the actuator commands and the F, T they really make
+(``usvctl.core.mixer``), saturation, what the law saw (outputs, errors, guard), the desired values, the
+failsafe mode and its reason, and the state to publish with the acceleration it now commands (seed Eq. 2).
+
+The same object flies the boat in ``usvctl run``, ``usvctl sim`` and ``usvctl check``, and a virtual leader
+in ``usvctl leader``: what ``check`` predicts is what the boat does.
+
+Failsafes (``Failsafe``, the ``failsafe`` field of a boat's status):
+- ``fallback_lpsi``: an l-l boat whose neighbour has been stale or lost for longer than
+  ``neighbour_timeout_s`` holds l-psi to the other one, at the distance and view angle it had then;
+- ``hold_heading``: no usable neighbour: hold the heading, F = 0, the boat slows down on its own drag
+  (``laws.hold_heading``); below ``STOPPED_SPEED``, neutral (guard ``stopped``);
+- ``neutral``: the law's output was not finite: neutral thrust for this tick;
+- back to ``none`` as soon as every neighbour is usable again (a stale one is used, extrapolated, until
+  the timeout).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, NamedTuple
+
+from usvctl.core import laws
+from usvctl.core.formation import LAWS_ROOT, Formation, ShapeChange
+from usvctl.core.frames import body_velocity, offset_point, wrap_pi
+from usvctl.core.laws import Desired, LawResult, Neighbour, Own
+from usvctl.core.mixer import PropellerRudder, mixer_from_config
+from usvctl.core.model import world_accelerations
+from usvctl.core.neighbours import FRESH
+
+STOPPED_SPEED = 0.2          # m/s: in hold_heading below this, neutral
+DEFAULT_NEIGHBOUR_TIMEOUT_S = 1.0
+NONE, FALLBACK_LPSI, HOLD_HEADING, NEUTRAL = "none", "fallback_lpsi", "hold_heading", "neutral"
+
+
+class Measurement(NamedTuple):
+    """What a boat senses of itself, in the core frame: position (ENU plane), heading theta (CCW from
+    East), velocity over the ground (world east, north) and yaw rate (CCW)."""
+
+    x: float
+    y: float
+    theta: float
+    vx: float
+    vy: float
+    r: float
+
+    @classmethod
+    def of_state(cls, state, current: tuple[float, float] = (0.0, 0.0)) -> Measurement:
+        """The measurement of a hull in state [x, y, theta, u, v, r] (velocities through the water) in a
+        uniform current: ground velocity = R(theta) [u, v] + current."""
+        x, y, th, u, v, r = state
+        c, s = math.cos(th), math.sin(th)
+        return cls(x, y, th, u * c - v * s + current[0], u * s + v * c + current[1], r)  # R(theta) [u, v] + current
+
+
+class ControlOutput(NamedTuple):
+    F: float                                # what the actuators make of the commands [N]
+    T: float                                # [N m]
+    F_law: float                            # what the law asked
+    T_law: float
+    commands: tuple[float, float] | None    # normalised actuator commands; None for a virtual vehicle
+    saturated: bool
+    result: LawResult | None                # what the law saw; None for a virtual vehicle
+    desired: tuple | None                   # the desired output values (for traces and statuses)
+    mode: str                               # failsafe mode
+    reason: str                             # why, in words ("" when none)
+    published: Neighbour                    # own state and commanded accelerations (world frame)
+
+
+@dataclass
+class Fallback:
+    """The l-psi an l-l boat flies to its remaining neighbour: distance and view angle frozen."""
+
+    to: int
+    l: float
+    psi: float
+
+
+class Failsafe:
+    """The failsafe state machine of one boat (see the module docstring): which neighbours are usable,
+    and what the boat flies when some are not."""
+
+    def __init__(self, neighbours: tuple[int, ...], timeout_s: float = DEFAULT_NEIGHBOUR_TIMEOUT_S):
+        self.neighbours = neighbours
+        self.timeout_s = timeout_s
+        self.mode = NONE
+        self.reason = ""
+        self.stale_since: dict[int, float] = {}   # fleet time each unfresh neighbour stopped being fresh
+        self.fallback: Fallback | None = None
+        self.theta_hold: float | None = None
+
+    def usable(self, now: float, views: Mapping) -> dict[int, object]:
+        """The neighbours the law may use at ``now``: present, and fresh or not fresh for at most the timeout."""
+        out = {}
+        stale = self.stale_since
+        for j in self.neighbours:
+            s, status = views.get(j, (None, "lost"))
+            if status == FRESH and not stale:   # the usual tick: nothing to remember
+                out[j] = s
+                continue
+            if status == FRESH:
+                self.stale_since.pop(j, None)
+            else:
+                self.stale_since.setdefault(j, now)
+            if s is not None and now - self.stale_since.get(j, now) <= self.timeout_s:
+                out[j] = s
+        return out
+
+    def all_well(self) -> None:
+        if self.mode != NONE or self.fallback is not None or self.theta_hold is not None:
+            self.mode, self.reason, self.fallback, self.theta_hold = NONE, "", None, None
+
+    def fall_back(self, own: Own, d: float, j: int, nb) -> Fallback:
+        """Enter (or stay in) fallback_lpsi to neighbour j, freezing the geometry when it is entered."""
+        if self.fallback is None or self.fallback.to != j:
+            px, py = offset_point(own.x, own.y, own.theta, d)
+            self.fallback = Fallback(j, math.hypot(px - nb.x, py - nb.y),
+                                     wrap_pi(math.atan2(py - nb.y, px - nb.x) - nb.theta))
+        lost = [k for k in self.neighbours if k != j]
+        self.mode = FALLBACK_LPSI
+        self.reason = (f"neighbour {', '.join(map(str, lost))} unusable: l-psi to {j} at l = "
+                       f"{self.fallback.l:.2f} m, psi = {math.degrees(self.fallback.psi):.1f} deg")
+        return self.fallback
+
+    def hold(self, own: Own) -> float:
+        """Enter (or stay in) hold_heading; the heading held."""
+        if self.theta_hold is None:
+            self.theta_hold = own.theta
+        self.mode = HOLD_HEADING
+        self.reason = f"no usable neighbour: holding heading {math.degrees(self.theta_hold):.0f} deg, slowing down"
+        return self.theta_hold
+
+
+def virtual_vehicle(trajectory, t: float) -> tuple[tuple, Neighbour]:
+    """State [x, y, theta, u, v, r] and neighbour data of a virtual vehicle on its path at schedule time t,
+    heading tangent to the path (seed Eq. 15)."""
+    q = trajectory.at(t)
+    th, om, al = q.heading()
+    return (q.x, q.y, th, math.hypot(q.vx, q.vy), 0.0, om), Neighbour(q.x, q.y, q.vx, q.vy, q.ax, q.ay, th, om, al)
+
+
+_NAN9 = Neighbour(*(math.nan,) * 9)
+
+
+class BoatController:
+    """One boat's law, failsafes and mixing. ``boat`` is a resolved ``usvctl.config.BoatConfig`` (id, law,
+    neighbours, d, lambda, vessel, actuators, trajectory); ``formation`` the fleet's formation (the
+    controller applies formation commands to it, so each daemon owns its copy); ``start`` the fleet time
+    of the schedule's t = 0."""
+
+    def __init__(self, boat, formation: Formation, start: float = 0.0,
+                 neighbour_timeout_s: float = DEFAULT_NEIGHBOUR_TIMEOUT_S):
+        self.boat = boat
+        self.formation = formation
+        self.start = start
+        self.virtual = boat.law == "virtual"
+        self.mixer = None if self.virtual else mixer_from_config(boat.actuators)
+        self._rudder = isinstance(self.mixer, PropellerRudder)
+        self.failsafe = Failsafe(tuple(boat.neighbours), neighbour_timeout_s)
+        self.epoch = 0
+
+    # ---- one tick ------------------------------------------------------------------------------------
+    def step(self, now: float, own: Measurement | None, views: Mapping) -> ControlOutput:
+        """What the boat does at fleet time ``now`` (``own`` is ignored for a virtual vehicle)."""
+        b = self.boat
+        t = now - self.start
+        if self.virtual:
+            _, nb = virtual_vehicle(b.trajectory, t)
+            return ControlOutput(0.0, 0.0, 0.0, 0.0, None, False, None, None, NONE, "", nb)
+        x, y, th, vx, vy, r = own
+        body = Own(x, y, th, *body_velocity(th, vx, vy), r)
+        res, desired = self._law(t, now, body, views)
+        if not (math.isfinite(res.F) and math.isfinite(res.T)):
+            self.failsafe.mode, self.failsafe.reason = NEUTRAL, f"law output not finite ({res.guard})"
+        mix = self.mixer.to_commands(res.F, res.T, body.u) if self._rudder else self.mixer.to_commands(res.F, res.T)
+        if not math.isfinite(th + vx + vy + r):   # a diverged boat: NaN to its followers (they go neutral)
+            return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
+                                 self.failsafe.mode, self.failsafe.reason, _NAN9)
+        ax, ay, alpha = world_accelerations(b.vessel, th, body.u, body.v, r, mix.F, mix.T)
+        return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
+                             self.failsafe.mode, self.failsafe.reason, Neighbour(x, y, vx, vy, ax, ay, th, r, alpha))
+
+    def _law(self, t: float, now: float, own: Own, views: Mapping) -> tuple[LawResult, tuple]:
+        b, fs = self.boat, self.failsafe
+        if b.law == "track":
+            fs.all_well()
+            q = b.trajectory.at(t)
+            return laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam), (q.x, q.y)
+        usable = fs.usable(now, views)
+        if len(usable) == len(b.neighbours):
+            fs.all_well()
+            want = self.formation.desired(b.id, t)
+            desired = (want[0].value, want[1].value)
+            if b.law == "lpsi":
+                return laws.lpsi(own, usable[b.neighbours[0]], want[0], want[1], b.vessel, b.d, b.lam), desired
+            nb1, nb2 = usable[b.neighbours[0]], usable[b.neighbours[1]]
+            return laws.ll(own, nb1, nb2, want[0], want[1], b.vessel, b.d, b.lam), desired
+        if usable:  # an l-l boat with one neighbour left
+            (j, nb), = usable.items()
+            fb = fs.fall_back(own, b.d, j, nb)
+            return laws.lpsi(own, nb, Desired(fb.l), Desired(fb.psi), b.vessel, b.d, b.lam), (fb.l, fb.psi)
+        theta_hold = fs.hold(own)
+        if abs(own.u) < STOPPED_SPEED:
+            return LawResult(0.0, 0.0, (own.theta, own.u), (0.0, 0.0), (0.0, 0.0), "stopped"), (theta_hold, 0.0)
+        return laws.hold_heading(own, b.vessel, theta_hold, b.lam[1]), (theta_hold, 0.0)
+
+    # ---- formation commands --------------------------------------------------------------------------
+    def command(self, cmd: dict) -> ShapeChange:
+        """Apply a validated formation command (``bus_messages.parse_formation_command``; ``at`` in fleet
+        time): later entries of the schedule are replaced by it. ``ValueError`` for an unknown shape."""
+        leader = next(m for m in self.formation.order if self.formation.members[m].law in LAWS_ROOT)
+        change = self.formation.command(cmd["shape"], float(cmd["at"]) - self.start, cmd.get("over", "auto"),
+                                        cmd.get("profile", "slots"), self.formation.trajectories[leader])
+        self.epoch = int(cmd.get("epoch", self.epoch + 1))
+        return change
+
+    def formation_doc(self) -> dict:
+        """The formation this boat flies (answer to a formation query): epoch, start and schedule in fleet time."""
+        return {"epoch": self.epoch, "start": self.start,
+                "schedule": [{"at": c.at + self.start, "shape": c.shape, "over": c.over, "profile": c.profile}
+                             for c in self.formation.schedule]}

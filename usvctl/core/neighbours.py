@@ -1,0 +1,174 @@
+"""What a boat knows of its neighbours: their newest states, liveliness and freshness (pure).
+
+The table never reads a clock: the caller passes ``now`` in fleet time, the clock of the stamps.
+age = now - stamp of the newest state accepted (older or repeated stamps are dropped, ``dropped_old``)::
+
+    fresh   token alive and |age| <= stale_after_s
+    stale   token alive and stale_after_s < |age| <= lost_after_s
+    lost    never heard, or token gone, or |age| > lost_after_s
+
+``neighbour`` returns the state extrapolated to ``now`` (constant acceleration over the age, see
+``NeighbourState.extrapolate``) when fresh or stale, ``None`` when lost.
+
+A neighbour that does not send its acceleration (flag clear, e.g. a plain MAVLink vessel relayed as
+leader) gets one estimated from successive states: finite differences of (vx, vy, omega), low-pass
+filtered with time constant ``accel_filter_s`` (0 = raw differences), restarted after a gap longer
+than ``stale_after_s``. When a token goes, the next state starts afresh (a restarted daemon may restart
+its sequence and its clock).
+
+Counters (``counters``): received, dropped_malformed, dropped_version, dropped_foreign, dropped_old,
+seq_gaps (states missed, from the sequence numbers), liveliness_events. ``last_drop`` holds the reason
+of the latest drop. Nothing here raises on bad input.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Iterable
+
+from usvctl.core.state_codec import ForeignPayload, NeighbourState, decode
+
+FRESH, STALE, LOST = "fresh", "stale", "lost"
+TABLE_COUNTERS = ("received", "dropped_malformed", "dropped_version", "dropped_foreign", "dropped_old",
+                  "seq_gaps", "liveliness_events")
+
+
+class _Track:
+    """What the table knows of one neighbour."""
+
+    __slots__ = ("state", "alive", "est", "last_seq", "fresh_start")
+
+    def __init__(self):
+        self.state: NeighbourState | None = None   # newest accepted, with estimated accelerations
+        self.alive = False                          # liveliness token seen and not withdrawn
+        self.est: tuple[float, float, float] | None = None  # filtered (ax, ay, alpha) estimate
+        self.last_seq: int | None = None            # seq of the last well-formed state, even if old
+        self.fresh_start = False                    # token went away: next state not ordered
+
+
+def freshness(age: float | None, alive: bool, stale_after_s: float, lost_after_s: float) -> str:
+    """fresh | stale | lost of a neighbour whose newest state is ``age`` seconds old (None: never heard)."""
+    if age is None or not alive or not abs(age) <= lost_after_s:
+        return LOST
+    return FRESH if abs(age) <= stale_after_s else STALE
+
+
+class NeighbourTable:
+    """States and tokens of the boats ``ids``, as they arrive; freshness at any ``now``."""
+
+    def __init__(self, ids: Iterable[int], fleet_tag: int, stale_after_s: float = 0.5,
+                 lost_after_s: float = 3.0, accel_filter_s: float = 0.1):
+        self.ids = tuple(dict.fromkeys(ids))
+        self.fleet_tag = fleet_tag
+        self.stale_after_s, self.lost_after_s, self.accel_filter_s = stale_after_s, lost_after_s, accel_filter_s
+        self._tracks = {n: _Track() for n in self.ids}
+        self.counters: dict[str, int] = {k: 0 for k in TABLE_COUNTERS}
+        self.last_drop: str | None = None
+
+    def _drop(self, counter: str, reason: str) -> None:
+        self.counters[counter] += 1
+        self.last_drop = reason
+
+    # ---- what arrives ------------------------------------------------------------------------------
+    def on_alive(self, boat: int, alive: bool) -> None:
+        """A liveliness token of ``boat`` appeared (True) or went (False)."""
+        t = self._tracks.get(boat)
+        if t is None:
+            return
+        t.alive = alive
+        if not alive:              # its daemon is gone: whatever comes next is a new life
+            t.fresh_start = True
+            t.last_seq = None
+            t.est = None
+        self.counters["liveliness_events"] += 1
+
+    def on_payload(self, boat: int, payload: bytes) -> bool:
+        """Decode a payload received on ``boat``'s state key and take it; True if accepted."""
+        try:
+            s = decode(payload, self.fleet_tag)
+            if s.boat != boat:
+                raise ForeignPayload(f"boat id {s.boat} in a state on the key of boat {boat}")
+        except ValueError as e:
+            self._drop(getattr(e, "counter", "dropped_malformed"), f"state from boat {boat}: {e}")
+            return False
+        return self.on_state(s)
+
+    def on_state(self, s: NeighbourState) -> bool:
+        """Take a decoded state; True if accepted (not older than the newest one)."""
+        track = self._tracks.get(s.boat)
+        if track is None:
+            self._drop("dropped_foreign", f"state from boat {s.boat}, which is not a neighbour")
+            return False
+        prev = track.state
+        if track.last_seq is not None:
+            gap = (s.seq - track.last_seq) & 0xFFFFFFFF
+            if 1 < gap < 0x80000000:       # forward jump; a backward one is a restart or reorder
+                self.counters["seq_gaps"] += gap - 1
+        track.last_seq = s.seq
+        if track.fresh_start:
+            prev = None
+            track.fresh_start = False
+        if prev is not None and s.stamp <= prev.stamp:
+            self._drop("dropped_old", f"state from boat {s.boat}: stamp {s.stamp} not newer than {prev.stamp}")
+            return False
+        if s.accel_valid:
+            track.est = None
+        else:
+            s = self._with_estimate(track, prev, s)
+        track.state = s
+        self.counters["received"] += 1
+        return True
+
+    def _with_estimate(self, track: _Track, prev: NeighbourState | None, s: NeighbourState) -> NeighbourState:
+        """``s`` with (ax, ay, alpha) estimated from the previous state."""
+        dt = s.stamp - prev.stamp if prev is not None else 0.0
+        if prev is None or not 0.0 < dt <= self.stale_after_s:
+            track.est = None
+            return replace(s, ax=0.0, ay=0.0, alpha=0.0)
+        raw = ((s.vx - prev.vx) / dt, (s.vy - prev.vy) / dt, (s.omega - prev.omega) / dt)
+        if track.est is None:
+            est = raw
+        else:
+            k = dt / (self.accel_filter_s + dt)
+            est = tuple(e + k * (r - e) for e, r in zip(track.est, raw))
+        track.est = est
+        return replace(s, ax=est[0], ay=est[1], alpha=est[2])
+
+    # ---- what the controller asks ------------------------------------------------------------------
+    def _classify(self, track: _Track, now: float) -> tuple[str, float | None]:
+        s = track.state
+        age = None if s is None else now - s.stamp
+        return freshness(age, track.alive, self.stale_after_s, self.lost_after_s), age
+
+    def neighbour(self, boat: int, now: float) -> tuple[NeighbourState | None, str]:
+        """``boat``'s state extrapolated to ``now`` and its freshness; ``KeyError`` if not tracked."""
+        track = self._tracks[boat]
+        status, _ = self._classify(track, now)
+        if status == LOST:
+            return None, LOST
+        return track.state.extrapolate(now), status
+
+    def views(self, now: float) -> dict[int, tuple[NeighbourState | None, str]]:
+        """``neighbour(n, now)`` for every tracked boat: what the per-boat controller takes."""
+        return {n: self.neighbour(n, now) for n in self.ids}
+
+    def last_state(self, boat: int) -> NeighbourState | None:
+        """The newest state accepted from ``boat``, not extrapolated (even when lost)."""
+        return self._tracks[boat].state
+
+    def alive(self, boat: int) -> bool:
+        return self._tracks[boat].alive
+
+    def report(self, now: float) -> dict[str, dict]:
+        """Per neighbour (JSON-ready, for the status document): status, age (s), token, seq, epoch, and
+        where the acceleration comes from ("sent" | "estimated")."""
+        out = {}
+        for n in self.ids:
+            t = self._tracks[n]
+            status, age = self._classify(t, now) if math.isfinite(now) else (LOST, None)
+            s = t.state
+            out[str(n)] = {"status": status, "age": age, "token": t.alive,
+                           "seq": None if s is None else s.seq, "epoch": None if s is None else s.epoch,
+                           "accel": None if s is None else ("sent" if s.accel_valid else "estimated")}
+        return out

@@ -1,0 +1,114 @@
+"""The plant: N hulls of seed Eq. 1 in the water, driven by actuator commands. One for every simulator
+(``usvctl sim``, ``usvctl check``, ``usv-sitl``), so no physics is written twice.
+
+Per step of dt, for all N hulls at once (only the mixer call is per hull, its API is scalar):
+
+1. thruster lag: first order, exact discretisation c += (1 - exp(-dt / tau)) (c_target - c) per hull
+   (tau = 0: the commands act at once);
+2. mixer: commands to (F, T), skid ``TwinThrusters.to_forces(left, right)``, rudder
+   ``PropellerRudder.to_forces(throttle, rudder, u)`` (u through the water, at the start of the step);
+3. water: a uniform current (world, where the water flows to) in the kinematics, a constant wind force
+   (world, ``coeff * speed^2`` blowing from ``from_deg``, clockwise from North) on every hull;
+4. ``usvctl.core.model.rk4_step`` with F, T held over the step.
+
+``advance(dt, forces)`` integrates with a force function evaluated at every RK4 stage instead (the
+idealised continuous evaluation of ``usvctl sim --evaluation continuous``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from usvctl.core.mixer import TwinThrusters
+from usvctl.core.model import FleetParams, VesselParams, derivatives, rk4, rk4_step
+
+
+@dataclass(frozen=True)
+class Water:
+    """What the water and the air do to every hull: a uniform current and a constant wind."""
+
+    current_en: tuple[float, float] = (0.0, 0.0)    # m/s, east and north, where the water flows to
+    wind_speed: float = 0.0                         # m/s
+    wind_from_deg: float = 0.0                      # bearing it blows from, clockwise from North
+    wind_coeff: float = 1.0                         # N / (m/s)^2: force = coeff * speed^2
+
+    def wind_force_en(self) -> tuple[float, float]:
+        """World (east, north) wind force [N]: it pushes toward from_deg + 180."""
+        f = self.wind_coeff * self.wind_speed ** 2
+        to = math.radians(self.wind_from_deg + 180.0)  # compass bearing the force points to
+        return f * math.sin(to), f * math.cos(to)
+
+
+class Plant:
+    """State (N, 6) rows [x, y, theta, u, v, r] (core frame, u, v through the water) and what drives it."""
+
+    def __init__(self, vessels: list[VesselParams], mixers: list, initial, water: Water = Water(),
+                 thruster_tau_s: float = 0.0):
+        self.n = len(vessels)
+        self.state = np.array(initial, dtype=float).reshape(self.n, 6)
+        self.fp = FleetParams(vessels)
+        self.mixers = list(mixers)
+        self.is_skid = [isinstance(m, TwinThrusters) for m in self.mixers]
+        self.cmd = np.zeros((self.n, 2))       # lagged actuator commands
+        self.F = np.zeros(self.n)
+        self.T = np.zeros(self.n)
+        self._last_cmd: list = [None] * self.n   # per hull: the commands F, T were computed for (skid only)
+        self.tau = np.full(self.n, float(thruster_tau_s))
+        self.water = water
+        self.current = np.array(water.current_en, dtype=float)
+        self.has_current = bool(np.any(self.current != 0.0))
+        self.wind_en = np.array(water.wind_force_en(), dtype=float)
+        self.has_wind = bool(np.any(self.wind_en != 0.0))
+
+    def set_mixer(self, k: int, mixer) -> None:
+        self.mixers[k] = mixer
+        self.is_skid[k] = isinstance(mixer, TwinThrusters)
+        self._last_cmd[k] = None
+
+    def actuate(self, target: np.ndarray, dt: float) -> None:
+        """Commands (N, 2) in [-1, 1] through the thruster lag (over dt) and the mixers into F, T."""
+        if np.any(self.tau > 0.0):
+            tau = np.where(self.tau > 0.0, self.tau, 1.0)
+            alpha = np.where(self.tau > 0.0, 1.0 - np.exp(-dt / tau), 1.0)
+            self.cmd += alpha[:, None] * (target - self.cmd)
+        else:
+            self.cmd[:] = target
+        u = self.state[:, 3]
+        last = self._last_cmd
+        for k in range(self.n):
+            a, b = float(self.cmd[k, 0]), float(self.cmd[k, 1])
+            if self.is_skid[k]:
+                if last[k] != (a, b):   # skid F, T depend on the commands only
+                    self.F[k], self.T[k] = self.mixers[k].to_forces(a, b)
+                    last[k] = (a, b)
+            else:
+                self.F[k], self.T[k] = self.mixers[k].to_forces(a, b, float(u[k]))
+
+    def advance(self, dt: float, forces=None) -> None:
+        """Integrate dt: with F, T held, or with ``forces(t_offset, state) -> (F, T)`` at every RK4 stage."""
+        current = self.current if self.has_current else None
+        wind = self.wind_en if self.has_wind else None
+        with np.errstate(all="ignore"):   # a diverged hull becomes NaN; the caller looks at it
+            if forces is None:
+                self.state = rk4_step(self.state, self.F, self.T, self.fp, dt, current, wind)
+            else:
+                def f(t, x):
+                    F, T = forces(t, x)
+                    return derivatives(x, np.asarray(F, dtype=float), np.asarray(T, dtype=float), self.fp,
+                                       current, wind)
+                self.state = rk4(f, 0.0, self.state, dt)
+
+    def step(self, target: np.ndarray, dt: float) -> None:
+        """``actuate`` then ``advance``: one step of dt with actuator command targets (N, 2)."""
+        self.actuate(target, dt)
+        self.advance(dt)
+
+    def ground_velocity(self) -> np.ndarray:
+        """(N, 2) world (east, north) velocity over ground: R(theta) [u, v] + current."""
+        th, u, v = self.state[:, 2], self.state[:, 3], self.state[:, 4]
+        c, s = np.cos(th), np.sin(th)
+        out = np.stack([u * c - v * s, u * s + v * c], axis=1)
+        return out + self.current if self.has_current else out
