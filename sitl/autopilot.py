@@ -1,8 +1,8 @@
 """One boat's ArduPilot Rover logic: mode, arming, RC input (override), motor outputs as PWM.
 
-Modes (Rover/mode.h ``enum class Number``): MANUAL = 0, ACRO = 1, STEERING = 3, HOLD = 4, LOITER = 5,
-..., AUTO = 10, RTL = 11, GUIDED = 15, INITIALISING = 16. This simulator flies MANUAL and HOLD; other
-modes are refused (MAV_RESULT_FAILED). INITIAL_MODE is 0 (MANUAL), the boat starts disarmed.
+Modes: ArduPilot Rover's numbers (Rover/mode.h ``enum class Number``), from pymavlink's
+``mode_mapping_rover`` (MANUAL = 0, HOLD = 4, ...). This simulator flies MANUAL and HOLD; other modes are
+refused (MAV_RESULT_FAILED). INITIAL_MODE is 0 (MANUAL), the boat starts disarmed.
 
 - MANUAL (Rover/mode_manual.cpp): steering and throttle are the RC inputs of channels 1 and 3 scaled
   by ``motors_ugv.pwm_to_control`` (4500 and 100). HOLD (mode_hold.cpp): throttle 0 and steering 0,
@@ -19,12 +19,11 @@ modes are refused (MAV_RESULT_FAILED). INITIAL_MODE is 0 (MANUAL), the boat star
 from __future__ import annotations
 
 from usvctl.core import ardupilot_motors as mu
+from sitl.mav import ROVER_MODES
 from sitl.params import Params
 from usvctl.core.ardupilot_motors import esc_command
 
-MANUAL, ACRO, STEERING, HOLD, LOITER, AUTO, RTL, GUIDED, INITIALISING = 0, 1, 3, 4, 5, 10, 11, 15, 16
-MODE_NAMES = {MANUAL: "MANUAL", ACRO: "ACRO", STEERING: "STEERING", HOLD: "HOLD", LOITER: "LOITER",
-              AUTO: "AUTO", RTL: "RTL", GUIDED: "GUIDED", INITIALISING: "INITIALISING"}
+MANUAL, HOLD = ROVER_MODES["MANUAL"], ROVER_MODES["HOLD"]
 SUPPORTED_MODES = (MANUAL, HOLD)
 N_RC = 18
 N_SERVO = 16

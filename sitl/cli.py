@@ -198,17 +198,14 @@ def main(argv: list[str] | None = None) -> int:
     except FleetError as err:
         print(f"usv-sitl: error: {err}", file=sys.stderr)
         return 2
-    try:
-        sim.open_records()
-    except OSError as err:
-        sim.close()
-        print(f"usv-sitl: error: cannot write the recording: {err}", file=sys.stderr)
-        return 2
-    try:
-        sim.open_sockets()
-    except OSError as err:
-        sim.close()
-        print(f"usv-sitl: error: cannot open the sockets: {err}", file=sys.stderr)
-        return 1
+    # a recording that cannot be written is the caller's mistake (2); ports taken are the machine's state (1)
+    for step, what, status in ((sim.open_records, "cannot write the recording", 2),
+                               (sim.open_sockets, "cannot open the sockets", 1)):
+        try:
+            step()
+        except OSError as err:
+            sim.close()
+            print(f"usv-sitl: error: {what}: {err}", file=sys.stderr)
+            return status
     print(sim.ready_line(), flush=True)
     return sim.run()

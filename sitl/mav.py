@@ -10,9 +10,11 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-__all__ = ["mavlink", "Sink", "new_encoder", "new_parser"]
+__all__ = ["mavlink", "ROVER_MODES", "Sink", "new_encoder", "new_parser"]
+ROVER_MODES = {name: number for number, name in mavutil.mode_mapping_rover.items()}   # ArduPilot Rover's modes
 
 
 class Sink:

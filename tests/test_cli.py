@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from usvctl.offline.trace import TRACE_FIELDS, read_trace
@@ -107,3 +108,21 @@ def test_help_explains_commands():
         assert word in p.stdout
     p = usvctl("check", "--help")
     assert "Exit status 1" in p.stdout
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["formation", "--fleet", "config/fleets/seed-6.yaml", "set", "triangle", "--over", "x"], "--over"),
+    (["formation", "--fleet", "config/fleets/seed-6.yaml", "set", "triangle", "--over", "-1"], "--over"),
+    (["formation", "--fleet", "config/fleets/seed-6.yaml", "set", "triangle", "--at", "soon"], "--at"),
+    (["formation", "--fleet", "no/such/fleet.yaml", "show"], "cannot read"),
+    (["run", "--fleet", "config/fleets/seed-6.yaml", "--boat", "1"], "virtual leader"),
+    (["run", "--fleet", "config/fleets/seed-6.yaml", "--boat", "9"], "no boat 9"),
+    (["router", "--listen", "127.0.0.1:7447"], "listen[0]"),
+    (["leader", "--fleet", "config/fleets/seed-6.yaml", "--clock", "gps"], "--clock"),
+])
+def test_every_cli_error_is_a_message_and_status_2(argv, needle):
+    """Bad flags and bad input never end in a traceback (before, `--over x` did): one line naming the flag
+    or the field, exit status 2, before anything is opened."""
+    p = usvctl(*argv)
+    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
+    assert needle in p.stderr and "Traceback" not in p.stderr, p.stderr

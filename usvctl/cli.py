@@ -55,8 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--boat", type=int, required=True, help="this boat's id in the fleet file")
     run.add_argument("--mavlink", help="autopilot URL (tcp:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT, "
                                        "/dev/ttyACM0); default: the boat's `mavlink:`")
-    run.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
-    run.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    _service_flags(run)
 
     leader = sub.add_parser("leader", help="publish the fleet's virtual leaders on the bus",
                             description="Run the fleet file's virtual leaders: each on its path, heading tangent, "
@@ -66,8 +65,7 @@ def _parser() -> argparse.ArgumentParser:
     leader.add_argument("--clock", default="system",
                         help="fleet time source: 'system' (Unix time) or 'mavlink:URL' (an autopilot's SYSTEM_TIME, "
                              "e.g. a SITL's --out stream: mavlink:udpin:127.0.0.1:14550)")
-    leader.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
-    leader.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    _service_flags(leader)
 
     relay = sub.add_parser("relay", help="put a MAVLink vehicle that is not ours on the bus as a neighbour",
                            description="Publish any GLOBAL_POSITION_INT source (a crewed boat with an autopilot, "
@@ -78,7 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     relay.add_argument("--mavlink", required=True, help="where the vehicle's MAVLink arrives (udpin:0.0.0.0:14560, "
                                                         "tcp:HOST:PORT, a serial device)")
     relay.add_argument("--sysid", type=int, help="the vehicle's MAVLink sysid (default: the first reporting a position)")
-    relay.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    _log_flag(relay)
 
     form = sub.add_parser("formation", help="change the fleet's shape at a common time, or show what the boats fly",
                           description="Publish a shape change that every daemon applies with the same smooth "
@@ -132,6 +130,16 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument("--speedup", type=_positive, default=1.0, help="SITL real-time factor (default 1)")
     up.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     return ap
+
+
+def _log_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+
+
+def _service_flags(p: argparse.ArgumentParser) -> None:
+    """--start and --log-level of the services that fly a fleet file's schedule."""
+    p.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
+    _log_flag(p)
 
 
 def _over(text: str):

@@ -117,6 +117,8 @@ class NeighbourState:
         (the neighbour's clock slightly ahead) extrapolates backwards with the same formulas.
         """
         dt = now - self.stamp
+        if dt == 0.0:
+            return self
         h = 0.5 * dt * dt
         return replace(
             self,

@@ -60,6 +60,11 @@ def _rotate(ax_c: float, ax_s: float, a: float, b: float) -> tuple[float, float]
     return ax_c * a - ax_s * b, ax_s * a + ax_c * b
 
 
+def _axis(deg: float) -> tuple[float, float]:
+    """cos and sin of an axis given in degrees."""
+    return math.cos(math.radians(deg)), math.sin(math.radians(deg))
+
+
 @dataclass(frozen=True)
 class Line(Trajectory):
     start: tuple[float, float]
@@ -67,7 +72,7 @@ class Line(Trajectory):
     speed: float
 
     def at(self, t: float) -> PathPoint:
-        c, s = math.cos(math.radians(self.heading_deg)), math.sin(math.radians(self.heading_deg))
+        c, s = _axis(self.heading_deg)
         return PathPoint(self.start[0] + self.speed * t * c, self.start[1] + self.speed * t * s,
                          self.speed * c, self.speed * s, 0.0, 0.0, 0.0, 0.0)
 
@@ -98,7 +103,7 @@ class Parabola(Trajectory):
     t_vertex: float = 0.0
 
     def at(self, t: float) -> PathPoint:
-        c, s = math.cos(math.radians(self.axis_deg)), math.sin(math.radians(self.axis_deg))
+        c, s = _axis(self.axis_deg)
         v, k = self.speed, self.curvature
         a = v * (t - self.t_vertex)
         pos = _rotate(c, s, a, k * a * a)
@@ -116,7 +121,7 @@ class HalfSine(Trajectory):
     speed: float
 
     def at(self, t: float) -> PathPoint:
-        c, s = math.cos(math.radians(self.axis_deg)), math.sin(math.radians(self.axis_deg))
+        c, s = _axis(self.axis_deg)
         v, A, k = self.speed, self.amplitude, math.pi / self.length
         a = v * t
         if 0.0 <= a <= self.length:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from usvctl.config import Scenario
-from usvctl.core.frames import wrap_pi
+from usvctl.core.frames import offset_point, wrap_pi
 from usvctl.offline.trace import TRACE_FIELDS, read_trace
 from usvctl.core.controller import virtual_vehicle
 from usvctl.offline.sim import BoatTrace, SimResult
@@ -68,7 +68,7 @@ def _outputs(sc: Scenario, b, row: np.ndarray, index: dict, t: float):
     if b.law == "virtual":
         return _NAN2, _NAN2
     x, y, th = row[index[b.id], :3]
-    px, py = x + b.d * math.cos(th), y + b.d * math.sin(th)
+    px, py = offset_point(x, y, th, b.d)
     if b.law == "track":
         q = b.trajectory.at(t)
         return (px, py), (q.x, q.y)

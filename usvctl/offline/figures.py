@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from usvctl.core.frames import offset_point
+
 DPI = 120
 FOLLOWER_LAWS = ("lpsi", "ll")
 
@@ -107,7 +109,7 @@ def _paths(plt, result, path: Path) -> None:
             if b.law not in FOLLOWER_LAWS:
                 continue
             # the law measures from each neighbour's centre of mass to the follower's point p
-            px, py = P[k, 0] + b.d * math.cos(P[k, 2]), P[k, 1] + b.d * math.sin(P[k, 2])
+            px, py = offset_point(P[k, 0], P[k, 1], P[k, 2], b.d)
             for j in b.neighbours:
                 q = P[result.column(j)]
                 ax.plot([q[0], px], [q[1], py], color="0.35", lw=0.8, zorder=1)
@@ -117,11 +119,17 @@ def _paths(plt, result, path: Path) -> None:
                     ha="center", fontsize=8, color="0.3")
     ax.plot([], [], color="0.35", lw=0.8, label="formation (neighbour to point p)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x East [m]")
-    ax.set_ylabel("y North [m]")
-    ax.set_title(f"{sc.name}: paths, headings every {tick_dt:g} s, formation at marked instants")
+    _finish(plt, fig, ax, path, "x East [m]", "y North [m]",
+            f"{sc.name}: paths, headings every {tick_dt:g} s, formation at marked instants", "best")
+
+
+def _finish(plt, fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_at: str) -> None:
+    """Labels, grid and legend of a one-axes figure, then the PNG."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(fontsize=8, loc=legend_at)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -191,14 +199,8 @@ def _delta(plt, result, followers, path: Path) -> None:
         ax.plot(t, d, lw=1.2, color=f"C{result.column(b.id) % 10}",
                 label=f"delta{j}{b.id} = theta{j} - theta{b.id}")
     ax.axhline(0.0, color="0.5", lw=0.8)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("heading difference delta [deg]")
-    ax.set_title(f"{result.scenario.name}: heading difference to the first neighbour (shaded: shape change)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    _finish(plt, fig, ax, path, "time [s]", "heading difference delta [deg]",
+            f"{result.scenario.name}: heading difference to the first neighbour (shaded: shape change)", "upper right")
 
 
 def write_figures(result, out_dir) -> list[Path]:

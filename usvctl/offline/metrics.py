@@ -6,7 +6,8 @@ dynamics, heading and sway (seed Sec. 3.2, 3.4), which are only locally stable. 
 - ``turned_over``: its heading left the neighbour's by more than 90 degrees more than it started with
   (the heading difference delta of Eq. 18 / 23 escaped its equilibrium, the boat is turning round);
 - ``astern``: it moved backwards (u < -0.1 m/s) for more than 1 s: with d > 0 the zero dynamics are
-  unstable in backward motion (DESIGN.md), so this is where divergence begins;
+  unstable in backward motion (the seed's stability argument assumes forward motion), so this is
+  where divergence begins;
 - ``spinning`` / ``sway``: |r| or |v| beyond the limits of the scenario's ``check`` section;
 - ``not_settled``: delta still moving (range > 0.05 rad) over the last 10 % of the run;
 - ``not_converged``: output errors over the last 2 s (RMS) beyond the scenario tolerance;
@@ -23,6 +24,7 @@ import math
 import numpy as np
 
 from usvctl.core import laws
+from usvctl.core.frames import offset_point
 from usvctl.offline.sim import SimResult
 
 ASTERN_SPEED = -0.1      # m/s
@@ -106,7 +108,7 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
     if b.law == "ll":
         a, c = result.column(b.neighbours[0]), result.column(b.neighbours[1])
         xa, xc = result.states[-1, a], result.states[-1, c]
-        px, py = x[-1, 0] + b.d * math.cos(x[-1, 2]), x[-1, 1] + b.d * math.sin(x[-1, 2])
+        px, py = offset_point(x[-1, 0], x[-1, 1], x[-1, 2], b.d)
         side = laws.ll_side(px, py, xa[0], xa[1], xc[0], xc[1])
         if side != b.side:
             found.append((float(t[-1]), "mirror_side", f"ended {side} of the line {b.neighbours[0]} -> "
@@ -145,6 +147,12 @@ def _longest_run(mask: np.ndarray) -> tuple[int, int]:
     return best
 
 
+def _first_and_share(t: np.ndarray, modes: list, mode: str) -> dict:
+    """When a failsafe mode was first seen and the share of the recorded instants it was in."""
+    hit = np.array([m == mode for m in modes])
+    return {"first_t": float(t[np.argmax(hit)]), "fraction": float(np.mean(hit))}
+
+
 def compute(result: SimResult) -> dict:
     """The metrics.json document of a run."""
     sc = result.scenario
@@ -167,6 +175,7 @@ def compute(result: SimResult) -> dict:
                 max_abs_F=float(np.nanmax(np.abs(result.F[:, k]))), max_abs_T=float(np.nanmax(np.abs(result.T[:, k]))),
                 saturated_fraction=float(np.mean(tr.saturated)),
                 guards={g: int(sum(1 for x in tr.guards if x == g)) for g in set(tr.guards) if g},
+                failsafe={m: _first_and_share(result.t, tr.modes, m) for m in sorted(set(tr.modes)) if m != "none"},
                 diverged=any(p[1] in ("non_finite", "turned_over", "astern", "spinning", "sway") for p in problems),
                 problems=[{"t": p[0], "kind": p[1], "why": p[2]} for p in problems],
             )
