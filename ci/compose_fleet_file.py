@@ -8,7 +8,7 @@ compose file every boat listens on tcp/0.0.0.0:7447 of its own container and con
 services (tcp/boat<J>:7447, tcp/leader:7447); real boat k (0-based, file order) has its autopilot on
 tcp:sitl:(5760 + 10 k), the SITL's port scheme. The SITL starts at fleet time SITL_EPOCH (its --epoch in
 docker-compose.yml), the schedule at seed-6.yaml's ``start``: the boats' initial states are moved back
-along the leader's path by that warm-up, as ``usvctl fleet up`` does (``usvctl.service.fleet_up.start_earlier``).
+along the leader's path by that warm-up, as ``usvctl fleet up`` does (``usvctl.config.scenario.start_earlier``).
 Everything else (shapes, boats, schedule, start) is seed-6.yaml's, so the containers fly the maneuver
 `usvctl fleet up` flies.
 """
@@ -37,7 +37,7 @@ def service(boat: dict) -> str:
 def compose_fleet(doc: dict) -> dict:
     sys.path.insert(0, str(REPO))
     from usvctl.config import scenario_from_dict
-    from usvctl.service.fleet_up import start_earlier
+    from usvctl.config.scenario import start_earlier
 
     out = copy.deepcopy(doc)
     start_earlier(scenario_from_dict(copy.deepcopy(doc), str(SOURCE)), out, float(doc["start"]) - SITL_EPOCH)

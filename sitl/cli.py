@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 
 from sitl import link
 from sitl.fleet_file import CMAC_HOME, FleetError, fleet_from_flags, load_fleet, parse_home
@@ -51,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     tm.add_argument("--duration", type=float, metavar="S", help="real time: stop after S simulated seconds")
     tm.add_argument("--epoch", type=float, metavar="UNIX_S", help="Unix time at t = 0 (default: now, or "
                                                                   "2026-01-01 in lockstep)")
-    env = p.add_argument_group("environment and faults (override the file's sitl: block)")
+    env = p.add_argument_group("environment and faults (override the file's environment: block)")
     env.add_argument("--seed", type=int)
     env.add_argument("--current", metavar="E,N", help="uniform current, m/s east and north")
     env.add_argument("--wind", metavar="SPEED,FROM_DEG[,COEFF]", help="wind force COEFF*SPEED^2 N from FROM_DEG")
@@ -122,26 +123,24 @@ def configure(args: argparse.Namespace) -> tuple:
     if args.trace_every < 1:
         raise FleetError(f"--trace-every: must be >= 1, got {args.trace_every}")
     _check_range(args.trace_hz, 1e-3, 1e6, "--trace-hz")
+    env, water = s.env, s.env.water
     if args.seed is not None:
         if args.seed < 0:
             raise FleetError("--seed: must be >= 0")
-        s.seed = args.seed
+        env = replace(env, seed=args.seed)
     if args.rate is not None:
         s.rate_hz = args.rate
     if args.current:
-        s.current_en = tuple(_floats(args.current, 2, 2, "--current"))
+        water = replace(water, current_en=tuple(_floats(args.current, 2, 2, "--current")))
     if args.wind:
         w = _floats(args.wind, 2, 3, "--wind")
         if w[0] < 0 or (len(w) == 3 and w[2] < 0):
             raise FleetError("--wind: speed and coeff must be >= 0")
-        s.wind_speed, s.wind_from_deg = w[0], w[1]
-        if len(w) == 3:
-            s.wind_coeff = w[2]
-    for attr, flag in (("noise_pos", "noise_position_m"), ("noise_heading", "noise_heading_deg"),
-                       ("latency", "latency_s"), ("loss", "loss"), ("thruster_tau", "thruster_tau_s")):
-        if getattr(args, attr) is not None:
-            setattr(s, flag, getattr(args, attr))
-        # the fleet boats were built with the file's lag; the simulator reads s.thruster_tau_s
+        water = replace(water, wind_speed=w[0], wind_from_deg=w[1], wind_coeff=w[2] if len(w) == 3 else water.wind_coeff)
+    overrides = {field: getattr(args, attr) for attr, field in (
+        ("noise_pos", "noise_position_m"), ("noise_heading", "noise_heading_deg"), ("latency", "latency_s"),
+        ("loss", "loss"), ("thruster_tau", "thruster_tau_s")) if getattr(args, attr) is not None}
+    s.env = replace(env, water=water, **overrides)
     n = len(fleet.boats)
     if not 1 <= args.base_port or args.base_port + 10 * (n - 1) + 9 > 65535:
         raise FleetError(f"--base-port: {args.base_port} + 10 x {n - 1} boats does not fit below 65536")

@@ -12,7 +12,8 @@ Keys read (all others are ignored, so scenario files of ``usvctl`` can be given 
         initial: {x, y, heading_deg, u?, v?, r?}   # core frame: East, North, CCW from East
         vessel: {...}                  # optional per-boat override (whole or partial)
         actuators: {...}               # optional per-boat mixer spec
-    sitl: {...}                        # see sitl.environment
+    environment: {...}                 # the water and the sensors: usvctl.core.environment
+    sitl: {rate_hz, sysids}            # see sitl.environment
 
 A usvctl scenario or fleet file (one with ``name`` and ``duration``) is resolved by ``usvctl.config``
 instead: its ``defaults``, per-boat ``vessel`` / ``actuators`` and ``initial`` (absolute or
@@ -29,6 +30,7 @@ import yaml
 
 from usvctl.core.mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
 from usvctl.config import DEFAULT_ORIGIN, schema
+from usvctl.core.environment import Environment
 from usvctl.core.model import VesselParams
 
 from sitl.environment import SimSettings
@@ -74,24 +76,12 @@ def _mixer(raw, where: str, fail):
         raise fail(where, str(err)) from None
 
 
-def _settings(raw: dict | None) -> SimSettings:
-    """SimSettings of a ``sitl:`` block that ``usvctl.config.schema`` has validated."""
-    raw = raw or {}
-    s = SimSettings()
-    s.rate_hz = float(raw.get("rate_hz", s.rate_hz))
-    s.seed = int(raw.get("seed", s.seed))
-    cur, wind, noise = raw.get("current", {}), raw.get("wind", {}), raw.get("noise", {})
-    s.current_en = (float(cur.get("east", 0.0)), float(cur.get("north", 0.0)))
-    s.wind_speed = float(wind.get("speed", 0.0))
-    s.wind_from_deg = float(wind.get("from_deg", 0.0))
-    s.wind_coeff = float(wind.get("coeff", 1.0))
-    s.noise_position_m = float(noise.get("position_m", 0.0))
-    s.noise_heading_deg = float(noise.get("heading_deg", 0.0))
-    s.latency_s = float(raw.get("latency_s", 0.0))
-    s.loss = float(raw.get("loss", 0.0))
-    s.thruster_tau_s = float(raw.get("thruster_tau_s", 0.0))
-    s.sysids = {int(k): int(v) for k, v in raw.get("sysids", {}).items()}
-    return s
+def _settings(sitl: dict | None, environment: dict | None) -> SimSettings:
+    """SimSettings of the ``sitl:`` and ``environment:`` blocks that ``usvctl.config.schema`` has validated."""
+    sitl = sitl or {}
+    return SimSettings(rate_hz=float(sitl.get("rate_hz", SimSettings.rate_hz)),
+                       sysids={int(k): int(v) for k, v in sitl.get("sysids", {}).items()},
+                       env=Environment.from_config(environment))
 
 
 def _validated(data: dict, which: dict, fail) -> dict:
@@ -152,7 +142,7 @@ def fleet_from_dict(data, source: str = "<fleet>") -> FleetSpec:
         boats.append(BoatSpec(raw["id"], 0, state, vessel, act, _mixer(act, f"{where}.actuators", fail)))
     if not boats:
         raise fail("boats", "no boat to simulate (only virtual ones)")
-    settings = _settings(data.get("sitl"))
+    settings = _settings(data.get("sitl"), data.get("environment"))
     _assign_sysids(boats, settings, fail)
     return FleetSpec(origin, boats, settings, source)
 
@@ -170,11 +160,11 @@ def _from_scenario(data: dict, source: str, fail) -> FleetSpec:
     for k, b in enumerate(sc.boats):
         if b.law == "virtual":
             continue
-        act = b.actuators or DEFAULT_ACTUATORS
-        boats.append(BoatSpec(b.id, 0, tuple(b.initial), b.vessel, act, _mixer(act, f"boats[{k}].actuators", fail)))
+        act = b.truth_actuators or DEFAULT_ACTUATORS     # the SITL is the water: it flies the real hull
+        boats.append(BoatSpec(b.id, 0, tuple(b.initial), b.truth_vessel, act, _mixer(act, f"boats[{k}].actuators", fail)))
     if not boats:
         raise fail("boats", "no boat to simulate (only virtual ones)")
-    settings = _settings(sc.raw.get("sitl"))
+    settings = _settings(sc.raw.get("sitl"), sc.raw.get("environment"))
     _assign_sysids(boats, settings, fail)
     return FleetSpec(sc.origin, boats, settings, source)
 

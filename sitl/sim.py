@@ -22,13 +22,14 @@ import numpy as np
 from usvctl.core import frames
 from usvctl.core.mixer import mixer_from_config
 from usvctl.core.plant import Plant
+from usvctl.core.sensors import Sensors
 from usvctl.offline.trace import TraceWriter
 from usvctl.service.signals import stop_on_signals
 
 from sitl import commands, telemetry
 from sitl.autopilot import Autopilot
 from sitl.counters import Counters
-from sitl.environment import LinkFaults, Noise
+from sitl.environment import LinkFaults
 from sitl.fleet_file import BoatSpec, FleetSpec
 from sitl.geo import Geodetic
 from sitl.link import Links
@@ -67,7 +68,7 @@ class Boat:
         self.sim = sim
         self.mav, self.sink = new_encoder(spec.sysid, 1)
         fwd, rev = spec.thrust_limits
-        self.params = Params(param_table(spec.sysid, spec.frame, fwd, rev, sim.settings.thruster_tau_s))
+        self.params = Params(param_table(spec.sysid, spec.frame, fwd, rev, sim.settings.env.thruster_tau_s))
         self.ap = Autopilot(self.params, spec.frame)
         self.streams = telemetry.Streams(sim.dt_us)
         self.pending: collections.deque = collections.deque()  # (due_us, frame) under latency
@@ -99,11 +100,12 @@ class Simulator:
         self.tick_count = 0
         self.t_us = 0
         self.counters = Counters()
+        env = fleet.settings.env
         self.plant = Plant([b.vessel for b in fleet.boats], [b.mixer for b in fleet.boats],
-                           [b.initial for b in fleet.boats], fleet.settings.water(), fleet.settings.thruster_tau_s)
+                           [b.initial for b in fleet.boats], env.water, env.thruster_tau_s)
         self.boats = [Boat(k, b, self) for k, b in enumerate(fleet.boats)]
-        self.noise = Noise(fleet.settings, len(self.boats))
-        self.faults = LinkFaults(fleet.settings)
+        self.sensors = Sensors(len(self.boats), env)
+        self.faults = LinkFaults(env)
         self.geo = Geodetic(fleet.origin)
         self.alt = fleet.origin[2]
         self.ekf_origin_en = self.plant.state[:, :2].copy()
@@ -209,12 +211,12 @@ class Simulator:
         self.plant.step(target, self.dt)
         self.tick_count += 1
         self.t_us = self.tick_count * self.dt_us
-        noise = self.noise.draw()
+        noise = self.sensors.draw()
         due = [b.streams.due(self.t_us) for b in self.boats]
         if any(due):
             st = self.plant.state
-            pos = st[:, :2] + noise[:, :2] if self.noise.enabled else st[:, :2]
-            theta = st[:, 2] + noise[:, 2] if self.noise.enabled else st[:, 2]
+            pos = st[:, :2] + noise[:, :2] if self.sensors.noisy else st[:, :2]
+            theta = st[:, 2] + noise[:, 2] if self.sensors.noisy else st[:, 2]
             snap = telemetry.Snapshot(self.t_us, self.epoch_us, pos, self.plant.ground_velocity(), theta,
                                       st[:, 5], self.ekf_origin_en, self.geo)
             for k, names in enumerate(due):

@@ -74,13 +74,27 @@ def test_ll_near_collinear_is_bounded_and_flagged(offset, spacing, heading):
     d = 1.0
     px, py = spacing, offset  # neighbours at (0, 0) and (-spacing, 0): nearly collinear
     own = Own(px - d * math.cos(heading), py - d * math.sin(heading), heading, 1.0, 0.0, 0.0)
-    res = laws.ll(own, _neighbour_at(0, 0), _neighbour_at(-spacing, 0), Desired(spacing), Desired(2 * spacing),
-                  P, d, LAM)
+    nb1, nb2, wants = _neighbour_at(0, 0), _neighbour_at(-spacing, 0), (Desired(spacing), Desired(2 * spacing))
+    res = laws.ll(own, nb1, nb2, *wants, P, d, LAM)
     s = abs(math.sin(math.atan2(py, px) - math.atan2(py, px + spacing)))
     if s < laws.SIN_MIN:
         assert res.guard == "ll_singular"
-    # bounded: the damped inverse amplifies by at most 1 / (2 sin_min) per unit of the commanded accelerations
-    assert abs(res.F) < 1e5 and abs(res.T) < 1e5
+    # bounded: the law solves the unit-scaled system [cos g_k, sin g_k] . (a, b) = w_k for a = F / m11,
+    # b = T d / m33, w_k = l_k''(commanded, Eq. 31) - f_k. Damped least squares (a, b) = M^T (M M^T + mu I)^-1 w,
+    # mu = sin_min^2 - S^2: M's singular values obey s1^2 + s2^2 = 2, s1 s2 = |S|, so the weak one s2 lies in
+    # [|S| / sqrt(2), |S|] and its gain s2 / (s2^2 + mu) <= sqrt(2) / sin_min (increasing in s2 up to the switch);
+    # the strong one's is <= 1 / s1 <= 1. So |(a, b)| <= sqrt(2) |w| / sin_min. Rounding: relative ~1e-13, inside
+    # the 1e-9 margin (a 3000x weaker mu lets the gain far above the bound near S = 0).
+    l1, l2, l1_dot, l2_dot, f1, f2, G, S = laws.ll_io(own, nb1, nb2, P, d)
+    w = [want.accel - 2.0 * LAM[k] * (ld - want.rate) - LAM[k] ** 2 * (lk - want.value) - fk
+         for k, (want, lk, ld, fk) in enumerate(zip(wants, (l1, l2), (l1_dot, l2_dot), (f1, f2)))]
+    a, b = res.F / P.m11, res.T * d / P.m33
+    if abs(S) < laws.SIN_MIN:
+        assert math.hypot(a, b) <= math.sqrt(2.0) * math.hypot(*w) / laws.SIN_MIN * (1.0 + 1e-9), (a, b, w, S)
+    else:  # exact: (a, b) solves the system (condition <= 2 / sin_min = 20)
+        for k in range(2):
+            ck, sk = G[k][0] * P.m11, G[k][1] * P.m33 / d
+            assert abs(ck * a + sk * b - w[k]) <= 1e-12 * (abs(a) + abs(b) + abs(w[k])) * 20, (k, a, b, w)
 
 
 def test_ll_exact_solution_away_from_the_singularity_is_not_damped():

@@ -63,10 +63,29 @@ def close(a: float, b: float, scale: float) -> bool:
     return abs(a - b) <= REL * scale
 
 
+def hand_thrust(c: ThrustCurve, cmd: float) -> float:
+    """The thrust of one actuator at a command in [-1, 1], from the curve's definition (not ThrustCurve.thrust):
+    max_forward or max_reverse times cmd (linear) or cmd |cmd| (quadratic)."""
+    full = c.max_forward if cmd >= 0.0 else c.max_reverse
+    return full * (cmd if c.kind == "linear" else cmd * abs(cmd))
+
+
+def hand_forces(m, commands, u: float | None) -> tuple[float, float]:
+    """(F, T) the commands really make, by hand from the geometry (not the mixer's to_forces): twin thrusters at
+    y = +b/2 (left) and -b/2 (right): F = t_l + t_r, T = (b/2)(t_r - t_l); a rudder: F = thrust,
+    T = k_r (max(u, 0)^2 + wash max(thrust, 0)) rudder."""
+    if isinstance(m, TwinThrusters):
+        tl, tr = (hand_thrust(m.thruster, c) for c in commands)
+        return tl + tr, 0.5 * m.separation * (tr - tl)
+    t = hand_thrust(m.propeller, commands[0])
+    return t, m.rudder_gain * (max(u, 0.0) ** 2 + m.wash_gain * max(t, 0.0)) * commands[1]
+
+
 def check_common(m, res: MixResult, F: float, T: float, u: float | None = None) -> None:
+    """The commands are in range and MixResult.F, T are what the actuators make of them (computed here by hand,
+    independently of the mixer: the same few products in another order, so equal to 1e-12 relative)."""
     assert all(math.isfinite(c) and -1.0 <= c <= 1.0 for c in res.commands)
-    again = m.to_forces(*res.commands) if u is None else m.to_forces(*res.commands, u)
-    assert again == pytest.approx((res.F, res.T), rel=1e-12, abs=1e-9)
+    assert hand_forces(m, res.commands, u) == pytest.approx((res.F, res.T), rel=1e-12, abs=1e-9)
 
 
 # ---- round trips inside the feasible set ------------------------------------------------------------

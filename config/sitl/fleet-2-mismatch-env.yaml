@@ -9,8 +9,7 @@ boats:
     initial: {x: 0, y: -10, heading_deg: 0}
     actuators: {frame: rudder, propeller: {max_forward: 500, max_reverse: 150, curve: quadratic},
                 rudder_gain: 25, wash_gain: 0.05}
-sitl:
-  rate_hz: 100
+environment:
   seed: 42
   current: {east: 0.2, north: -0.1}
   wind: {speed: 6, from_deg: 270, coeff: 1.5}
@@ -18,4 +17,6 @@ sitl:
   latency_s: 0.05
   loss: 0.02
   thruster_tau_s: 0.2
+sitl:
+  rate_hz: 100
   sysids: {1: 1, 2: 2}

@@ -25,10 +25,11 @@ boats:
     actuators: {frame: rudder, propeller: {max_forward: 500, max_reverse: 100}, rudder_gain: 20, wash_gain: 0.1}
   - id: 1
     law: virtual
-sitl:
+environment:
   seed: 3
   current: {east: 0.1}
   noise: {position_m: 0.5}
+sitl:
   sysids: {7: 12}
 """
 
@@ -46,7 +47,8 @@ def test_fleet_file_keys(tmp_path):
     assert (b7.vessel.m11, b7.vessel.d11) == (150.0, 90.0)
     assert b4.frame == "skid" and b4.thrust_limits == (300, 100) and b4.mixer.separation == 1.2
     assert b7.frame == "rudder" and b7.thrust_limits == (500, 100)
-    assert f.settings.seed == 3 and f.settings.current_en == (0.1, 0.0) and f.settings.noise_position_m == 0.5
+    env = f.settings.env
+    assert env.seed == 3 and env.water.current_en == (0.1, 0.0) and env.noise_position_m == 0.5
 
 
 def test_scenario_file_of_the_project_loads():
@@ -76,7 +78,8 @@ BAD = [
      "thruster: {max_forward: 1, max_reverse: 1}}}]", "boats[0].actuators"),
     ("origin: {lat: 95, lon: 0}\nboats: [{id: 1, initial: {x: 0, y: 0, heading_deg: 0}}]", "origin.lat"),
     ("sitl: {los: 0.1}\nboats: [{id: 1, initial: {x: 0, y: 0, heading_deg: 0}}]", "sitl.los"),
-    ("sitl: {loss: 2}\nboats: [{id: 1, initial: {x: 0, y: 0, heading_deg: 0}}]", "sitl.loss"),
+    ("environment: {loss: 2}\nboats: [{id: 1, initial: {x: 0, y: 0, heading_deg: 0}}]", "environment.loss"),
+    ("sitl: {loss: 0.1}\nboats: [{id: 1, initial: {x: 0, y: 0, heading_deg: 0}}]", "sitl.loss"),  # moved
     ("sitl: {sysids: {1: 255}}\nboats: [{id: 1, initial: {x: 0, y: 0, heading_deg: 0}}]", "sitl.sysids"),
     ("sitl: {sysids: {9: 3}}\nboats: [{id: 1, initial: {x: 0, y: 0, heading_deg: 0}}]", "sitl.sysids.9"),
     ("- just\n- a list", "mapping"),

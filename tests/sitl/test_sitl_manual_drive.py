@@ -153,4 +153,10 @@ def test_timestamps_follow_simulated_time(boat):
     assert gps.fix_type == 3 and gps.time_usec == 1767225600 * 10 ** 6 + 2_000_000
     origin_lat, origin_lon, _ = frames.geodetic_from_local(12.0, -7.5, 0.0, ORIGIN)
     assert abs(gps.lat - origin_lat * 1e7) <= 1 and abs(gps.lon - origin_lon * 1e7) <= 1
-    assert pymap3d is not None
+    # and back, by pymap3d itself: the reported position is the start (12, -7.5) to the 1e-7 deg quantum, rounded:
+    # 0.5e-7 deg x (M + h) = 5.6 mm North, 0.5e-7 deg x (N + h) cos(47 deg) = 3.8 mm East (+1e-6 m of pymap3d)
+    e, n, _ = pymap3d.geodetic2enu(gps.lat * 1e-7, gps.lon * 1e-7, gps.alt * 1e-3, *ORIGIN)
+    q = math.radians(0.5e-7)
+    assert abs(n + 7.5) <= q * (pymap3d.meridian(ORIGIN[0], deg=True) + ORIGIN[2]) + 1e-6, n
+    assert abs(e - 12.0) <= q * (pymap3d.parallel(ORIGIN[0], deg=True)            # parallel: N cos(lat)
+                                 + ORIGIN[2] * math.cos(math.radians(ORIGIN[0]))) + 1e-6, e

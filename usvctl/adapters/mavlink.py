@@ -91,7 +91,8 @@ class AutopilotLink:
         self.adopt = adopt
         self.target_component = 1
         self.tm = Telemetry()
-        self.counters = {"messages": 0, "bad_data": 0, "foreign": 0, "heartbeats": 0}
+        self.counters = {"messages": 0, "bad_data": 0, "foreign": 0, "heartbeats": 0, "implausible": 0,
+                         "other_component": 0}
         self.last_heartbeat_boot_s = math.nan
         self.last_heartbeat_wall = math.nan
         self.acks: dict[int, int] = {}
@@ -150,19 +151,25 @@ class AutopilotLink:
                 tm.armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.last_heartbeat_boot_s = tm.boot_s
                 self.last_heartbeat_wall = time.monotonic()
-        elif kind == "GLOBAL_POSITION_INT":
+            return 0
+        if kind in ("GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME"):
+            why = implausible(msg, tm)
+            if why or (kind != "SYSTEM_TIME" and msg.get_srcComponent() != self.target_component):
+                self.counters["implausible" if why else "other_component"] += 1
+                return 0
+        if kind == "GLOBAL_POSITION_INT":
             tm.lat, tm.lon, tm.alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
             tm.vn, tm.ve = msg.vx * 0.01, msg.vy * 0.01
             tm.hdg = math.radians(msg.hdg * 0.01) if msg.hdg != 65535 else math.nan
             tm.pos_boot_s = msg.time_boot_ms * 1e-3
             tm.boot_s = max(_nan_to(tm.boot_s, 0.0), tm.pos_boot_s)
             return 1
-        elif kind == "ATTITUDE":
+        if kind == "ATTITUDE":
             tm.yaw, tm.yawspeed = msg.yaw, msg.yawspeed
             tm.att_boot_s = msg.time_boot_ms * 1e-3
             tm.boot_s = max(_nan_to(tm.boot_s, 0.0), tm.att_boot_s)
             return 1
-        elif kind == "SYSTEM_TIME":
+        if kind == "SYSTEM_TIME":
             if msg.time_unix_usec:
                 tm.unix_s = msg.time_unix_usec * 1e-6
                 tm.unix_at_boot_s = tm.unix_s - msg.time_boot_ms * 1e-3
@@ -271,6 +278,38 @@ class AutopilotLink:
             self.conn.close()
         except (OSError, AttributeError):
             pass
+
+
+AHEAD_MAX_S = 30.0          # a sample this far ahead of the newest one is a corrupt clock, not news
+UNIX_RANGE_S = (946684800.0, 4102444800.0)   # 2000-01-01 .. 2100-01-01
+
+
+def implausible(msg, tm: Telemetry) -> str | None:
+    """Why a well-formed position, attitude or time message of the vehicle cannot be true (None if it can).
+
+    A frame with a valid CRC may still carry values no autopilot sends, and the controller would act on them:
+    a latitude beyond +-90 deg puts the boat thousands of km from its slot, a non-finite yaw stalls the
+    measurement, and a time_boot_ms far ahead of the newest sample would pin the clock (the newest time is
+    kept) so that no later position is fresh. Such samples are counted ``implausible`` and not used."""
+    kind = msg.get_type()
+    ahead = math.isfinite(tm.boot_s) and msg.time_boot_ms * 1e-3 > tm.boot_s + AHEAD_MAX_S
+    if kind == "GLOBAL_POSITION_INT":
+        if abs(msg.lat) > 900_000_000 or abs(msg.lon) > 1_800_000_000:
+            return "latitude or longitude out of range"
+        if abs(msg.vx) > 10_000 or abs(msg.vy) > 10_000:       # 100 m/s
+            return "ground velocity beyond 100 m/s"
+    elif kind == "ATTITUDE":
+        if not (math.isfinite(msg.yaw) and math.isfinite(msg.yawspeed)) or abs(msg.yaw) > 2 * math.pi \
+                or abs(msg.yawspeed) > 20.0:
+            return "yaw or yaw rate not finite or out of range"
+    elif kind == "SYSTEM_TIME":
+        unix = msg.time_unix_usec * 1e-6
+        if msg.time_unix_usec and not (UNIX_RANGE_S[0] <= unix - msg.time_boot_ms * 1e-3 <= UNIX_RANGE_S[1]):
+            return "Unix time out of range"
+        return None
+    if ahead:
+        return "time_boot_ms far ahead of the newest sample"
+    return None
 
 
 def _nan_to(x: float, default: float) -> float:

@@ -6,5 +6,5 @@ naming the file and the field.
 """
 
 from usvctl.config.scenario import (  # noqa: F401
-    DEFAULT_ORIGIN, BoatConfig, ConfigError, Scenario, load_scenario, scenario_from_dict,
+    DEFAULT_ORIGIN, BoatConfig, Compensation, ConfigError, Scenario, load_scenario, scenario_from_dict,
 )

@@ -16,6 +16,7 @@ import yaml
 
 from usvctl.config import schema
 from usvctl.core.formation import LAWS_ROOT, Formation, FormationError, Member, ShapeChange, auto_over
+from usvctl.core.environment import Environment
 from usvctl.core.mixer import DEFAULT_ACTUATORS
 from usvctl.core.model import VesselParams
 from usvctl.core.trajectory import Trajectory, from_config as trajectory_from_config
@@ -46,6 +47,38 @@ class BoatConfig:
     side: str | None = None
     trajectory: Trajectory | None = None
     initial: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    truth_vessel: VesselParams | None = None   # the real hull (the file's truth:, else the model)
+    truth_actuators: dict | None = None
+
+    @property
+    def lag_s(self) -> float:
+        """The thrusters' first-order lag as the controllers model it (``actuators.lag_s``)."""
+        return float((self.actuators or {}).get("lag_s", 0.0))
+
+
+@dataclass(frozen=True)
+class Compensation:
+    """What the controllers do about the water (``compensation:``): ``on`` estimates the current and a
+    lumped disturbance and feeds them to the laws (usvctl.core.estimator); ``off`` flies the seed's plain
+    laws. The estimator's assumptions: the telemetry's latency and the sensors' 1-sigma noise."""
+
+    on: bool = True
+    latency_s: float = 0.0
+    position_m: float = 0.05      # an autopilot's EKF output, smoother than raw GNSS: say 0.3 for raw fixes
+    heading_deg: float = 0.5
+    velocity_mps: float = 0.05
+    yaw_rate_dps: float = 0.5
+
+    @classmethod
+    def from_config(cls, raw) -> Compensation:
+        if raw in ("off", False):
+            return cls(on=False)
+        if raw in (None, "on", True):
+            return cls()
+        noise = raw.get("noise", {})
+        return cls(True, float(raw.get("latency_s", 0.0)),
+                   **{k: float(noise[k]) for k in ("position_m", "heading_deg", "velocity_mps", "yaw_rate_dps")
+                      if k in noise})
 
 
 @dataclass(frozen=True)
@@ -76,6 +109,9 @@ class Scenario:
     origin: tuple[float, float, float] = DEFAULT_ORIGIN
     check_limits: dict = field(default_factory=dict)
     faults: list[Fault] = field(default_factory=list)
+    environment: Environment = field(default_factory=Environment)
+    compensation: Compensation = field(default_factory=Compensation)
+    warmup_s: float = 0.0
 
     def boat(self, boat_id: int) -> BoatConfig:
         return next(b for b in self.boats if b.id == boat_id)
@@ -235,7 +271,8 @@ def _resolve(data: dict, source: str) -> Scenario:
     roots = _root_places(members, trajectories)
     provisional = [ShapeChange(c.at, c.shape, 0.0 if c.over == "auto" else float(c.over), c.profile)
                    for c in schedule]
-    formation = Formation(members, shapes, provisional, roots, {i: trajectories[i] for i in roots})
+    formation = Formation(members, shapes, provisional, roots, {i: trajectories[i] for i in roots},
+                          _water_drift(data, base_vessel))
     formation.schedule = _resolve_auto_over(formation, schedule, trajectories)
     for k, c in enumerate(data.get("schedule", [])):
         c["over"] = formation.schedule[k].over if "over" in c else 0.0
@@ -248,14 +285,18 @@ def _resolve(data: dict, source: str) -> Scenario:
         lam = tuple(b.get("lambda", defaults.get("lambda", DEFAULT_LAMBDA)))
         actuators = None if m.law == "virtual" else (b.get("actuators") or defaults.get("actuators")
                                                      or DEFAULT_ACTUATORS)
+        truth = {**data.get("truth", {}), **b.get("truth", {})}   # the fleet's, then the boat's own
+        truth_vessel = VesselParams(**{**vessel.__dict__, **truth.get("vessel", {})})
+        truth_actuators = None if actuators is None else (truth.get("actuators") or actuators)
         boats.append(BoatConfig(m.id, m.law, m.neighbours, m.d, lam, vessel, actuators, m.side,
-                                trajectories.get(m.id)))
+                                trajectories.get(m.id), truth_vessel=truth_vessel, truth_actuators=truth_actuators))
         b.update({"lambda": list(lam), "vessel": vessel.__dict__.copy()})
         if actuators is not None:
             b["actuators"] = actuators
         if m.law != "virtual":  # a virtual vehicle has no offset point: d stays out of the resolved file
             b["d"] = m.d
-    _place_initial(boats, boats_raw, formation, trajectories, fail)
+    _place_initial(boats, boats_raw, formation, trajectories, fail,
+                   Environment.from_config(data.get("environment")).water.current_at(0.0))
 
     faults = []
     for k, f in enumerate(data.get("faults", [])):
@@ -271,7 +312,8 @@ def _resolve(data: dict, source: str) -> Scenario:
         evaluation=sim.get("evaluation", "zoh"), record_every=int(sim.get("record_every", 1)),
         tolerance_l=float(tol.get("l", 0.01)), tolerance_angle=float(tol.get("angle", 0.001)),
         origin=(origin["lat"], origin["lon"], origin.get("alt", 0.0)) if origin else DEFAULT_ORIGIN,
-        check_limits=data.get("check", {}), faults=faults,
+        check_limits=data.get("check", {}), faults=faults, environment=Environment.from_config(data.get("environment")),
+        compensation=Compensation.from_config(data.get("compensation")), warmup_s=float(sim.get("warmup_s", 0.0)),
     )
 
 
@@ -291,6 +333,15 @@ def _root_places(members, trajectories) -> dict[int, tuple[float, float]]:
     return places
 
 
+def _water_drift(data: dict, base_vessel: dict) -> tuple[float, float]:
+    """The environment's free ride along the path for ``over: auto`` (core.formation.effective_speed): the
+    current plus the wind force over the smallest sway damping of the fleet."""
+    water = Environment.from_config(data.get("environment")).water
+    d22 = min([VesselParams(**{**base_vessel, **b.get("vessel", {})}).d22 for b in data["boats"]] or [1.0])
+    fx, fy = water.wind_force_en()
+    return water.current_en[0] + fx / d22, water.current_en[1] + fy / d22
+
+
 def _resolve_auto_over(formation: Formation, schedule: list[ShapeChange], trajectories) -> list[ShapeChange]:
     """The schedule with every ``over: auto`` turned into seconds (``auto_over``)."""
     root = next(i for i in formation.order if formation.members[i].law in LAWS_ROOT)
@@ -303,8 +354,10 @@ def _resolve_auto_over(formation: Formation, schedule: list[ShapeChange], trajec
     return out
 
 
-def _place_initial(boats, boats_raw, formation, trajectories, fail) -> None:
-    """Initial states: absolute (x, y, heading_deg, u, v, r), or slot_offset from the first shape's place."""
+def _place_initial(boats, boats_raw, formation, trajectories, fail, current=(0.0, 0.0)) -> None:
+    """Initial states: absolute (x, y, heading_deg, u, v, r), or slot_offset from the first shape's place.
+    Without u, v a boat starts at the leader's speed over the ground: (u, v) = (speed, 0) - R(theta)^T c
+    through the water in a current c."""
     root = next(i for i in formation.order if formation.members[i].law in LAWS_ROOT)
     q0 = trajectories[root].at(0.0)
     th0, _, _ = q0.heading()
@@ -333,7 +386,38 @@ def _place_initial(boats, boats_raw, formation, trajectories, fail) -> None:
             base_x, base_y = (q0.x - b.d * c, q0.y - b.d * s) if formation.members[root].law == "track" else (q0.x, q0.y)
             x, y = base_x + c * fx - s * fy, base_y + s * fx + c * fy
             th = th0 + math.radians(init.get("heading_offset_deg", 0.0))
-        b.initial = (float(x), float(y), float(th), float(init.get("u", speed0)), float(init.get("v", 0.0)),
+        cu = math.cos(th) * current[0] + math.sin(th) * current[1]
+        cv = -math.sin(th) * current[0] + math.cos(th) * current[1]
+        b.initial = (float(x), float(y), float(th), float(init.get("u", speed0 - cu)), float(init.get("v", 0.0 - cv)),
                      float(init.get("r", 0.0)))
         raw["initial"] = {"x": b.initial[0], "y": b.initial[1], "heading_deg": math.degrees(b.initial[2]),
                           "u": b.initial[3], "v": b.initial[4], "r": b.initial[5]}
+
+
+def states_earlier(sc: Scenario, lead: float) -> dict[int, tuple]:
+    """Every real boat's initial state moved back along with the leader by ``lead`` seconds: the
+    leader's displacement and turn from t = -lead to t = 0 undone on the t = 0 places, so that a run
+    started ``lead`` earlier (``fleet up``'s warm-up, ``sim.warmup_s``) keeps the geometry of the start and
+    no boat has to cross its neighbours to find its place."""
+    root = next(b for b in sc.boats if b.trajectory is not None)
+    q0, qw = root.trajectory.at(0.0), root.trajectory.at(-lead)
+    turn = qw.heading()[0] - q0.heading()[0]
+    c, s = math.cos(turn), math.sin(turn)
+    out = {}
+    for b in sc.boats:
+        if b.law == "virtual":
+            continue
+        x, y, th, u, v, r = b.initial
+        dx, dy = x - q0.x, y - q0.y
+        out[b.id] = (qw.x + c * dx - s * dy, qw.y + s * dx + c * dy, th + turn, u, v, r)
+    return out
+
+
+def start_earlier(sc: Scenario, doc: dict, lead: float) -> None:
+    """``states_earlier`` written into a fleet document's ``initial`` entries (``fleet up``, the compose
+    fleet's file)."""
+    moved = states_earlier(sc, lead)
+    for raw in doc["boats"]:
+        if raw["id"] in moved:
+            x, y, th, u, v, r = moved[raw["id"]]
+            raw["initial"] = {"x": x, "y": y, "heading_deg": math.degrees(th), "u": u, "v": v, "r": r}

@@ -1,8 +1,9 @@
 """JSON Schema (draft 2020-12) of every section of a scenario or fleet file, checked with jsonschema.
 
-One schema serves usvctl and the SITL alike: the scenario (``SCENARIO``) with its deployment sections
-(``ZENOH``, ``DAEMON``, ``SITL``, per-boat ``mavlink`` / ``zenoh``), the SITL's own fleet files
-(``SITL_FLEET``), and the formation command that travels on the bus (``FORMATION_COMMAND``).
+One schema serves usvctl and the SITL alike: the scenario (``SCENARIO``) with its water (``ENVIRONMENT``,
+``TRUTH``, ``COMPENSATION``) and deployment sections (``ZENOH``, ``DAEMON``, ``SITL``, per-boat ``mavlink`` /
+``zenoh``), the SITL's own fleet files (``SITL_FLEET``), and the formation command that travels on the
+bus (``FORMATION_COMMAND``).
 
 Structure only: types, ranges, required and unknown keys. What needs the whole file (neighbours that
 exist, cycles, singular l-l places, files that exist) is checked by the code that resolves it.
@@ -40,15 +41,26 @@ VESSEL = _obj({k: _pos for k in ("m11", "m22", "m33", "d11", "d22", "d33")})
 THRUST_CURVE = _obj({"max_forward": _pos, "max_reverse": _pos, "curve": {"enum": ["linear", "quadratic"]}},
                     ("max_forward", "max_reverse"))
 
+_lag = _range(0, 10)   # the thrusters' first-order lag [s] as the controllers model it (usvctl identify finds it)
 ACTUATORS = {
     "oneOf": [
         {"type": "null"},
         _obj({"frame": {"const": "skid"}, "separation": _pos, "thruster": THRUST_CURVE,
-              "priority": {"enum": ["torque", "force", "scale"]}}, ("frame", "separation", "thruster")),
+              "priority": {"enum": ["torque", "force", "scale"]}, "lag_s": _lag}, ("frame", "separation", "thruster")),
         _obj({"frame": {"const": "rudder"}, "propeller": THRUST_CURVE, "rudder_gain": _pos, "wash_gain": _nonneg,
-              "priority": {"enum": ["torque", "force"]}}, ("frame", "propeller", "rudder_gain")),
+              "priority": {"enum": ["torque", "force"]}, "lag_s": _lag}, ("frame", "propeller", "rudder_gain")),
     ]
 }
+
+# the real hull where it differs from the model the controllers use (vessel:, actuators:)
+TRUTH = _obj({"vessel": VESSEL, "actuators": ACTUATORS})
+
+# what the controllers do about the water: off (the seed's plain laws) or on with the estimator's assumptions
+COMPENSATION = {"oneOf": [
+    {"enum": ["on", "off", True, False]},
+    _obj({"latency_s": _range(0, 10),
+          "noise": _obj({"position_m": _pos, "heading_deg": _pos, "velocity_mps": _pos, "yaw_rate_dps": _pos})}),
+]}
 
 TRAJECTORY = {
     "type": "object",
@@ -96,14 +108,19 @@ DAEMON = _obj({"rate_hz": _range(1, 50), "take_manual": _bool, "arm": _bool, "di
                "neighbour_timeout_s": _pos, "command": {"enum": ["rc_override", "manual_control"]},
                "heartbeat_timeout_s": _pos})
 
-# ---- the simulator's own settings (sitl.environment) ------------------------------------------------------
-SITL = _obj({
-    "rate_hz": _range(1, 2000),
-    "seed": {"type": "integer", "minimum": 0},
-    "current": _obj({"east": _num, "north": _num}),
+# ---- the water and the sensors (usvctl.core.environment), the same in sim, check and the SITL ----------
+ENVIRONMENT = _obj({
+    "current": _obj({"east": _num, "north": _num,
+                     "vary": _obj({"amplitude": _nonneg, "period_s": _pos}, ("amplitude", "period_s"))}),
     "wind": _obj({"speed": _range(0, 100), "from_deg": _num, "coeff": _nonneg}),
     "noise": _obj({"position_m": _range(0, 1000), "heading_deg": _range(0, 180)}),
     "latency_s": _range(0, 10), "loss": _range(0, 1), "thruster_tau_s": _range(0, 10),
+    "seed": {"type": "integer", "minimum": 0},
+})
+
+# ---- the simulator's own settings (sitl.environment) ------------------------------------------------------
+SITL = _obj({
+    "rate_hz": _range(1, 2000),
     "sysids": {"type": "object", "patternProperties": {"^[0-9]+$": {"type": "integer", "minimum": 1, "maximum": 254}},
                "additionalProperties": False},
 })
@@ -123,6 +140,7 @@ BOAT = _obj({
     "actuators": ACTUATORS,
     "mavlink": _text,
     "zenoh": BOAT_ZENOH,
+    "truth": TRUTH,
 }, ("id", "law"))
 
 SHAPE_VALUES = _obj({"l": {"oneOf": [_pos, _pair_pos]}, "psi_deg": _num})
@@ -133,7 +151,8 @@ SCENARIO = _obj({
     "duration": _pos,
     "origin": ORIGIN,
     "sim": _obj({"dt": _pos, "controller_rate_hz": {"type": "number", "exclusiveMinimum": 0, "maximum": 1000},
-                 "evaluation": {"enum": ["zoh", "continuous"]}, "record_every": {"type": "integer", "minimum": 1}}),
+                 "evaluation": {"enum": ["zoh", "continuous"]}, "record_every": {"type": "integer", "minimum": 1},
+                 "warmup_s": _nonneg}),
     "tolerance": _obj({"l": _pos, "angle": _pos}),
     "defaults": _obj({"vessel": VESSEL, "d": _pos, "lambda": _pair_pos, "actuators": ACTUATORS}),
     "boats": {"type": "array", "items": BOAT, "minItems": 1},
@@ -144,6 +163,9 @@ SCENARIO = _obj({
         "at": _nonneg, "shape": {"type": "string"}, "over": {"oneOf": [_nonneg, {"const": "auto"}]},
         "profile": {"enum": ["step", "values", "slots"]}}, ("at", "shape"))},
     "fleet": FLEET_NAME,
+    "environment": ENVIRONMENT,
+    "truth": TRUTH,
+    "compensation": COMPENSATION,
     "sitl": SITL,
     "start": _nonneg,
     "zenoh": ZENOH,
@@ -160,7 +182,7 @@ SCENARIO = _obj({
 SITL_FLEET = {
     "type": "object",
     "properties": {
-        "origin": ORIGIN, "vessel": VESSEL, "actuators": ACTUATORS, "sitl": SITL,
+        "origin": ORIGIN, "vessel": VESSEL, "actuators": ACTUATORS, "sitl": SITL, "environment": ENVIRONMENT,
         "boats": {"type": "array", "minItems": 1, "items": {
             "type": "object", "required": ["id"],
             "properties": {

@@ -106,6 +106,7 @@ class OutputShaper:
     def __init__(self, frame: str):
         self.frame = frame
         self.residual = (0.0, 0.0)
+        self.output = (0.0, 0.0)     # what the ESCs get from the last override, after every rounding
 
     def override(self, c0: float, c1: float) -> tuple[int, int]:
         """(ch1, ch3) for commands (left, right) of a skid frame or (throttle, rudder) of a rudder frame."""
@@ -121,6 +122,7 @@ class OutputShaper:
             got = rudder_outputs(ch1, ch3)
         clamp = lambda r: max(-SHAPING_LIMIT, min(SHAPING_LIMIT, r))  # noqa: E731
         self.residual = (clamp(t0 - got[0]), clamp(t1 - got[1]))
+        self.output = got
         return ch1, ch3
 
     def reset(self) -> None:

@@ -31,7 +31,7 @@ from typing import Mapping, NamedTuple
 from usvctl.core import laws
 from usvctl.core.formation import LAWS_ROOT, Formation, ShapeChange
 from usvctl.core.frames import body_velocity, offset_point, wrap_pi
-from usvctl.core.laws import Desired, LawResult, Neighbour, Own
+from usvctl.core.laws import NO_DRIFT, Desired, Drift, LawResult, Neighbour, Own
 from usvctl.core.mixer import PropellerRudder, mixer_from_config
 from usvctl.core.model import world_accelerations
 from usvctl.core.neighbours import FRESH
@@ -59,6 +59,14 @@ class Measurement(NamedTuple):
         x, y, th, u, v, r = state
         c, s = math.cos(th), math.sin(th)
         return cls(x, y, th, u * c - v * s + current[0], u * s + v * c + current[1], r)  # R(theta) [u, v] + current
+
+
+class Estimate(NamedTuple):
+    """What the estimator knows of a boat (usvctl.core.estimator): the state with u, v through the water,
+    and the drift (current and lumped force) that the compensated laws take."""
+
+    own: Own
+    drift: Drift
 
 
 class ControlOutput(NamedTuple):
@@ -168,49 +176,59 @@ class BoatController:
         self.epoch = 0
 
     # ---- one tick ------------------------------------------------------------------------------------
-    def step(self, now: float, own: Measurement | None, views: Mapping) -> ControlOutput:
-        """What the boat does at fleet time ``now`` (``own`` is ignored for a virtual vehicle)."""
+    def step(self, now: float, own: Measurement | Estimate | None, views: Mapping) -> ControlOutput:
+        """What the boat does at fleet time ``now``: ``own`` is the boat's estimate (compensated laws), or a
+        plain measurement (the seed's laws: no current, no disturbance); ignored for a virtual vehicle."""
         b = self.boat
         t = now - self.start
         if self.virtual:
             _, nb = virtual_vehicle(b.trajectory, t)
             return ControlOutput(0.0, 0.0, 0.0, 0.0, None, False, None, None, NONE, "", nb)
-        x, y, th, vx, vy, r = own
-        body = Own(x, y, th, *body_velocity(th, vx, vy), r)
-        res, desired = self._law(t, now, body, views)
-        if not (math.isfinite(res.F) and math.isfinite(res.T)):
-            self.failsafe.mode, self.failsafe.reason = NEUTRAL, f"law output not finite ({res.guard})"
+        if isinstance(own, Estimate):
+            body, drift = own
+            x, y, th, u, v, r = body
+            c, s = math.cos(th), math.sin(th)
+            vx, vy = u * c - v * s + drift.cx, u * s + v * c + drift.cy
+        else:
+            x, y, th, vx, vy, r = own
+            body, drift = Own(x, y, th, *body_velocity(th, vx, vy), r), NO_DRIFT
+        res, desired = self._law(t, now, body, views, drift)
+        if res.guard == "non_finite" or not (math.isfinite(res.F) and math.isfinite(res.T)):
+            # the laws turn a non-finite input or result into neutral thrust and say so (guard non_finite)
+            self.failsafe.mode, self.failsafe.reason = NEUTRAL, "law output not finite: neutral thrust"
         mix = self.mixer.to_commands(res.F, res.T, body.u) if self._rudder else self.mixer.to_commands(res.F, res.T)
         if not math.isfinite(th + vx + vy + r):   # a diverged boat: NaN to its followers (they go neutral)
             return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
                                  self.failsafe.mode, self.failsafe.reason, _NAN9)
-        ax, ay, alpha = world_accelerations(b.vessel, th, body.u, body.v, r, mix.F, mix.T)
+        ax, ay, alpha = world_accelerations(b.vessel, th, body.u, body.v, r, mix.F + drift.X, mix.T + drift.N, drift.Y)
         return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
                              self.failsafe.mode, self.failsafe.reason, Neighbour(x, y, vx, vy, ax, ay, th, r, alpha))
 
-    def _law(self, t: float, now: float, own: Own, views: Mapping) -> tuple[LawResult, tuple]:
+    def _law(self, t: float, now: float, own: Own, views: Mapping, drift: Drift) -> tuple[LawResult, tuple]:
         b, fs = self.boat, self.failsafe
         if b.law == "track":
             fs.all_well()
             q = b.trajectory.at(t)
-            return laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam), (q.x, q.y)
+            res = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam, drift)
+            return res, (q.x, q.y)
         usable = fs.usable(now, views)
         if len(usable) == len(b.neighbours):
             fs.all_well()
             want = self.formation.desired(b.id, t)
             desired = (want[0].value, want[1].value)
             if b.law == "lpsi":
-                return laws.lpsi(own, usable[b.neighbours[0]], want[0], want[1], b.vessel, b.d, b.lam), desired
+                nb = usable[b.neighbours[0]]
+                return laws.lpsi(own, nb, want[0], want[1], b.vessel, b.d, b.lam, drift=drift), desired
             nb1, nb2 = usable[b.neighbours[0]], usable[b.neighbours[1]]
-            return laws.ll(own, nb1, nb2, want[0], want[1], b.vessel, b.d, b.lam), desired
+            return laws.ll(own, nb1, nb2, want[0], want[1], b.vessel, b.d, b.lam, drift=drift), desired
         if usable:  # an l-l boat with one neighbour left
             (j, nb), = usable.items()
             fb = fs.fall_back(own, b.d, j, nb)
-            return laws.lpsi(own, nb, Desired(fb.l), Desired(fb.psi), b.vessel, b.d, b.lam), (fb.l, fb.psi)
+            return laws.lpsi(own, nb, Desired(fb.l), Desired(fb.psi), b.vessel, b.d, b.lam, drift=drift), (fb.l, fb.psi)
         theta_hold = fs.hold(own)
         if abs(own.u) < STOPPED_SPEED:
             return LawResult(0.0, 0.0, (own.theta, own.u), (0.0, 0.0), (0.0, 0.0), "stopped"), (theta_hold, 0.0)
-        return laws.hold_heading(own, b.vessel, theta_hold, b.lam[1]), (theta_hold, 0.0)
+        return laws.hold_heading(own, b.vessel, theta_hold, b.lam[1], drift), (theta_hold, 0.0)
 
     # ---- formation commands --------------------------------------------------------------------------
     def command(self, cmd: dict) -> ShapeChange:

@@ -136,6 +136,7 @@ class Formation:
     schedule: list[ShapeChange]
     roots: dict[int, tuple[float, float]] = field(default_factory=dict)
     trajectories: dict = field(default_factory=dict)   # the leaders' paths (for ``over: auto``)
+    drift: tuple[float, float] = (0.0, 0.0)              # the water's free ride along the path (auto over)
 
     def __post_init__(self) -> None:
         self.order = topological_order(self.members)
@@ -298,7 +299,23 @@ def _distance_and_angle(p, q) -> tuple[Desired, Desired]:
 
 
 def auto_over(formation: Formation, from_shape: str, to_shape: str, leader, at: float) -> float:
-    """``over: auto`` in seconds: AUTO_OVER_FACTOR * longest slot path / leader speed at the change."""
+    """``over: auto`` in seconds: AUTO_OVER_FACTOR * longest slot path / the leader's effective speed at the
+    change (``effective_speed``)."""
     move = formation.transition_path_length(from_shape, to_shape)
-    q = leader.at(at)
-    return max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / max(math.hypot(q.vx, q.vy), 1e-3))
+    return max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / effective_speed(leader.at(at), formation.drift))
+
+
+def effective_speed(q, drift: tuple[float, float] = (0.0, 0.0)) -> float:
+    """The leader's speed over the ground less what the water gives a boat for free along its path.
+
+    A slot that falls back in the formation frame at speed s asks its boat for V - s through the water,
+    and the zero dynamics of Eq. 1 need forward speed through the water (the seed's stability argument):
+    a current c along the path leaves V - c, and a push W along it (wind) takes the sway damping's margin
+    d22 u - W (linearised heading dynamics m22 d theta'' + ... + (d22 u - W) theta = 0), as if the boat
+    went W / d22 slower. ``drift`` is that along-track (east, north) velocity, c + W / d22, from the fleet
+    file's environment (usvctl.config); the rule keeps the slots below half of what is left."""
+    speed = math.hypot(q.vx, q.vy)
+    if speed <= 0.0:
+        return 1e-3
+    along = (drift[0] * q.vx + drift[1] * q.vy) / speed
+    return max(speed - along, 0.25 * speed, 1e-3)

@@ -18,7 +18,7 @@ Guards (reported in ``LawResult.guard``, never silent):
 - ``lpsi_short_range``: l < l_min, where the view angle psi is undefined; the law then tracks the
   desired point of p by Cartesian feedback (the tracking law), which is smooth through l = 0;
 - ``ll_singular``: |sin(alpha2 - alpha1)| < sin_min (p collinear with both neighbours); the 2x2 system
-  is solved by damped least squares, bounded and continuous;
+  is solved by damped least squares, bounded (gain sqrt(2) / sin_min) and continuous;
 - ``non_finite``: any non-finite input or result; the output is F = T = 0 (neutral).
 """
 
@@ -56,6 +56,21 @@ class Neighbour(NamedTuple):
     theta: float = 0.0
     omega: float = 0.0
     alpha: float = 0.0
+
+
+class Drift(NamedTuple):
+    """What the water does that Eq. 1 with the boat's model does not say, as the estimator sees it
+    (usvctl.core.estimator): the current (world, m/s; u, v of ``Own`` are then through the water) and a
+    lumped body-frame force and moment [N, N, N m] (wind, waves, model error). Zero: the seed's laws."""
+
+    cx: float = 0.0
+    cy: float = 0.0
+    X: float = 0.0
+    Y: float = 0.0
+    N: float = 0.0
+
+
+NO_DRIFT = Drift()
 
 
 class Desired(NamedTuple):
@@ -96,16 +111,23 @@ SIN_MIN = 0.1        # below this |sin(alpha2 - alpha1)| l-l is solved by damped
 _NAN2 = (math.nan, math.nan)
 
 
-def point_kinematics(own: Own, p: VesselParams, d: float) -> PointKinematics:
-    """Position, velocity and input-free acceleration (Eq. A above, in world axes) of p at offset d."""
+def point_kinematics(own: Own, p: VesselParams, d: float, drift: Drift = NO_DRIFT) -> PointKinematics:
+    """Position, velocity and input-free acceleration (Eq. A above, in world axes) of p at offset d.
+
+    With a drift (Eq. 1 with the body force [X, Y, N] added, u, v through the water): the current adds to
+    the ground velocity only, p' = R(theta) [u, v + d r] + c (constant c: no acceleration), and the force
+    adds to (A): b_fwd += X / m11, b_left += Y / m22 + d N / m33."""
     x, y, theta, u, v, r = own
     c, s = math.cos(theta), math.sin(theta)
     m11, m22, m33 = p.m11, p.m22, p.m33
     md = m22 - m11
     b_fwd = (md * v * r - p.d11 * u) / m11 - d * r * r
     b_left = (md * u * r - p.d22 * v) / m22 - d * (md * u * v + p.d33 * r) / m33
-    return PointKinematics(x + d * c, y + d * s, u * c - v * s - d * r * s, u * s + v * c + d * r * c,
-                           c * b_fwd - s * b_left, s * b_fwd + c * b_left, c, s)
+    if drift is not NO_DRIFT:
+        b_fwd += drift.X / m11
+        b_left += drift.Y / m22 + d * drift.N / m33
+    return PointKinematics(x + d * c, y + d * s, u * c - v * s - d * r * s + drift.cx,
+                           u * s + v * c + d * r * c + drift.cy, c * b_fwd - s * b_left, s * b_fwd + c * b_left, c, s)
 
 
 def _forces_for_point_acceleration(k: PointKinematics, ax: float, ay: float, p: VesselParams, d: float
@@ -140,7 +162,7 @@ def _neutral(guard: str = "non_finite") -> LawResult:
     return LawResult(0.0, 0.0, _NAN2, _NAN2, _NAN2, guard)
 
 
-def lpsi_io(own: Own, nb: Neighbour, p: VesselParams, d: float):
+def lpsi_io(own: Own, nb: Neighbour, p: VesselParams, d: float, drift: Drift = NO_DRIFT):
     """Input-output relation of l-psi (seed Eq. 4-7, derived anew): [l'', psi''] = f + G [F, T].
 
     With gamma = alpha0 - theta2 (alpha0 = theta1 + psi12, the direction from vehicle 1 to p):
@@ -152,7 +174,7 @@ def lpsi_io(own: Own, nb: Neighbour, p: VesselParams, d: float):
     carries l theta1'' inside the bracket, the same after the 1/l).
     Returns (l, psi, l', psi', f_l, f_psi, G) with G a 2x2 tuple of rows.
     """
-    k = point_kinematics(own, p, d)
+    k = point_kinematics(own, p, d, drift)
     l, ca, sa, l_dot, a_dot, dax, day, cg, sg = _relative(k, nb)
     inv_l = 1.0 / l if l > 0.0 else math.nan  # psi is undefined at l = 0 (the law's guard acts first)
     f_l = dax * ca + day * sa + l * a_dot * a_dot
@@ -161,7 +183,7 @@ def lpsi_io(own: Own, nb: Neighbour, p: VesselParams, d: float):
     return l, wrap_pi(math.atan2(sa, ca) - nb.theta), l_dot, a_dot - nb.omega, f_l, f_psi, G
 
 
-def ll_io(own: Own, nb1: Neighbour, nb2: Neighbour, p: VesselParams, d: float):
+def ll_io(own: Own, nb1: Neighbour, nb2: Neighbour, p: VesselParams, d: float, drift: Drift = NO_DRIFT):
     """Input-output relation of l-l (seed Eq. 26-29, derived anew): [l13'', l23''] = f + G [F, T].
 
       l_k'' = f_k + cos(gamma_k) F / m11 + d sin(gamma_k) T / m33,   gamma_k = alpha_k - theta3
@@ -169,7 +191,7 @@ def ll_io(own: Own, nb1: Neighbour, nb2: Neighbour, p: VesselParams, d: float):
     (the printed f_2 lacks the parentheses around f_x c(alpha2) + f_y s(alpha2)). det G is
     d sin(alpha2 - alpha1) / (m11 m33). Returns (l1, l2, l1', l2', f1, f2, G, sin(alpha2 - alpha1)).
     """
-    k = point_kinematics(own, p, d)
+    k = point_kinematics(own, p, d, drift)
     l1, c1, s1, l1_dot, a1_dot, dax1, day1, cg1, sg1 = _relative(k, nb1)
     l2, c2, s2, l2_dot, a2_dot, dax2, day2, cg2, sg2 = _relative(k, nb2)
     f1 = dax1 * c1 + day1 * s1 + l1 * a1_dot * a1_dot
@@ -187,7 +209,7 @@ def _error_accel(y: float, y_dot: float, want: Desired, lam: float, angle: bool 
 
 
 def track_point(own: Own, p: VesselParams, d: float, pos: tuple[float, float], vel: tuple[float, float],
-                acc: tuple[float, float], lam: tuple[float, float]) -> LawResult:
+                acc: tuple[float, float], lam: tuple[float, float], drift: Drift = NO_DRIFT) -> LawResult:
     """The leader's law: point p tracks a path point P(t) with Eq. 8 error dynamics on each axis.
 
     Same linearisation (A) with outputs the world coordinates of p: p'' = P'' - 2 lambda (p' - P')
@@ -195,7 +217,7 @@ def track_point(own: Own, p: VesselParams, d: float, pos: tuple[float, float], v
     Outputs are (x_p, y_p); errors (x_p - P_x, y_p - P_y).
     """
     try:
-        k = point_kinematics(own, p, d)
+        k = point_kinematics(own, p, d, drift)
     except (ValueError, OverflowError):  # math.cos of an infinity
         return _neutral()
     ex, ey = k.px - pos[0], k.py - pos[1]
@@ -209,7 +231,7 @@ def track_point(own: Own, p: VesselParams, d: float, pos: tuple[float, float], v
 
 
 def lpsi(own: Own, nb: Neighbour, want_l: Desired, want_psi: Desired, p: VesselParams, d: float,
-         lam: tuple[float, float], l_min: float = L_MIN) -> LawResult:
+         lam: tuple[float, float], l_min: float = L_MIN, drift: Drift = NO_DRIFT) -> LawResult:
     """l-psi law (seed Sec. 3.1, Eq. 10-11 corrected): hold distance l12 and view angle psi12 to a neighbour.
 
     With w1 = l_cmd'' - f_l and w2 = l (psi_cmd'' - f_psi), inverting Eq. 6-7 gives
@@ -217,13 +239,13 @@ def lpsi(own: Own, nb: Neighbour, want_l: Desired, want_psi: Desired, p: VesselP
     The printed Eq. 10 has l12^d' for l12^d'', and Eq. 11 a wrong sign on its second term.
     """
     try:
-        l, psi, l_dot, psi_dot, f_l, f_psi, G = lpsi_io(own, nb, p, d)
+        l, psi, l_dot, psi_dot, f_l, f_psi, G = lpsi_io(own, nb, p, d, drift)
     except (ValueError, OverflowError):  # math.cos of an infinity; NaNs propagate to F, T and are caught there
         return _neutral()
     e1, e1_dot, l_cmd = _error_accel(l, l_dot, want_l, lam[0])
     e2, e2_dot, psi_cmd = _error_accel(psi, psi_dot, want_psi, lam[1], angle=True)
     if l < l_min:
-        return _lpsi_short_range(own, nb, want_l, want_psi, p, d, lam, (l, psi), (e1, e2), (e1_dot, e2_dot))
+        return _lpsi_short_range(own, nb, want_l, want_psi, p, d, lam, (l, psi), (e1, e2), (e1_dot, e2_dot), drift)
     w1 = l_cmd - f_l
     w2 = l * (psi_cmd - f_psi)
     # G = [[c/m11, d s/m33], [-s/(l m11), d c/(l m33)]]; its inverse written out:
@@ -235,11 +257,13 @@ def lpsi(own: Own, nb: Neighbour, want_l: Desired, want_psi: Desired, p: VesselP
     return LawResult(F, T, (l, psi), (e1, e2), (e1_dot, e2_dot))
 
 
-def _lpsi_short_range(own, nb, want_l, want_psi, p, d, lam, outputs, errors, error_rates) -> LawResult:
+def _lpsi_short_range(own, nb, want_l, want_psi, p, d, lam, outputs, errors, error_rates, drift=NO_DRIFT) -> LawResult:
     """Guard of l-psi at l < l_min: track the desired point q1 + l^d e(theta1 + psi^d) and its derivatives."""
     beta = nb.theta + want_psi.value
     beta_dot = nb.omega + want_psi.rate
     beta_dd = nb.alpha + want_psi.accel
+    if not _finite(beta, beta_dot, beta_dd):   # math.cos of an infinity raises
+        return _neutral()
     cb, sb = math.cos(beta), math.sin(beta)
     L, Ld, Ldd = want_l
     pos = (nb.x + L * cb, nb.y + L * sb)
@@ -247,23 +271,24 @@ def _lpsi_short_range(own, nb, want_l, want_psi, p, d, lam, outputs, errors, err
     radial = Ldd - L * beta_dot * beta_dot
     tangential = L * beta_dd + 2.0 * Ld * beta_dot
     acc = (nb.ax + radial * cb - tangential * sb, nb.ay + radial * sb + tangential * cb)
-    res = track_point(own, p, d, pos, vel, acc, lam)
+    res = track_point(own, p, d, pos, vel, acc, lam, drift)
     if res.guard:
         return res
     return LawResult(res.F, res.T, outputs, errors, error_rates, "lpsi_short_range")
 
 
 def ll(own: Own, nb1: Neighbour, nb2: Neighbour, want1: Desired, want2: Desired, p: VesselParams, d: float,
-       lam: tuple[float, float], sin_min: float = SIN_MIN) -> LawResult:
+       lam: tuple[float, float], sin_min: float = SIN_MIN, drift: Drift = NO_DRIFT) -> LawResult:
     """l-l law (seed Sec. 3.3, Eq. 32-33): hold distances l13 and l23 of p to two neighbours.
 
     With w_k = l_k,cmd'' - f_k and S = sin(alpha2 - alpha1), inverting Eq. 28-29 gives
       F = m11 (w1 sin(gamma2) - w2 sin(gamma1)) / S,   T = m33 / d (-w1 cos(gamma2) + w2 cos(gamma1)) / S
     which is the printed Eq. 32-33 (the seed names gamma1, gamma2 here gamma2, gamma3). Where |S| <
-    sin_min the system is solved by damped least squares (guard ``ll_singular``).
+    sin_min the system is solved by damped least squares (guard ``ll_singular``), continuous at the switch
+    and with the gain from w to (F / m11, T d / m33) bounded by sqrt(2) / sin_min.
     """
     try:
-        l1, l2, l1_dot, l2_dot, f1, f2, G, S = ll_io(own, nb1, nb2, p, d)
+        l1, l2, l1_dot, l2_dot, f1, f2, G, S = ll_io(own, nb1, nb2, p, d, drift)
     except (ValueError, OverflowError):
         return _neutral()
     e1, e1_dot, cmd1 = _error_accel(l1, l1_dot, want1, lam[0])
@@ -276,10 +301,14 @@ def ll(own: Own, nb1: Neighbour, nb2: Neighbour, want1: Desired, want2: Desired,
         a = (w1 * s2 - w2 * s1) / S
         b = (-w1 * c2 + w2 * c1) / S
     else:
-        # Damped least squares on the unit-scaled system [c_k, s_k] [a, b] = w_k:
-        # [a, b] = M^T (M M^T + mu I)^-1 w, with mu chosen so the gain stays bounded by 1 / (2 sin_min).
+        # Damped least squares on the unit-scaled system M [a, b] = w (rows [c_k, s_k], unit vectors):
+        # [a, b] = M^T (M M^T + mu I)^-1 w with mu = sin_min^2 - S^2, which vanishes at |S| = sin_min (the
+        # solution meets the exact one there: continuous) and is sin_min^2 at S = 0. M's singular values
+        # obey s1^2 + s2^2 = 2 and s1 s2 = |S|, so the weak one is s2 = |S| / s1 in [|S| / sqrt(2), |S|]; the
+        # gain s2 / (s2^2 + mu) then grows with |S| up to sqrt(2) / sin_min at the switch, the gain 1 / s2 of
+        # the exact branch there: the law's unit gain is bounded by sqrt(2) / sin_min everywhere.
         guard = "ll_singular"
-        mu = sin_min * sin_min
+        mu = sin_min * sin_min - S * S
         g11, g12, g22 = 1.0 + mu, c1 * c2 + s1 * s2, 1.0 + mu
         det = g11 * g22 - g12 * g12
         z1 = (g22 * w1 - g12 * w2) / det
@@ -297,14 +326,15 @@ def ll_side(px: float, py: float, x1: float, y1: float, x2: float, y2: float) ->
     return "left" if (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) > 0 else "right"
 
 
-def hold_heading(own: Own, p: VesselParams, theta_hold: float, lam: float) -> LawResult:
+def hold_heading(own: Own, p: VesselParams, theta_hold: float, lam: float, drift: Drift = NO_DRIFT) -> LawResult:
     """Failsafe: keep heading theta_hold and let the boat slow down (F = 0, drag d11 stops it).
 
     Heading feedback linearised through Eq. 1's yaw equation: T = m33 (-2 lambda r - lambda^2 e) +
-    (m22 - m11) u v + d33 r with e = wrap(theta - theta_hold), so e follows Eq. 8. Outputs (theta, u).
+    (m22 - m11) u v + d33 r - N with e = wrap(theta - theta_hold), so e follows Eq. 8 (N: the drift's
+    yaw moment). Outputs (theta, u).
     """
     e = wrap_pi(own.theta - theta_hold)
-    T = p.m33 * (-2.0 * lam * own.r - lam * lam * e) + (p.m22 - p.m11) * own.u * own.v + p.d33 * own.r
+    T = p.m33 * (-2.0 * lam * own.r - lam * lam * e) + (p.m22 - p.m11) * own.u * own.v + p.d33 * own.r - drift.N
     if not _finite(T):
         return _neutral()
     return LawResult(0.0, T, (own.theta, own.u), (e, own.u), (own.r, 0.0), "hold_heading")

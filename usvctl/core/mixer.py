@@ -194,8 +194,8 @@ class PropellerRudder:
 
 
 _CURVE_KEYS = ("max_forward", "max_reverse", "curve")
-_FRAME_KEYS = {"skid": ("frame", "separation", "thruster", "priority"),
-               "rudder": ("frame", "propeller", "rudder_gain", "wash_gain", "priority")}
+_FRAME_KEYS = {"skid": ("frame", "separation", "thruster", "priority", "lag_s"),   # lag_s: the thrusters' lag,
+               "rudder": ("frame", "propeller", "rudder_gain", "wash_gain", "priority", "lag_s")}  # not the mixer's
 
 
 def _keys(spec, allowed: tuple[str, ...], required: tuple[str, ...], where: str) -> None:

@@ -60,22 +60,23 @@ class FleetParams:
         self.a_r, self.b_r = (self.m22 - self.m11) / self.m33, self.d33 / self.m33   # r' = T/m33 - a_r u v - b_r r
 
 
-def body_accelerations(p: VesselParams, u: float, v: float, r: float, F: float, T: float) -> tuple[float, float, float]:
-    """Eq. 1 solved for (u', v', r') for one vessel (scalar path)."""
+def body_accelerations(p: VesselParams, u: float, v: float, r: float, F: float, T: float, Y: float = 0.0
+                       ) -> tuple[float, float, float]:
+    """Eq. 1 solved for (u', v', r') for one vessel (scalar path); Y: a sway force besides."""
     du = (F + p.m22 * v * r - p.d11 * u) / p.m11
-    dv = (-p.m11 * u * r - p.d22 * v) / p.m22
+    dv = (Y - p.m11 * u * r - p.d22 * v) / p.m22
     dr = (T - (p.m22 - p.m11) * u * v - p.d33 * r) / p.m33
     return du, dv, dr
 
 
-def world_accelerations(p: VesselParams, theta: float, u: float, v: float, r: float, F: float, T: float
-                        ) -> tuple[float, float, float]:
+def world_accelerations(p: VesselParams, theta: float, u: float, v: float, r: float, F: float, T: float,
+                        Y: float = 0.0) -> tuple[float, float, float]:
     """(x'', y'', theta'') of the centre of mass for inputs F, T: the corrected seed Eq. 2-3.
 
     The printed Eq. 2 divides the y equation by m22; differentiating the kinematics of Eq. 1 gives
     a = R(theta) [u' - v r, v' + u r] with F entering only the forward component, through 1/m11.
     """
-    du, dv, dr = body_accelerations(p, u, v, r, F, T)
+    du, dv, dr = body_accelerations(p, u, v, r, F, T, Y)
     a_fwd = du - v * r
     a_left = dv + u * r
     c, s = math.cos(theta), math.sin(theta)
@@ -83,12 +84,14 @@ def world_accelerations(p: VesselParams, theta: float, u: float, v: float, r: fl
 
 
 def derivatives(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetParams,
-                current: np.ndarray | None = None, wind_en: np.ndarray | None = None) -> np.ndarray:
+                current: np.ndarray | None = None, wind_en: np.ndarray | None = None,
+                sway: np.ndarray | None = None) -> np.ndarray:
     """Time derivative of a fleet state (N, 6) under Eq. 1, vectorised over the N boats.
 
     ``current`` is a world-frame (2,) or (N, 2) water velocity (it adds to the kinematics only: u, v are
     through the water); ``wind_en`` a world-frame (2,) or (N, 2) force [N] on each hull, turned into the body
-    frame at the state's heading (it adds to the surge and sway equations).
+    frame at the state's heading (it adds to the surge and sway equations); ``sway`` an (N,) body-frame
+    sway force [N] (F and T carry the surge force and the yaw moment).
     """
     x_t = state.T
     theta, u, v, r = x_t[THETA], x_t[U], x_t[V], x_t[R]
@@ -105,6 +108,8 @@ def derivatives(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetParams
         o[V] = (-w[:, 0] * s + w[:, 1] * c) * fp.inv_m22 - fp.a_v * u * r - fp.b_v * v
     else:
         o[V] = -(fp.a_v * u * r + fp.b_v * v)
+    if sway is not None:
+        o[V] += sway * fp.inv_m22
     o[U] = fx + fp.a_u * v * r - fp.b_u * u
     o[R] = T * fp.inv_m33 - fp.a_r * u * v - fp.b_r * r
     if current is not None:
@@ -130,6 +135,7 @@ def rk4(f, t: float, x: np.ndarray, dt: float) -> np.ndarray:
 
 
 def rk4_step(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetParams, dt: float,
-             current: np.ndarray | None = None, wind_en: np.ndarray | None = None) -> np.ndarray:
-    """``rk4`` of Eq. 1 over dt with F, T held (zero-order hold)."""
-    return rk4(lambda _t, x: derivatives(x, F, T, fp, current, wind_en), 0.0, state, dt)
+             current: np.ndarray | None = None, wind_en: np.ndarray | None = None,
+             sway: np.ndarray | None = None) -> np.ndarray:
+    """``rk4`` of Eq. 1 over dt with F, T (and the other forces) held (zero-order hold)."""
+    return rk4(lambda _t, x: derivatives(x, F, T, fp, current, wind_en, sway), 0.0, state, dt)

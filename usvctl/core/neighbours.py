@@ -13,7 +13,7 @@ age = now - stamp of the newest state accepted (older or repeated stamps are dro
 A neighbour that does not send its acceleration (flag clear, e.g. a plain MAVLink vessel relayed as
 leader) gets one estimated from successive states: finite differences of (vx, vy, omega), low-pass
 filtered with time constant ``accel_filter_s`` (0 = raw differences), restarted after a gap longer
-than ``stale_after_s``. When a token goes, the next state starts afresh (a restarted daemon may restart
+than ``stale_after_s`` (and not from two states less than a millisecond apart). When a token goes, the next state starts afresh (a restarted daemon may restart
 its sequence and its clock).
 
 Counters (``counters``): received, dropped_malformed, dropped_version, dropped_foreign, dropped_old,
@@ -30,6 +30,8 @@ from typing import Iterable
 from usvctl.core.state_codec import ForeignPayload, NeighbourState, decode
 
 FRESH, STALE, LOST = "fresh", "stale", "lost"
+MIN_ESTIMATE_DT_S = 1e-3    # two states closer than this in time give no acceleration estimate (a divided
+#                             difference over a subnormal stamp step would overflow)
 TABLE_COUNTERS = ("received", "dropped_malformed", "dropped_version", "dropped_foreign", "dropped_old",
                   "seq_gaps", "liveliness_events")
 
@@ -123,10 +125,13 @@ class NeighbourTable:
     def _with_estimate(self, track: _Track, prev: NeighbourState | None, s: NeighbourState) -> NeighbourState:
         """``s`` with (ax, ay, alpha) estimated from the previous state."""
         dt = s.stamp - prev.stamp if prev is not None else 0.0
-        if prev is None or not 0.0 < dt <= self.stale_after_s:
+        if prev is None or not MIN_ESTIMATE_DT_S <= dt <= self.stale_after_s:
             track.est = None
             return replace(s, ax=0.0, ay=0.0, alpha=0.0)
         raw = ((s.vx - prev.vx) / dt, (s.vy - prev.vy) / dt, (s.omega - prev.omega) / dt)
+        if not math.isfinite(sum(raw)):   # f32 velocities over 1 ms stay finite; kept as a last line
+            track.est = None
+            return replace(s, ax=0.0, ay=0.0, alpha=0.0)
         if track.est is None:
             est = raw
         else:

@@ -7,9 +7,12 @@ Per step of dt, for all N hulls at once (only the mixer call is per hull, its AP
    (tau = 0: the commands act at once);
 2. mixer: commands to (F, T), skid ``TwinThrusters.to_forces(left, right)``, rudder
    ``PropellerRudder.to_forces(throttle, rudder, u)`` (u through the water, at the start of the step);
-3. water: a uniform current (world, where the water flows to) in the kinematics, a constant wind force
-   (world, ``coeff * speed^2`` blowing from ``from_deg``, clockwise from North) on every hull;
-4. ``usvctl.core.model.rk4_step`` with F, T held over the step.
+3. water (``usvctl.core.environment.Water``): a uniform current (world, where the water flows to; when it
+   varies, taken at the start of each step) in the kinematics, a constant wind force (world,
+   ``coeff * speed^2`` blowing from ``from_deg``, clockwise from North) on every hull, and any body-frame
+   force ``body_force`` (N, 3) [X, Y, N] (none in the water: the estimator's model uses it for the
+   disturbance it estimates);
+4. ``usvctl.core.model.rk4_step`` with the forces held over the step.
 
 ``advance(dt, forces)`` integrates with a force function evaluated at every RK4 stage instead (the
 idealised continuous evaluation of ``usvctl sim --evaluation continuous``).
@@ -17,29 +20,11 @@ idealised continuous evaluation of ``usvctl sim --evaluation continuous``).
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 import numpy as np
 
+from usvctl.core.environment import Water
 from usvctl.core.mixer import TwinThrusters
 from usvctl.core.model import FleetParams, VesselParams, derivatives, rk4, rk4_step
-
-
-@dataclass(frozen=True)
-class Water:
-    """What the water and the air do to every hull: a uniform current and a constant wind."""
-
-    current_en: tuple[float, float] = (0.0, 0.0)    # m/s, east and north, where the water flows to
-    wind_speed: float = 0.0                         # m/s
-    wind_from_deg: float = 0.0                      # bearing it blows from, clockwise from North
-    wind_coeff: float = 1.0                         # N / (m/s)^2: force = coeff * speed^2
-
-    def wind_force_en(self) -> tuple[float, float]:
-        """World (east, north) wind force [N]: it pushes toward from_deg + 180."""
-        f = self.wind_coeff * self.wind_speed ** 2
-        to = math.radians(self.wind_from_deg + 180.0)  # compass bearing the force points to
-        return f * math.sin(to), f * math.cos(to)
 
 
 class Plant:
@@ -58,10 +43,12 @@ class Plant:
         self._last_cmd: list = [None] * self.n   # per hull: the commands F, T were computed for (skid only)
         self.tau = np.full(self.n, float(thruster_tau_s))
         self.water = water
+        self.t = 0.0                           # the plant's clock (for a varying current)
         self.current = np.array(water.current_en, dtype=float)
-        self.has_current = bool(np.any(self.current != 0.0))
+        self.has_current = bool(np.any(self.current != 0.0)) or water.varying
         self.wind_en = np.array(water.wind_force_en(), dtype=float)
         self.has_wind = bool(np.any(self.wind_en != 0.0))
+        self.body_force: np.ndarray | None = None   # (N, 3) [X, Y, N], None when there is none
 
     def set_mixer(self, k: int, mixer) -> None:
         self.mixers[k] = mixer
@@ -89,17 +76,22 @@ class Plant:
 
     def advance(self, dt: float, forces=None) -> None:
         """Integrate dt: with F, T held, or with ``forces(t_offset, state) -> (F, T)`` at every RK4 stage."""
+        if self.water.varying:
+            self.current = np.array(self.water.current_at(self.t), dtype=float)
         current = self.current if self.has_current else None
         wind = self.wind_en if self.has_wind else None
+        bf = self.body_force
+        F, T, sway = (self.F, self.T, None) if bf is None else (self.F + bf[:, 0], self.T + bf[:, 2], bf[:, 1])
         with np.errstate(all="ignore"):   # a diverged hull becomes NaN; the caller looks at it
             if forces is None:
-                self.state = rk4_step(self.state, self.F, self.T, self.fp, dt, current, wind)
+                self.state = rk4_step(self.state, F, T, self.fp, dt, current, wind, sway)
             else:
                 def f(t, x):
-                    F, T = forces(t, x)
-                    return derivatives(x, np.asarray(F, dtype=float), np.asarray(T, dtype=float), self.fp,
-                                       current, wind)
+                    Fs, Ts = forces(t, x)
+                    return derivatives(x, np.asarray(Fs, dtype=float), np.asarray(Ts, dtype=float), self.fp,
+                                       current, wind, sway)
                 self.state = rk4(f, 0.0, self.state, dt)
+        self.t += dt
 
     def step(self, target: np.ndarray, dt: float) -> None:
         """``actuate`` then ``advance``: one step of dt with actuator command targets (N, 2)."""
@@ -112,3 +104,12 @@ class Plant:
         c, s = np.cos(th), np.sin(th)
         out = np.stack([u * c - v * s, u * s + v * c], axis=1)
         return out + self.current if self.has_current else out
+
+    def measure(self) -> np.ndarray:
+        """(N, 6) what each hull's sensors see, exact: x, y, theta, ground velocity (east, north), r."""
+        st = self.state
+        out = np.empty_like(st)
+        out[:, :3] = st[:, :3]
+        out[:, 3:5] = self.ground_velocity()
+        out[:, 5] = st[:, 5]
+        return out

@@ -12,6 +12,9 @@ run the very maneuver the daemons fly. Two evaluations:
 Each tick visits the boats in topological order, so a follower sees its neighbours' accelerations for
 the forces they command at that same instant (what a neighbour publishes on the bus, seed Eq. 2).
 
+``sim.warmup_s`` starts the run that much earlier, the boats moved back along the leader's path and
+flying the starting shape (``fleet up`` gives its daemons the same warm-up); only t >= 0 is recorded.
+
 Faults (the scenario's ``faults:``, zoh only) take a boat off the bus at a time:
 ``silent`` (its states stop reaching the others: stale, then lost), ``killed`` (its daemon dies: its token
 goes at once, its autopilot holds the last commands for ``RC_OVERRIDE_TIME_S`` and then goes neutral). The
@@ -27,10 +30,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from usvctl.config import Scenario
+from usvctl.config.scenario import states_earlier
 from usvctl.config.deploy import daemon_policy, freshness_thresholds
-from usvctl.core.controller import BoatController, ControlOutput, Measurement
+from usvctl.core.controller import BoatController, ControlOutput, Estimate, Measurement
+from usvctl.core.estimator import FleetEstimator
+from usvctl.core.mixer import mixer_from_config
 from usvctl.core.neighbours import NeighbourTable
 from usvctl.core.plant import Plant
+from usvctl.core.sensors import Sensors
 from usvctl.core.state_codec import NeighbourState
 
 RC_OVERRIDE_TIME_S = 3.0   # ArduPilot's default: how long an autopilot holds the last override of a dead daemon
@@ -104,9 +111,14 @@ class _Bus:
 
 
 class _Fleet:
-    """The controllers of a scenario around one plant; ``control(t)`` runs every boat's tick."""
+    """The controllers of a scenario around one plant; ``control(t)`` runs every boat's tick.
 
-    def __init__(self, sc: Scenario):
+    The plant is the real water and hulls (the file's ``environment:`` and ``truth:``); the controllers fly
+    their own model (``vessel:``, ``actuators:``). In zoh mode each tick the sensors sample the water
+    (noise, latency, loss), the estimator of every boat takes the sample (compensation on) and carries it
+    over the latency it expects, and the controllers fly on that, as a daemon does."""
+
+    def __init__(self, sc: Scenario, mode: str = "zoh"):
         self.sc = sc
         self.ids = [b.id for b in sc.boats]
         index = {i: k for k, i in enumerate(self.ids)}
@@ -114,15 +126,47 @@ class _Fleet:
         self.timeout = daemon_policy(sc).neighbour_timeout_s
         self.ctrls = [BoatController(b, sc.formation, 0.0, self.timeout) for b in sc.boats]
         self.real = [k for k, b in enumerate(sc.boats) if b.law != "virtual"]
-        self.plant = Plant([sc.boats[k].vessel for k in self.real], [self.ctrls[k].mixer for k in self.real],
-                           [sc.boats[k].initial for k in self.real])
+        env = sc.environment
+        reals = [sc.boats[k] for k in self.real]
+        start = states_earlier(sc, sc.warmup_s) if sc.warmup_s > 0 else {b.id: b.initial for b in reals}
+        self.plant = Plant([b.truth_vessel for b in reals], [mixer_from_config(b.truth_actuators) for b in reals],
+                           [start[b.id] for b in reals], env.water, env.thruster_tau_s)
+        self.plant.t = -sc.warmup_s
+        self.sensors = Sensors(len(reals), env)
+        self.exact_sensors = not (self.sensors.noisy or env.latency_s > 0 or env.loss > 0)
+        comp = sc.compensation
+        self.estimator = None
+        if comp.on and mode == "zoh":
+            self.estimator = FleetEstimator([b.vessel for b in reals], [self.ctrls[k].mixer for k in self.real],
+                                            np.array([b.lag_s for b in reals]), comp.position_m, comp.heading_deg,
+                                            comp.velocity_mps, comp.yaw_rate_dps, comp.latency_s)
         n = len(self.ids)
-        self.states: list = [tuple(map(float, b.initial)) for b in sc.boats]
+        self.states: list = [tuple(map(float, start.get(b.id, b.initial))) for b in sc.boats]
         self.outs: list[ControlOutput | None] = [None] * n
         self.commands = np.zeros((len(self.real), 2))
         self.faults = sorted(sc.faults, key=lambda f: f.at)
-        self.bus = _Bus(sc) if self.faults else None
+        self.bus = _Bus(sc) if (self.faults or not self.exact_sensors) else None
         self.dead_since: dict[int, float] = {}
+
+    def sense(self, t: float) -> tuple[float, dict, np.ndarray] | None:
+        """What the controllers know at real time t: (their clock, {k: own}, which boats got a sample), or
+        None while the first sample is still on its way."""
+        if self.exact_sensors:
+            stamp, z, received = t, self.plant.measure(), None
+        else:
+            got = self.sensors.deliver(t, self.plant.measure())
+            if got is None:
+                return None
+            stamp, z, received = got
+        est = self.estimator
+        if est is None:
+            owns = {k: Measurement(*z[r].tolist()) for r, k in enumerate(self.real)}
+            return stamp, owns, received
+        est.observe(stamp, z, received)
+        now = stamp + self.sc.compensation.latency_s
+        ahead = est.forecast(now) if now > stamp else est
+        owns = {k: Estimate(ahead.own(r), ahead.drift(r)) for r, k in enumerate(self.real)}
+        return now, owns, received
 
     # ---- faults
     def _silent(self, boat: int, t: float) -> bool:
@@ -141,8 +185,10 @@ class _Fleet:
         return dead
 
     # ---- one control tick
-    def control(self, t: float) -> None:
-        """Every boat's controller at time t, in topological order; actuator commands for the plant."""
+    def control(self, t: float, owns: dict | None = None, received=None) -> None:
+        """Every boat's controller at its clock t, in topological order; actuator commands for the plant.
+        ``owns``: each real boat's estimate or measurement (default: its exact measurement); a boat whose
+        sample was lost (``received`` False) does not tick: its autopilot holds the last commands."""
         seen: dict[int, object] = {}
         bus = self.bus
         for k in self.order:
@@ -155,8 +201,11 @@ class _Fleet:
                 nb = out.published
                 self.states[k] = (nb.x, nb.y, nb.theta, math.hypot(nb.vx, nb.vy), 0.0, nb.omega)
             else:
+                if received is not None and not received[self.real.index(k)]:
+                    continue
+                own = owns[k] if owns is not None else Measurement.of_state(self.states[k], self.plant.current)
                 views = bus.views(t, b.neighbours) if bus is not None else {j: (seen[j], "fresh") for j in b.neighbours}
-                out = ctrl.step(t, Measurement.of_state(self.states[k]), views)
+                out = ctrl.step(t, own, views)
             self.outs[k] = out
             seen[b.id] = out.published
             if bus is not None and not self._silent(b.id, t):
@@ -165,7 +214,7 @@ class _Fleet:
             out = self.outs[k]
             if out is not None:
                 self.commands[r] = out.commands
-            elif t - self.dead_since[self.ids[k]] >= RC_OVERRIDE_TIME_S:
+            elif self.ids[k] in self.dead_since and t - self.dead_since[self.ids[k]] >= RC_OVERRIDE_TIME_S:
                 self.commands[r] = (0.0, 0.0)   # the autopilot's override timed out: neutral
 
     def forces(self, t: float, x: np.ndarray) -> tuple[list, list]:
@@ -173,7 +222,7 @@ class _Fleet:
         rows = np.where(np.isfinite(x).all(axis=1)[:, None], x, math.nan).tolist()   # an RK4 stage may hold inf
         for r, k in enumerate(self.real):
             self.states[k] = tuple(rows[r])
-        self.control(t)
+        self.control(t)     # continuous evaluation: the exact state, as the seed's analysis assumes
         return [self.outs[k].F for k in self.real], [self.outs[k].T for k in self.real]
 
     def take_plant_state(self) -> bool:
@@ -206,15 +255,17 @@ def simulate(scenario: Scenario, evaluation: str | None = None, progress=None) -
     mode = evaluation or sc.evaluation
     if mode == "continuous" and sc.faults:
         raise ValueError("faults need the controllers' own rate: use evaluation zoh")
-    fleet = _Fleet(sc)
+    fleet = _Fleet(sc, mode)
     plant = fleet.plant
     dt = sc.dt
     tick = 1.0 / sc.controller_rate_hz
     substeps = max(1, round(tick / dt)) if mode == "zoh" else 1
     if mode == "zoh":
         dt = tick / substeps  # the physics step divides the controller period exactly
-    n_steps = int(round(sc.duration / dt))
+    t0 = -sc.warmup_s       # a warm-up flies the starting shape before t = 0 (not recorded), as fleet up does
+    n_steps = int(round((sc.duration - t0) / dt))
     every = sc.record_every * substeps
+    first_recorded = int(round(-t0 / dt))
     rec_t, rec_x, rec_F, rec_T, rec_Fl, rec_Tl = [], [], [], [], [], []
     traces = {b.id: BoatTrace() for b in sc.boats}
 
@@ -230,11 +281,18 @@ def simulate(scenario: Scenario, evaluation: str | None = None, progress=None) -
             traces[bid].add(out)
 
     for step in range(n_steps + 1):
-        t = step * dt
+        t = t0 + step * dt
         if step % substeps == 0:
-            fleet.control(t)
+            if mode == "continuous":
+                fleet.control(t)
+            else:
+                sensed = fleet.sense(t)
+                if sensed is not None:
+                    fleet.control(*sensed)
+                    if fleet.estimator is not None:
+                        fleet.estimator.sent(sensed[0] - sc.compensation.latency_s, fleet.commands)
             plant.actuate(fleet.commands, 0.0 if mode == "continuous" else dt)
-            if step % every == 0:
+            if step >= first_recorded and (step - first_recorded) % every == 0:
                 record(t)
         elif mode == "zoh":
             plant.actuate(fleet.commands, dt)
@@ -245,7 +303,6 @@ def simulate(scenario: Scenario, evaluation: str | None = None, progress=None) -
         else:
             plant.advance(dt)
         if not fleet.take_plant_state():  # every boat has diverged
-            fleet.control(t + dt)
             record(t + dt)
             break
         if progress is not None and step % 500 == 0:

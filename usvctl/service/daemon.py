@@ -5,10 +5,12 @@ measurement from its telemetry (``adapters.mavlink``), its neighbours from the b
 extrapolated to the tick), one step of ``core.controller.BoatController`` (law, failsafes, mixer), the
 actuator commands to the autopilot as RC overrides or MANUAL_CONTROL with ArduPilot's rounding shaped
 (``core.ardupilot_rc.OutputShaper``), and the boat's own state with the acceleration it now commands on
-the bus (seed Eq. 2). Formation commands and queries are taken from the bus in the same loop, so nothing
+the bus (seed Eq. 2). With ``compensation: on`` (the default) the measurement goes through the boat's
+estimator first (``core.estimator``: the water current and a lumped force, carried over the telemetry's
+latency with the commands already sent), and the controller flies on the estimate. Formation commands and queries are taken from the bus in the same loop, so nothing
 else ever touches the controller. One GLOBAL_POSITION_INT reaches one RC_CHANNELS_OVERRIDE through
-``AutopilotLink.poll`` -> ``Telemetry.measurement`` -> ``BoatController.step`` -> ``OutputShaper.override`` ->
-``AutopilotLink.send_rc_override``.
+``AutopilotLink.poll`` -> ``Telemetry.measurement`` -> ``FleetEstimator.observe`` -> ``BoatController.step`` ->
+``OutputShaper.override`` -> ``AutopilotLink.send_rc_override``.
 
 Beyond the controller's failsafes (``core.controller``), the daemon's own:
 - ``link_lost``: no autopilot heartbeat for ``heartbeat_timeout_s``: stop sending overrides (the
@@ -24,11 +26,14 @@ import math
 import threading
 import time
 
+import numpy as np
+
 from usvctl.adapters.mavlink import AutopilotLink
 from usvctl.adapters.zenoh_bus import Bus
 from usvctl.config import Scenario, deploy
 from usvctl.core.ardupilot_rc import OutputShaper
-from usvctl.core.controller import BoatController, ControlOutput
+from usvctl.core.controller import BoatController, ControlOutput, Estimate
+from usvctl.core.estimator import FleetEstimator
 from usvctl.core.mixer import TwinThrusters
 from usvctl.core.state_codec import NeighbourState
 from usvctl.service.signals import stop_on_signals
@@ -81,6 +86,8 @@ class BoatDaemon:
         self.link_lost = False
         self.last: ControlOutput | None = None
         self.ticks = 0
+        self.comp = scenario.compensation
+        self.estimator: FleetEstimator | None = None
         self._open_failures = 0   # consecutive failures to open the autopilot link (for the log)
 
     # ---- lifecycle --------------------------------------------------------------------------------------
@@ -130,6 +137,7 @@ class BoatDaemon:
             if self.policy.arm:
                 self.link.arm(True)
             self.mode, self.link_lost = "running", False
+            self.estimator = self._new_estimator()     # a new link: the boat is estimated afresh
             self._fly()
         except OSError as exc:  # the link failed while sending (the autopilot closed it, a cable came out)
             log.warning("boat %d: %s", self.boat.id, exc)
@@ -174,11 +182,31 @@ class BoatDaemon:
                 continue
             log.info("boat %d: shape %s at t = %.1f s over %.1f s", self.boat.id, change.shape, change.at, change.over)
 
+    def _new_estimator(self) -> FleetEstimator | None:
+        """The current and disturbance estimator of ``compensation: on`` (None: the seed's plain laws)."""
+        if not self.comp.on:
+            return None
+        c, b = self.comp, self.boat
+        return FleetEstimator([b.vessel], [self.controller.mixer], np.array([b.lag_s]), c.position_m, c.heading_deg,
+                              c.velocity_mps, c.yaw_rate_dps, c.latency_s)
+
     def _tick(self, now: float) -> None:
-        out = self.controller.step(now, self.link.tm.measurement(self.origin), self.bus.table.views(now))
+        """One control tick on the telemetry of fleet time ``now``: estimate (carried over the latency the
+        fleet file expects), control, command, publish."""
+        z = self.link.tm.measurement(self.origin)
+        own, at = z, now
+        est = self.estimator
+        if est is not None:
+            est.observe(now, np.array([z]))
+            at = now + self.comp.latency_s
+            ahead = est.forecast(at) if at > now else est
+            own = Estimate(ahead.own(0), ahead.drift(0))
+        out = self.controller.step(at, own, self.bus.table.views(at))
         self._send(*out.commands)
+        if est is not None:   # what the ESCs really get, after ArduPilot's roundings
+            est.sent(now, np.array([self.shaper.output]))
         p = out.published
-        self.bus.publish_state(NeighbourState(self.boat.id, self.controller.epoch, 0, now, p.x, p.y, p.theta, p.vx,
+        self.bus.publish_state(NeighbourState(self.boat.id, self.controller.epoch, 0, at, p.x, p.y, p.theta, p.vx,
                                               p.vy, p.omega, p.ax, p.ay, p.alpha, True))
         if out.mode != (self.last.mode if self.last else "none"):
             log.warning("boat %d: failsafe %s: %s", self.boat.id, out.mode, out.reason or "all neighbours usable")
@@ -236,8 +264,16 @@ class BoatDaemon:
                "guard": out.result.guard if out else None, "saturated": out.saturated if out else False,
                "F": out.F if out else 0.0, "T": out.T if out else 0.0, "ticks": self.ticks, "time": now,
                "neighbours": self.bus.neighbour_report(now) if math.isfinite(now) else {},
-               "autopilot": dict(self.link.counters) if self.link else {}, "bus": self.bus.counters}
+               "autopilot": dict(self.link.counters) if self.link else {}, "bus": self.bus.counters,
+               "water": self._water()}
         self.bus.publish_status(doc)
+
+    def _water(self) -> dict | None:
+        """The estimator's current [m/s, east, north] and force [N, world] (None without compensation)."""
+        est = self.estimator
+        if est is None or not est.started[0]:
+            return None
+        return {"current": [float(v) for v in est.x[0, 6:8]], "force": [float(v) for v in est.x[0, 8:10]]}
 
     def _log_line(self, now: float) -> str:
         out = self.last
@@ -245,5 +281,8 @@ class BoatDaemon:
                          for e in (out.result.errors if out else (math.nan, math.nan)))
         nbs = " ".join(f"{j}:{v['status']}" for j, v in self.bus.neighbour_report(now).items())
         F, T = (out.F, out.T) if out else (0.0, 0.0)
+        water = self._water()
+        w = "" if water is None else (" current=[{:+.2f},{:+.2f}] force=[{:+.0f},{:+.0f}]N".format(
+            *water["current"], *water["force"]))
         return (f"boat {self.boat.id} t={now - self.start:7.1f}s {self.boat.law} e=[{errs}] F={F:6.0f}N T={T:6.0f}Nm "
-                f"{'SAT ' if out and out.saturated else ''}failsafe={self._failsafe()} nb[{nbs}]")
+                f"{'SAT ' if out and out.saturated else ''}failsafe={self._failsafe()}{w} nb[{nbs}]")

@@ -32,6 +32,7 @@ from pathlib import Path
 import yaml
 
 from usvctl.config import Scenario, load_scenario
+from usvctl.config.scenario import start_earlier
 from usvctl.service.signals import stop_on_signals
 
 GRACE_S = 5.0
@@ -152,27 +153,6 @@ def local_fleet(sc: Scenario, epoch: float, start: float, duration: float) -> tu
     doc["start"], doc["duration"] = start, duration
     doc.setdefault("fleet", doc["name"].replace(" ", "_"))
     return doc, base, (clock_port, monitor_port)
-
-
-def start_earlier(sc: Scenario, doc: dict, lead: float) -> None:
-    """Move every real boat's initial state back along with the leader by ``lead`` seconds.
-
-    The SITL starts at fleet time epoch, the schedule ``lead`` seconds later; placing the boats where the
-    formation is at t = -lead (leader's displacement and turn applied to the t = 0 places) keeps the
-    geometry of the start consistent, so no boat has to cross its neighbours to find its place. (Used
-    by ``fleet up`` and by ci/compose_fleet_file.py for the compose fleet.)
-    """
-    root = next(b for b in sc.boats if b.trajectory is not None)
-    q0, qw = root.trajectory.at(0.0), root.trajectory.at(-lead)
-    turn = qw.heading()[0] - q0.heading()[0]
-    c, s = math.cos(turn), math.sin(turn)
-    for b, raw in zip(sc.boats, doc["boats"]):
-        if b.law == "virtual":
-            continue
-        x, y, th, u, v, r = b.initial
-        dx, dy = x - q0.x, y - q0.y
-        raw["initial"] = {"x": qw.x + c * dx - s * dy, "y": qw.y + s * dx + c * dy,
-                          "heading_deg": math.degrees(th + turn), "u": u, "v": v, "r": r}
 
 
 class Processes:

@@ -1,0 +1,227 @@
+"""What each boat knows of itself: an extended Kalman filter on seed Eq. 1 with the water current and a
+lumped disturbance as states, for every boat of a fleet at once (numpy, like the plant; a daemon runs it
+for its one boat, ``usvctl sim`` for all of them, the same code).
+
+State (10 per boat): x, y, theta, u, v, r (Eq. 1; u and v through the water), cx, cy (the current, world,
+m/s, where the water flows to) and Wx, Wy (a world-frame force [N] lumping what Eq. 1 with the boat's model
+does not explain: wind, waves, a wrong mass or damping, a weak thruster).
+
+Why this design. The laws' input-output linearisation (usvctl.core.laws, Eq. A) needs the velocity
+through the water in its damping terms and the ground velocity of the point p; a current is exactly the
+difference (p' = R(theta) [u, v + d r] + c, constant c adds no acceleration), so with the current known a
+constant current leaves no error at all. A force the model does not have enters the point's acceleration
+additively (its body components X, Y: b += [X / m11, Y / m22]); subtracting its estimate makes the
+linearisation exact again, so the outputs follow Eq. 8 with zero steady error: the estimator is the laws'
+integral action. Current and force are random walks (slowly varying), both in the world frame, where wind
+and current are constant. No yaw moment is estimated: without one, a steady torque the boat needs to hold
+its heading tells a sway force (it makes a Munk moment (m22 - m11) u v) from a cross current (it makes
+none), so the current is found within seconds of a turn. Along a straight line a current along the
+heading and a force along it are the same to any measurement (m11 u' = F + X - d11 (u_ground - c): only
+X + d11 c appears); the filter's split may then be off, but the laws need only that sum, which the ground
+velocity pins down, so the steady error is zero all the same; turning separates them.
+
+The mean is predicted with the core plant itself (``usvctl.core.plant``: the same RK4 and mixers as the
+water, the thruster lag the controllers model, the estimated current and force), driven by the commands
+really sent: what the actuators made of them after saturation and the lag, so saturation never winds the
+disturbance up (anti-windup). With the model right and nothing in the water, the prediction equals the
+water's next state to rounding, the innovations vanish, and the laws are the seed's. The covariance is
+propagated with the Jacobian of Eq. 1 (Phi = I + J dt + J^2 dt^2 / 2).
+
+Measurements: GPS position x, y, ground velocity vx, vy, heading theta, yaw rate r (GLOBAL_POSITION_INT and
+ATTITUDE of an autopilot), 1-sigma from the fleet file's ``compensation.noise``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from usvctl.core.environment import Water
+from usvctl.core.laws import Drift, Own
+from usvctl.core.plant import Plant
+
+NX = 10
+X_, Y_, TH, U_, V_, R_, CX, CY, WX, WY = range(NX)
+# process noise, per second (random walks and model error), and the first uncertainty of the water states:
+# (0.5 m/s)^2 of current and (50 N)^2 of force, growing by (0.01 m/s)^2 and (10 N)^2 a second. The force walks
+# fast because a wrong mass or damping makes a force that changes with the motion (measured on seed-6 with
+# +-20 % model error: 1e2 N^2/s leaves 0.8 mrad of psi at the end, 4 N^2/s 2.6 mrad)
+Q_RATE = np.array([1e-4, 1e-4, 1e-6, 4e-4, 4e-4, 2.5e-5, 1e-4, 1e-4, 100.0, 100.0])
+P0_WATER = np.array([0.25, 0.25, 2500.0, 2500.0])
+
+
+class FleetEstimator:
+    """The filter of N boats. Each tick: ``observe(stamp, z)`` (predict from the last stamp with the commands
+    that were acting, then correct), ``forecast(to)`` (the estimate carried over the telemetry's latency with
+    the commands already sent), ``sent(stamp, commands)``. ``own(k)`` and ``drift(k)`` are what the laws take.
+
+    Time is the telemetry's (a measurement's stamp is the time it describes). A command sent at stamp s
+    reaches the water ``latency_s`` later, at s + latency (the controller only learns at s + latency
+    what happened at s), so it acts on what will be measured from stamp s + latency on."""
+
+    def __init__(self, vessels, mixers, lag_s, position_m: float = 0.3, heading_deg: float = 1.0,
+                 velocity_mps: float = 0.1, yaw_rate_dps: float = 1.0, latency_s: float = 0.0):
+        self.n = n = len(vessels)
+        self.latency_s = latency_s
+        self.stamp = math.nan                       # time of the estimate
+        self._mean_only = False                     # a forecast carries the mean, not the covariance
+        self._history: list[tuple[float, np.ndarray]] = []   # (acts from, commands (N, 2))
+        self.model = Plant(vessels, mixers, np.zeros((n, 6)), Water())
+        self.model.tau[:] = lag_s
+        self.model.current = np.zeros((n, 2))
+        self.model.has_current = True
+        self.model.wind_en = np.zeros((n, 2))
+        self.model.has_wind = True
+        self.x = np.zeros((n, NX))
+        self.P = np.zeros((n, NX, NX))
+        self.started = np.zeros(n, dtype=bool)
+        self.R = np.diag([position_m ** 2, position_m ** 2, math.radians(heading_deg) ** 2, velocity_mps ** 2,
+                          velocity_mps ** 2, math.radians(yaw_rate_dps) ** 2])
+        fp = self.model.fp
+        self._m = (fp.m11, fp.m22, fp.m33, fp.d11, fp.d22, fp.d33)
+
+    # ---- life ------------------------------------------------------------------------------------------
+    def start(self, k: int, z) -> None:
+        """Boat k from its first measurement (x, y, theta, vx, vy, r): still water assumed, no force."""
+        x, y, th, vx, vy, r = z
+        c, s = math.cos(th), math.sin(th)
+        self.x[k] = (x, y, th, c * vx + s * vy, -s * vx + c * vy, r, 0.0, 0.0, 0.0, 0.0)
+        self.P[k] = np.diag(np.concatenate([np.diag(self.R)[[0, 1, 2]], [self.R[3, 3], self.R[4, 4], self.R[5, 5]],
+                                            P0_WATER]))
+        self.started[k] = True
+        self._to_model()
+
+    def _to_model(self) -> None:
+        m = self.model
+        m.state = self.x[:, :6].copy()
+        m.current[:] = self.x[:, CX:CY + 1]
+        m.wind_en[:] = self.x[:, WX:WY + 1]
+
+    # ---- the filter ------------------------------------------------------------------------------------
+    def predict(self, commands: np.ndarray, dt: float) -> None:
+        """Advance every started boat by dt with the actuator commands (N, 2) sent for that time."""
+        if dt <= 0.0:
+            return
+        Phi = None if self._mean_only else self._transition(dt)
+        m = self.model
+        self._to_model()
+        m.step(commands, dt)
+        on = self.started
+        self.x[on, :6] = m.state[on]
+        if Phi is not None:
+            self.P[on] = Phi[on] @ self.P[on] @ np.swapaxes(Phi[on], 1, 2) + np.diag(Q_RATE * dt)
+
+    def _transition(self, dt: float) -> np.ndarray:
+        """Phi = I + J dt + J^2 dt^2 / 2 of Eq. 1 with the current and the world force, at the estimate."""
+        m11, m22, m33, d11, d22, d33 = self._m
+        th, u, v, r = self.x[:, TH], self.x[:, U_], self.x[:, V_], self.x[:, R_]
+        wx, wy = self.x[:, WX], self.x[:, WY]
+        c, s = np.cos(th), np.sin(th)
+        J = np.zeros((self.n, NX, NX))
+        J[:, X_, TH], J[:, X_, U_], J[:, X_, V_], J[:, X_, CX] = -u * s - v * c, c, -s, 1.0
+        J[:, Y_, TH], J[:, Y_, U_], J[:, Y_, V_], J[:, Y_, CY] = u * c - v * s, s, c, 1.0
+        J[:, TH, R_] = 1.0
+        # the force's body components X = wx c + wy s, Y = -wx s + wy c
+        J[:, U_, TH], J[:, U_, WX], J[:, U_, WY] = (-wx * s + wy * c) / m11, c / m11, s / m11
+        J[:, U_, U_], J[:, U_, V_], J[:, U_, R_] = -d11 / m11, m22 * r / m11, m22 * v / m11
+        J[:, V_, TH], J[:, V_, WX], J[:, V_, WY] = (-wx * c - wy * s) / m22, -s / m22, c / m22
+        J[:, V_, U_], J[:, V_, V_], J[:, V_, R_] = -m11 * r / m22, -d22 / m22, -m11 * u / m22
+        md = m22 - m11
+        J[:, R_, U_], J[:, R_, V_], J[:, R_, R_] = -md * v / m33, -md * u / m33, -d33 / m33
+        Jdt = J * dt
+        return np.eye(NX) + Jdt + 0.5 * (Jdt @ Jdt)
+
+    def update(self, z: np.ndarray, received: np.ndarray | None = None) -> None:
+        """Correct with measurements z (N, 6) = x, y, theta, vx, vy, r; boats not started are started,
+        boats whose ``received`` is False are left as predicted."""
+        received = np.ones(self.n, dtype=bool) if received is None else np.asarray(received, dtype=bool)
+        for k in np.flatnonzero(received & ~self.started):
+            self.start(int(k), z[k])
+        on = received & self.started
+        if not on.any():
+            return
+        x, P = self.x[on], self.P[on]
+        th, u, v = x[:, TH], x[:, U_], x[:, V_]
+        c, s = np.cos(th), np.sin(th)
+        h = np.stack([x[:, X_], x[:, Y_], th, u * c - v * s + x[:, CX], u * s + v * c + x[:, CY], x[:, R_]], axis=1)
+        H = np.zeros((len(x), 6, NX))
+        H[:, 0, X_] = H[:, 1, Y_] = H[:, 2, TH] = H[:, 5, R_] = 1.0
+        H[:, 3, TH], H[:, 3, U_], H[:, 3, V_], H[:, 3, CX] = -u * s - v * c, c, -s, 1.0
+        H[:, 4, TH], H[:, 4, U_], H[:, 4, V_], H[:, 4, CY] = u * c - v * s, s, c, 1.0
+        innov = z[on] - h
+        innov[:, 2] = (innov[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        PHt = P @ np.swapaxes(H, 1, 2)
+        S = H @ PHt + self.R
+        K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, 1, 2)), 1, 2)     # P H^T S^-1
+        x = x + (K @ innov[:, :, None])[:, :, 0]
+        IKH = np.eye(NX) - K @ H
+        P = IKH @ P @ np.swapaxes(IKH, 1, 2) + K @ self.R @ np.swapaxes(K, 1, 2)   # Joseph form
+        self.x[on], self.P[on] = x, P
+
+    # ---- the timeline ----------------------------------------------------------------------------------
+    def _acting(self, t: float) -> np.ndarray:
+        """The commands acting on the water at stamp t (the last sent that has arrived by then)."""
+        cmd = np.zeros((self.n, 2))
+        for since, c in self._history:
+            if since <= t + 1e-9:
+                cmd = c
+            else:
+                break
+        return cmd
+
+    def sent(self, stamp: float, commands: np.ndarray) -> None:
+        """Commands (N, 2) sent at stamp: they act from stamp + latency_s."""
+        self._history.append((stamp + self.latency_s, np.array(commands, dtype=float)))
+        while len(self._history) > 2 and self._history[1][0] <= self.stamp - self.latency_s - 1.0:
+            self._history.pop(0)            # keep what may still act over the latency, and a second more
+
+    def observe(self, stamp: float, z: np.ndarray, received: np.ndarray | None = None) -> None:
+        """Predict to ``stamp`` with the commands that were acting, then correct with z (N, 6)."""
+        if math.isfinite(self.stamp):
+            self._advance(self.stamp, stamp)
+        self.stamp = stamp
+        self.update(z, received)
+
+    def _advance(self, t0: float, t1: float) -> None:
+        """Predict from t0 to t1, switching commands where one that was sent arrives."""
+        t = t0
+        for since, _ in self._history + [(t1, None)]:
+            if since > t + 1e-9:
+                end = min(since, t1)
+                self.predict(self._acting(t), end - t)
+                t = end
+            if t >= t1 - 1e-9:
+                break
+
+    def forecast(self, to: float) -> FleetEstimator:
+        """A copy of this estimator carried from its stamp to ``to`` with the commands already sent (the
+        latency's worth that has not reached the water in what was measured); the filter itself is not moved."""
+        f = FleetEstimator.__new__(FleetEstimator)
+        f.__dict__ = dict(self.__dict__)
+        f.x, f._mean_only = self.x.copy(), True
+        f.model = Plant.__new__(Plant)
+        f.model.__dict__ = dict(self.model.__dict__)
+        for name in ("state", "cmd", "F", "T", "current", "tau"):
+            setattr(f.model, name, np.array(getattr(self.model, name)))
+        f.model.wind_en = np.array(self.model.wind_en)
+        f.model._last_cmd = list(self.model._last_cmd)
+        if to > self.stamp + 1e-9:
+            f._advance(self.stamp, to)
+            f.stamp = to
+        return f
+
+    # ---- what the laws take ----------------------------------------------------------------------------
+    def own(self, k: int) -> Own:
+        x = self.x[k]
+        return Own(float(x[X_]), float(x[Y_]), float(x[TH]), float(x[U_]), float(x[V_]), float(x[R_]))
+
+    def drift(self, k: int) -> Drift:
+        """Current and force, the force in the body frame at the estimated heading."""
+        x = self.x[k]
+        c, s = math.cos(x[TH]), math.sin(x[TH])
+        wx, wy = float(x[WX]), float(x[WY])
+        return Drift(float(x[CX]), float(x[CY]), wx * c + wy * s, -wx * s + wy * c, 0.0)
+
+    def current(self, k: int) -> tuple[float, float]:
+        return float(self.x[k, CX]), float(self.x[k, CY])
