@@ -81,6 +81,7 @@ class ControlOutput(NamedTuple):
     mode: str                               # failsafe mode
     reason: str                             # why, in words ("" when none)
     published: Neighbour                    # own state and commanded accelerations (world frame)
+    drift: Drift = NO_DRIFT                 # the water the laws compensated (the estimate's), for the record
 
 
 @dataclass
@@ -199,10 +200,10 @@ class BoatController:
         mix = self.mixer.to_commands(res.F, res.T, body.u) if self._rudder else self.mixer.to_commands(res.F, res.T)
         if not math.isfinite(th + vx + vy + r):   # a diverged boat: NaN to its followers (they go neutral)
             return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
-                                 self.failsafe.mode, self.failsafe.reason, _NAN9)
+                                 self.failsafe.mode, self.failsafe.reason, _NAN9, drift)
         ax, ay, alpha = world_accelerations(b.vessel, th, body.u, body.v, r, mix.F + drift.X, mix.T + drift.N, drift.Y)
         return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
-                             self.failsafe.mode, self.failsafe.reason, Neighbour(x, y, vx, vy, ax, ay, th, r, alpha))
+                             self.failsafe.mode, self.failsafe.reason, Neighbour(x, y, vx, vy, ax, ay, th, r, alpha), drift)
 
     def _law(self, t: float, now: float, own: Own, views: Mapping, drift: Drift) -> tuple[LawResult, tuple]:
         b, fs = self.boat, self.failsafe

@@ -60,6 +60,7 @@ def result_from_trace(sc: Scenario, header: list[str], table: np.ndarray, t_offs
             tr.guards.append(None)
             tr.saturated.append(False)
             tr.modes.append("none")
+            tr.current.append(_NAN2)
     return SimResult(sc, t, states, F, T, F.copy(), T.copy(), traces, ids)
 
 

@@ -47,7 +47,8 @@ _NAN6 = (math.nan,) * 6
 
 @dataclass
 class BoatTrace:
-    """Per boat, per recorded instant: outputs, desired values, errors, guards, saturation, failsafe mode."""
+    """Per boat, per recorded instant: outputs, desired values, errors, guards, saturation, failsafe mode, and
+    the current its estimator found."""
 
     outputs: list = field(default_factory=list)
     desired: list = field(default_factory=list)
@@ -55,9 +56,11 @@ class BoatTrace:
     guards: list = field(default_factory=list)
     saturated: list = field(default_factory=list)
     modes: list = field(default_factory=list)
+    current: list = field(default_factory=list)   # the current the boat's laws compensated (its estimate)
 
     def add(self, out: ControlOutput | None) -> None:
         if out is None or out.result is None:    # a virtual vehicle, or a boat whose daemon is dead
+            self.current.append(_NAN2)
             self.outputs.append(_NAN2)
             self.desired.append(_NAN2)
             self.errors.append(_NAN2)
@@ -65,6 +68,7 @@ class BoatTrace:
             self.saturated.append(False)
             self.modes.append("none" if out is not None else "killed")
             return
+        self.current.append((out.drift.cx, out.drift.cy))
         self.outputs.append(out.result.outputs)
         self.desired.append(out.desired)
         self.errors.append(out.result.errors)

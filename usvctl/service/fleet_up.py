@@ -249,6 +249,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         watch = RealTimeWatch(speedup, warmup, start, daemon_policy(sc).rate_hz)
         ground.watch_statuses()
         sim_t = 0.0
+        estimates: dict[str, list] = {}    # each daemon's water estimate from its 1 Hz status (schedule time)
         while sim_t < end_sim:
             dead = procs.died()
             if dead:
@@ -259,6 +260,9 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
             monitor.poll()
             for boat, doc in ground.statuses():
                 watch.status(boat, doc)
+                if isinstance(doc.get("water"), dict) and isinstance(doc.get("time"), (int, float)):
+                    estimates.setdefault(str(boat), []).append([doc["time"] - start, *doc["water"]["current"],
+                                                                *doc["water"]["force"]])
             tm = monitor.tm
             if math.isfinite(tm.boot_s):
                 sim_t = tm.boot_s
@@ -272,7 +276,9 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         ground = None
         result = evaluate_trace(flown, sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration)
         realtime = watch.summary([b.id for b in sc.boats if b.law != "virtual"])
-        doc_metrics = report.write_run(result, out, figures=figures, extra={"realtime": realtime})
+        doc_metrics = report.write_run(result, out, figures=figures, extra={
+            "realtime": realtime, "estimates": {"columns": ["t", "current_east", "current_north", "force_east",
+                                                            "force_north"], "boats": estimates}})
         bad = [bid for bid, m in doc_metrics["boats"].items()
                if m.get("diverged") or any(p["kind"] == "not_converged" for p in m.get("problems", []))]
         print(f"{sc.name}: {duration:g} s on the SITL at x{speedup:g}; wrote {out}/")
