@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from usvctl.offline.trace import TRACE_FIELDS, read_trace
+from waiting import remaining
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
@@ -19,7 +20,7 @@ SCENARIOS = ROOT / "config" / "scenarios"
 
 def usvctl(*args, cwd=ROOT) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "usvctl", *map(str, args)], cwd=cwd, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=remaining())
 
 
 def test_sim_writes_trace_metrics_and_resolved_config(tmp_path):

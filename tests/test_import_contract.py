@@ -11,12 +11,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from waiting import remaining
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_import_contracts_are_kept():
     exe = shutil.which("lint-imports", path=str(Path(sys.executable).parent))
     assert exe, "import-linter is a test dependency (pip install -e '.[test]')"
-    r = subprocess.run([exe, "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    r = subprocess.run([exe, "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=remaining())
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     assert "4 kept, 0 broken" in r.stdout, r.stdout[-2000:]

@@ -3,9 +3,11 @@
 - ``LocalFleet``: lays a fleet file on free loopback ports with ``fleet_up.local_fleet``, starts the SITL
   (real time, ``--speedup``), the virtual leader and one daemon per real boat with ``fleet_up.Processes``,
   and stops every one of them in ``stop()`` (SIGTERM, then SIGKILL after a grace period).
-- ``StatusWatch``: every daemon's 1 Hz status JSON through ``FleetLink.statuses``.
+- ``StatusWatch``: every daemon's 1 Hz status JSON through ``FleetLink.statuses``, and the stamps of the
+  states each boat publishes (one per control tick: ``seq`` is the tick's index, the stamp its fleet time).
 - ``MavMonitor``: a pymavlink reader of the SITL's UDP ``--out`` stream (every boat, by sysid) on a thread:
-  HEARTBEAT, SERVO_OUTPUT_RAW, simulated time.
+  HEARTBEAT, SERVO_OUTPUT_RAW, RC_CHANNELS, simulated time.
+- ``sim_time_after``: a simulated time no earlier than the moment of the call (a causal stamp).
 - ``TcpRelay``: a byte relay between a daemon and its SITL port that can be cut (both sides closed, new
   connections refused), restored, and can inject bytes toward the daemon.
 - ``gcs``: a second TCP connection to one SITL boat (the SITL accepts any number of clients) to set a
@@ -13,6 +15,9 @@
 
 Times: the SITL's t = 0 is fleet time ``epoch``; ``MavMonitor.sim_time()`` is the newest SITL time seen
 and a daemon status's ``time`` is fleet time (``epoch + sim time``).
+
+Waits are for events or simulated time (``waiting.wait_for``), bounded only by the test's overall deadline
+(tests/waiting.py): nothing here bounds how many wall seconds something may take.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from pathlib import Path
 from typing import Callable
 
 import yaml
+import zenoh
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -37,23 +43,13 @@ from usvctl.config import load_scenario  # noqa: E402
 from usvctl.service.fleet_up import Processes, free_ports, local_fleet  # noqa: E402
 from usvctl.adapters.zenoh_bus import FleetLink  # noqa: E402
 from usvctl.config.bus import BusConfig  # noqa: E402
+from usvctl.core.state_codec import decode, fleet_tag  # noqa: E402
+from waiting import wait_for  # noqa: E402,F401 - re-exported for the tests
 
 REPO = Path(__file__).resolve().parents[2]
 SEED6 = REPO / "config" / "fleets" / "seed-6.yaml"
 MAV = mavutil.mavlink
 PY = sys.executable
-
-
-def wait_for(pred: Callable[[], object], timeout: float, period: float = 0.05, what: str = "condition"):
-    """Poll pred until it returns something truthy (returned) or timeout wall seconds pass (AssertionError)."""
-    deadline = time.monotonic() + timeout
-    while True:
-        v = pred()
-        if v:
-            return v
-        if time.monotonic() >= deadline:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(period)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -68,6 +64,7 @@ class MavMonitor:
         self.t = math.nan                    # newest SITL time [s] seen (time_boot_ms / time_usec)
         self.heartbeats: dict[int, list] = {}  # sysid -> [(sim t, base_mode, custom_mode)]
         self.servos: dict[int, list] = {}      # sysid -> [(sim t, servo1_raw, servo3_raw)]
+        self.rc: dict[int, list] = {}          # sysid -> [(sim t, chan1_raw, chan3_raw)]: RC input, overrides in force
         self.unix_at_boot = math.nan
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mav-monitor", daemon=True)
@@ -93,6 +90,8 @@ class MavMonitor:
                     t = msg.time_usec * 1e-6
                     self.t = max(_nan0(self.t), t)
                     self.servos.setdefault(src, []).append((t, msg.servo1_raw, msg.servo3_raw))
+                elif kind == "RC_CHANNELS":
+                    self.rc.setdefault(src, []).append((msg.time_boot_ms * 1e-3, msg.chan1_raw, msg.chan3_raw))
 
     def sim_time(self) -> float:
         with self.lock:
@@ -101,6 +100,10 @@ class MavMonitor:
     def servo_samples(self, sysid: int, after: float = -math.inf) -> list[tuple[float, int, int]]:
         with self.lock:
             return [s for s in self.servos.get(sysid, []) if s[0] > after]
+
+    def rc_samples(self, sysid: int, after: float = -math.inf) -> list[tuple[float, int, int]]:
+        with self.lock:
+            return [s for s in self.rc.get(sysid, []) if s[0] > after]
 
     def heartbeat_samples(self, sysid: int, after: float = -math.inf) -> list[tuple[float, int, int]]:
         with self.lock:
@@ -128,16 +131,53 @@ def gcs(port: int, sysid: int = 250):
     return mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=sysid, dialect="ardupilotmega")
 
 
-def command_ack(conn, target: int, command: int, *params: float, timeout: float = 5.0) -> int | None:
-    """COMMAND_LONG to ``target`` (component 1); the COMMAND_ACK result, or None without an ack."""
+def first_change(samples: list[tuple], pred: Callable[[tuple], bool]) -> tuple[float, float] | None:
+    """(time of the last sample before it, time) of the first sample for which ``pred`` holds, or None.
+
+    The event happened in between, whatever the monitor missed (UDP may lose datagrams): bounds drawn from
+    the bracket hold even with samples lost."""
+    prev = -math.inf
+    for s in samples:
+        if pred(s):
+            return prev, s[0]
+        prev = s[0]
+    return None
+
+
+def sim_time_after(port: int) -> float:
+    """A simulated time no earlier than the moment of the call: the stamp of the first timed message on a
+    new connection to a boat's port. The SITL sends a client only what it builds after accepting it, and it
+    applies every byte already received from any client in the same poll round as the accept or an earlier
+    one (sitl.link.Links.poll, then Simulator.apply at that round's time); so whatever a process sent before
+    this call (a daemon's last commands before it died or exited) was applied at a time before this stamp.
+    Without latency faults (none in these fleets) nothing older is queued for the new client."""
+    c = gcs(port)
+    try:
+        def stamped():
+            msg = c.recv_match(blocking=True, timeout=0.2)
+            if msg is None:
+                return None
+            if msg.get_type() == "SERVO_OUTPUT_RAW":
+                return (msg.time_usec * 1e-6,)
+            if hasattr(msg, "time_boot_ms"):
+                return (msg.time_boot_ms * 1e-3,)
+            return None
+        return wait_for(stamped, f"a timed message on a new connection to 127.0.0.1:{port}", period=0)[0]
+    finally:
+        c.close()
+
+
+def command_ack(conn, target: int, command: int, *params: float) -> int:
+    """COMMAND_LONG to ``target`` (component 1) over TCP; the COMMAND_ACK result, waited for (the deadline)."""
     p = list(params) + [0.0] * (7 - len(params))
-    deadline = time.monotonic() + timeout
     conn.mav.command_long_send(target, 1, command, 0, *p)
-    while time.monotonic() < deadline:
+
+    def ack():
         msg = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
         if msg is not None and msg.get_srcSystem() == target and msg.command == command:
-            return msg.result
-    return None
+            return (msg.result,)
+        return None
+    return wait_for(ack, f"COMMAND_ACK of command {command} from sysid {target}", period=0)[0]
 
 
 def set_message_interval(port: int, sysid: int, msg_id: int, hz: float) -> None:
@@ -149,17 +189,30 @@ def set_message_interval(port: int, sysid: int, msg_id: int, hz: float) -> None:
         c.close()
 
 
-def set_param(port: int, sysid: int, name: str, value: float, timeout: float = 5.0) -> None:
+def _param_value(c, sysid: int, name: str) -> float:
+    def value():
+        msg = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+        if msg is not None and msg.get_srcSystem() == sysid and msg.param_id.rstrip("\x00") == name:
+            return (msg.param_value,)
+        return None
+    return wait_for(value, f"PARAM_VALUE of {name} from sysid {sysid}", period=0)[0]
+
+
+def set_param(port: int, sysid: int, name: str, value: float) -> None:
     c = gcs(port)
     try:
-        deadline = time.monotonic() + timeout
         c.mav.param_set_send(sysid, 1, name.encode(), float(value), MAV.MAV_PARAM_TYPE_REAL32)
-        while time.monotonic() < deadline:
-            msg = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
-            if msg is not None and msg.get_srcSystem() == sysid and msg.param_id.rstrip("\x00") == name:
-                assert abs(msg.param_value - value) < 1e-6, f"{name} = {msg.param_value}, wanted {value}"
-                return
-        raise AssertionError(f"no PARAM_VALUE for {name} from sysid {sysid}")
+        got = _param_value(c, sysid, name)
+        assert abs(got - value) < 1e-6, f"{name} = {got}, wanted {value}"
+    finally:
+        c.close()
+
+
+def get_param(port: int, sysid: int, name: str) -> float:
+    c = gcs(port)
+    try:
+        c.mav.param_request_read_send(sysid, 1, name.encode(), -1)
+        return _param_value(c, sysid, name)
     finally:
         c.close()
 
@@ -168,16 +221,22 @@ def set_param(port: int, sysid: int, name: str, value: float, timeout: float = 5
 # statuses
 
 class StatusWatch:
-    """Every daemon's status (``usv/<fleet>/*/status``), kept as (wall time, doc) per boat. A thread drains
-    the ground link every 20 ms (it is the link's only user), so the wall times are those of arrival."""
+    """Every daemon's status (``usv/<fleet>/*/status``), kept as (wall time, doc) per boat, and the stamp of
+    every state each boat publishes (``usv/<fleet>/*/state``: a daemon publishes one per control tick, its
+    ``seq`` the tick's index from 0 and its stamp the tick's fleet time; a status's ``ticks`` counts them).
+    A thread drains the ground link every 20 ms (it is the link's only user), so the wall times are those of
+    arrival: they order a status after an action of the test, nothing is measured with them."""
 
     def __init__(self, fleet: str, connect: list[str]):
         cfg = BusConfig.from_mapping({"mode": "peer", "connect": list(connect), "lease_s": 2.0}, "status watch",
                                      fleet=fleet)
         self.lock = threading.Lock()
         self.docs: dict[int, list[tuple[float, dict]]] = {}
+        self.stamps: dict[int, dict[int, float]] = {}     # boat -> {seq: stamp}
+        self.tag = fleet_tag(fleet)
         self.link = FleetLink(cfg)
         self.link.watch_statuses()
+        self._states = self.link.session.declare_subscriber(f"usv/{fleet}/*/state", zenoh.handlers.RingChannel(4096))
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._drain, daemon=True)
         self._thread.start()
@@ -186,9 +245,24 @@ class StatusWatch:
         while not self._stop.wait(0.02):
             got = self.link.statuses()
             now = time.monotonic()
+            states = []
+            while (sample := self._states.try_recv()) is not None:
+                try:
+                    states.append(decode(sample.payload.to_bytes(), self.tag))
+                except ValueError:
+                    pass
             with self.lock:
                 for boat, doc in got:
                     self.docs.setdefault(boat, []).append((now, doc))
+                for st in states:
+                    self.stamps.setdefault(st.boat, {})[st.seq] = st.stamp
+
+    def tick_stamp(self, boat: int, index: int) -> float | None:
+        """The fleet time of ``boat``'s control tick ``index`` (its state of that seq); if that state was
+        missed, of the nearest earlier tick seen (an earlier time: a bound ``<=`` drawn from it still holds)."""
+        with self.lock:
+            seen = [q for q in self.stamps.get(boat, {}) if q <= index]
+            return self.stamps[boat][max(seen)] if seen else None
 
     def history(self, boat: int, since_wall: float = -math.inf) -> list[dict]:
         with self.lock:
@@ -201,7 +275,7 @@ class StatusWatch:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=5)
+        self._thread.join(timeout=30)
         self.link.close()
 
 
@@ -390,7 +464,7 @@ class LocalFleet:
                 "lease_s": z.get("lease_s", 10.0)}
 
     # ---- running
-    def start(self, settle_timeout: float = 40.0, daemon_overrides: dict[int, dict] | None = None) -> None:
+    def start(self, daemon_overrides: dict[int, dict] | None = None) -> None:
         """Start everything, wait until every daemon reports mode running and ticks.
 
         ``daemon_overrides`` {boat: {key: value}} gives that boat's daemon its own copy of the fleet file
@@ -408,8 +482,8 @@ class LocalFleet:
                                   "--epoch", str(self.epoch), "--speedup", str(self.speedup),
                                   "--out", f"127.0.0.1:{self.clock_port}", "--out", f"127.0.0.1:{self.monitor_port}",
                                   "--out-stride", "0", "--status-interval", "2"])
-        wait_for(lambda: math.isfinite(self.monitor.sim_time()) or self._check_alive(), 20.0,
-                 what="the SITL's telemetry on its --out stream")
+        wait_for(lambda: math.isfinite(self.monitor.sim_time()) or self._check_alive(),
+                 "the SITL's telemetry on its --out stream")
         if self.virtual:
             self.procs.start("leader", [PY, "-m", "usvctl", "leader", "--fleet", f, "--clock",
                                         f"mavlink:udpin:127.0.0.1:{self.clock_port}"])
@@ -422,7 +496,7 @@ class LocalFleet:
             self._check_alive()
             return all((d := self.status.latest(b)) is not None and d["mode"] == "running" and d["ticks"] > 0
                        for b in self.real)
-        wait_for(running, settle_timeout, 0.2, "every daemon running")
+        wait_for(running, "every daemon running", 0.2)
 
     def _check_alive(self, allowed_dead: tuple[str, ...] = ()) -> bool:
         dead = [(n, rc) for n, rc in self.procs.died() if n not in allowed_dead]
@@ -433,11 +507,17 @@ class LocalFleet:
     def assert_alive(self, except_: tuple[str, ...] = ()) -> None:
         self._check_alive(except_)
 
-    def wait_sim(self, t: float, timeout: float | None = None, allowed_dead: tuple[str, ...] = ()) -> None:
+    def wait_sim(self, t: float, allowed_dead: tuple[str, ...] = ()) -> None:
         """Wait until the SITL's time reaches t (s), checking that every process lives."""
-        timeout = timeout if timeout is not None else 10.0 + 2.0 * max(0.0, t - _nan0(self.monitor.sim_time())) / self.speedup
-        wait_for(lambda: self._check_alive(allowed_dead) or self.monitor.sim_time() >= t, timeout, 0.05,
-                 f"SITL time {t:.1f} s")
+        wait_for(lambda: self._check_alive(allowed_dead) or self.monitor.sim_time() >= t, f"SITL time {t:.1f} s",
+                 0.05)
+
+    def sitl_dt(self) -> float:
+        """The SITL's physics step [s], from its readiness line (``usv-sitl ready ... dt=0.02``)."""
+        log = self.tmp / "logs" / "sitl.log"
+        line = wait_for(lambda: next((ln for ln in log.read_text(errors="replace").splitlines()
+                                      if ln.startswith("usv-sitl ready")), None), "the SITL's readiness line")
+        return float(line.rsplit("dt=", 1)[1].split()[0])
 
     def sched_time(self) -> float:
         """The schedule's time now (SITL time - warmup)."""

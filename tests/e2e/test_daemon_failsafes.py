@@ -3,6 +3,12 @@ on 127.0.0.1, the SITL in real time at x3 (see fleet_harness.py).
 
 seed-6 (config/fleets/seed-6.yaml): boat 1 virtual; 2 lpsi->1; 3 ll->1,2; 4 lpsi->2; 5 ll->3,4; 6 ll->3,5.
 Real boats in file order 2, 3, 4, 5, 6 get SITL sysids 1..5 and ports base + 10 k (sitl.fleet_file).
+
+No wall-clock bound anywhere: the tests wait for events (statuses, counters, samples) or for simulated time,
+and every time compared with a bound is simulated (the SITL's own stamps, the daemons' fleet times), with the
+bound derived from the mechanism in a comment. A daemon that runs late on a loaded machine makes its
+reactions late in simulated time too; the bounds below are drawn so that this cannot fail them: they compare
+the SITL's or the daemon's own event times (its ticks, the SITL's ticks), not the test's observation times.
 """
 
 from __future__ import annotations
@@ -17,14 +23,16 @@ import time
 import pytest
 import zenoh
 
-from fleet_harness import MAV, LocalFleet, garbage, set_message_interval, set_param, wait_for
+from fleet_harness import (MAV, LocalFleet, first_change, garbage, get_param, set_message_interval, set_param,
+                           sim_time_after, wait_for)
 from usvctl.core.state_codec import NeighbourState, encode, fleet_tag
+from waiting import remaining
 
 SPEEDUP = 3.0
 TRIM = 1500
 RC_OVERRIDE_TIME = 3.0      # the SITL's (ArduPilot's) default, simulated seconds
-SERVO_HZ = 10.0             # SERVO_OUTPUT_RAW rate asked for with MAV_CMD_SET_MESSAGE_INTERVAL
-SERVO_WINDOW_S = 2.5        # simulated seconds at SERVO_HZ before the checks, which look back 2 s (>= 5 samples)
+TICK_HZ = 50.0              # SERVO_OUTPUT_RAW and RC_CHANNELS asked for at the SITL's physics rate: one sample a tick
+SERVO_WINDOW_S = 2.5        # simulated seconds at TICK_HZ before the checks, which look back 2 s (>= 5 samples)
 
 
 @pytest.fixture
@@ -52,6 +60,14 @@ def _statuses_after(f: LocalFleet, boat: int, fleet_t: float) -> list[dict]:
     return [d for d in f.status.history(boat) if d.get("time") is not None and d["time"] > fleet_t]
 
 
+def _slew_s(f: LocalFleet, boat: int) -> float:
+    """The longest the throttle can take to slew to 0 once the RC input is neutral: MOT_THR_MAX % at
+    MOT_SLEWRATE %/s (sitl.autopilot, AP_MotorsUGV; 0 = no slew limit); steering follows at once."""
+    port, sysid = f.sitl_port(boat), f.sysid(boat)
+    rate = get_param(port, sysid, "MOT_SLEWRATE")
+    return get_param(port, sysid, "MOT_THR_MAX") / rate if rate > 0 else 0.0
+
+
 # --------------------------------------------------------------------------------------------------------
 def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
     f = fleet()
@@ -59,17 +75,18 @@ def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
     nb_timeout = policy.get("neighbour_timeout_s", 1.0)
     # seed-6: neighbour_timeout_s 1.0 + lost_after_s 3.0 = 4.0 s: a dead neighbour is unusable once its
     # token is gone (at once for a killed peer) or its newest state is older than stale_after_s (0.5 s) and
-    # has been so for neighbour_timeout_s; lost_after_s bounds it even with a lingering token. The status
-    # comes once a wall second, i.e. up to SPEEDUP simulated seconds later; 1 s for the ticks' jitter.
+    # has been so for neighbour_timeout_s; lost_after_s bounds it even with a lingering token. All in fleet
+    # time, judged at each control tick against the newest state's stamp.
     bound = nb_timeout + z["lost_after_s"]
     assert bound == pytest.approx(4.0)
-    status_slack = SPEEDUP * 1.0 + 1.0
     f.start()
     orphan = f.sysid(3)
     assert orphan == 2
-    set_message_interval(f.sitl_port(3), orphan, MAV.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, SERVO_HZ)
+    for msg_id in (MAV.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, MAV.MAVLINK_MSG_ID_RC_CHANNELS):
+        set_message_interval(f.sitl_port(3), orphan, msg_id, TICK_HZ)
+    dt, slew = f.sitl_dt(), _slew_s(f, 3)
 
-    # settled (errors ~1 cm at t = 20 s), and SERVO_HZ samples for a while whenever the ack came
+    # settled (errors ~1 cm at t = 20 s), and TICK_HZ samples for a while whenever the acks came
     f.wait_sim(max(f.warmup + 25.0, f.monitor.sim_time() + SERVO_WINDOW_S))
     for b in f.real:
         assert f.status.latest(b)["failsafe"] == "none", f.status.latest(b)
@@ -78,10 +95,12 @@ def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
     assert len(before) >= 5 and not all(_at_trim(s) for s in before), before   # boat 3 is being driven
 
     daemon3 = f.proc("boat3")
-    t_kill = f.monitor.sim_time()
+    t_kill = f.monitor.sim_time()          # at or before the SITL's time of the kill (the monitor lags)
     fleet_kill = f.epoch + t_kill
     os.kill(daemon3.pid, signal.SIGKILL)
-    assert daemon3.wait(5.0) == -signal.SIGKILL
+    assert daemon3.wait(remaining()) == -signal.SIGKILL
+    t_dead = sim_time_after(f.sitl_port(3))   # after every override boat 3's daemon sent had been applied
+    fleet_dead = f.epoch + t_dead              # and after the fleet time of its last tick (its last state)
 
     # dependents 5 (-> 4) and 6 (-> 5) fall back to l-psi
     def fell_back(b):
@@ -89,34 +108,67 @@ def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
 
     first = {}
     for b in (5, 6):
-        first[b] = wait_for(lambda: f.assert_alive(("boat3",)) or fell_back(b), 20.0, 0.1,
-                            f"boat {b} failsafe fallback_lpsi")
-        delay = first[b]["time"] - fleet_kill
-        print(f"boat {b}: fallback_lpsi reported {delay:.2f} s (sim) after the kill (bound {bound + status_slack:g} s)")
-        assert delay <= bound + status_slack, f"boat {b}: fallback reported {delay:.2f} s (sim) after the kill"
+        first[b] = wait_for(lambda: f.assert_alive(("boat3",)) or fell_back(b), f"boat {b} failsafe fallback_lpsi",
+                            0.1)
         assert first[b]["neighbours"]["3"]["status"] != "fresh", first[b]
         others = [j for j in first[b]["neighbours"] if j != "3"]
         assert [first[b]["neighbours"][j]["status"] for j in others] == ["fresh"], first[b]
+        # On time: the last status still flying on boat 3 reports `ticks` n, so tick n - 1 (the state with seq
+        # n - 1, stamped with the tick's fleet time) still used it; by the mechanism that tick is at most
+        # `bound` after boat 3's last state, itself before fleet_dead. The tick's own time is compared, not the
+        # status's: a daemon running late ticks late, and its late ticks fall back all the same.
+        history = f.status.history(b)
+        k = next(i for i, d in enumerate(history) if d is first[b])
+        still = [d for d in history[:k] if d["failsafe"] == "none"][-1]
+        last_tick = f.status.tick_stamp(b, still["ticks"] - 1)
+        assert last_tick is not None, f"no state of boat {b} seen"
+        print(f"boat {b}: last tick on boat 3 {last_tick - fleet_kill:.2f} s (sim) after the kill, "
+              f"fallback reported at {first[b]['time'] - fleet_kill:.2f} s (bound {bound:g} s)")
+        assert last_tick <= fleet_dead + bound, (last_tick - fleet_dead, still, first[b])
 
-    # the orphan's overrides lapse after RC_OVERRIDE_TIME: its thrusters at trim, and they stay there
-    f.wait_sim(t_kill + RC_OVERRIDE_TIME + 4.0, allowed_dead=("boat3",))
+    # The orphan's overrides lapse RC_OVERRIDE_TIME after the last one the SITL applied (sitl.autopilot: an
+    # override is in force while now - its time < RC_OVERRIDE_TIME, simulated; RC_CHANNELS shows it).
+    # - the last one applied: at or after the last change of the RC input before the lapse (applied between
+    #   the two samples bracketing the change), and before t_dead;
+    # - the lapse shows in the first RC_CHANNELS sample at trim (bracket lapse_prev < lapse <= lapse_at);
+    # - the thrusters follow on the next tick (the motors are updated before t advances, the samples after),
+    #   the throttle then slews to 0 within `slew`, and SERVO_OUTPUT_RAW comes every tick.
+    f.wait_sim(t_dead + RC_OVERRIDE_TIME + 2 * dt + slew + 2.0, allowed_dead=("boat3",))   # + 2 s at trim
+    rc = f.monitor.rc_samples(orphan, after=t_pre - 2.0)
+    lapse = first_change([s for s in rc if s[0] > t_kill], _at_trim)
+    assert lapse is not None, f"boat 3's RC input never back to trim: {rc[-5:]}"
+    lapse_prev, lapse_at = lapse
+    driven = [s for s in rc if s[0] < lapse_at]
+    changes = [(a[0], b[0]) for a, b in zip(driven, driven[1:]) if a[1:] != b[1:]]
+    assert changes, driven[-5:]                     # the daemon's commands vary while it flies
+    applied_after = changes[-1][0]                  # the last override came after this sample
+    print(f"orphan sysid {orphan}: RC input at trim {lapse_at - t_kill:.2f} s (sim) after the kill, "
+          f"{lapse_at - applied_after:.2f} s after its last change of command")
+    # not before its time (both stamps are whole milliseconds; 1 us absorbs their float rounding)
+    assert lapse_at >= applied_after + RC_OVERRIDE_TIME - 1e-6, (applied_after, lapse)
+    assert lapse_prev < t_dead + RC_OVERRIDE_TIME + dt, (t_dead, lapse)           # nor later
     after = f.monitor.servo_samples(orphan, after=t_kill)
-    trim_at = next((s[0] for s in after if _at_trim(s)), None)
-    assert trim_at is not None, f"boat 3's SERVO_OUTPUT_RAW never back to trim: {after[-5:]}"
+    trim = first_change(after, _at_trim)
+    assert trim is not None, f"boat 3's SERVO_OUTPUT_RAW never back to trim: {after[-5:]}"
+    trim_prev, trim_at = trim
     print(f"orphan sysid {orphan}: servos at trim {trim_at - t_kill:.2f} s (sim) after the kill")
-    assert t_kill + RC_OVERRIDE_TIME - 1.0 <= trim_at <= t_kill + RC_OVERRIDE_TIME + 1.5, (t_kill, trim_at, after)
+    assert trim_at > lapse_prev and trim_prev < lapse_at + dt + slew + dt, (lapse, trim, slew)
     assert all(_at_trim(s) for s in after if s[0] >= trim_at), after
 
-    # nothing else crashed; 2 and 4 never left "none"; 5 and 6 keep flying in fallback
-    f.wait_sim(t_kill + 12.0, allowed_dead=("boat3",))
-    t_end = f.epoch + f.monitor.sim_time()
+    # nothing else crashed; 2 and 4 never left "none"; 5 and 6 keep flying in fallback (three more statuses
+    # each, and ticks after the lapse)
+    def three_more(b, since):
+        return len(_statuses_after(f, b, since)) >= 3
+
+    for b in (2, 4, 5, 6):
+        wait_for(lambda: f.assert_alive(("boat3",)) or three_more(b, f.epoch + lapse_at), f"three statuses of boat {b}")
     for b in (2, 4):
         docs = _statuses_after(f, b, fleet_kill)
-        assert len(docs) >= 3 and {d["failsafe"] for d in docs} == {"none"}, [d["failsafe"] for d in docs]
+        assert {d["failsafe"] for d in docs} == {"none"}, [d["failsafe"] for d in docs]
     for b in (5, 6):
         docs = _statuses_after(f, b, first[b]["time"] - 1e-6)
         assert {d["failsafe"] for d in docs} == {"fallback_lpsi"}, [d["failsafe"] for d in docs]
-        assert docs[-1]["ticks"] > first[b]["ticks"] and docs[-1]["time"] > t_end - 2 * SPEEDUP, docs[-1]
+        assert docs[-1]["ticks"] > first[b]["ticks"], docs[-1]
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -124,7 +176,6 @@ def test_autopilot_link_cut_and_restored_without_restart(fleet):
     f = fleet()
     boat = 4
     relay = f.relay_boat(boat)
-    hb_timeout = f.daemon_policy().get("heartbeat_timeout_s", 2.0)   # wall seconds (AutopilotLink.alive)
     f.start()
     f.wait_sim(f.warmup + 8.0)
     proc = f.proc(f.daemon_name(boat))
@@ -133,18 +184,16 @@ def test_autopilot_link_cut_and_restored_without_restart(fleet):
     before = f.status.latest(boat)
     assert before["failsafe"] == "none" and before["mode"] == "running"
 
-    wall_cut = time.monotonic()
+    # the link stays cut until the daemon reports link_lost (no heartbeat for heartbeat_timeout_s, wall
+    # seconds by design: AutopilotLink.alive), so the report is seen while the link is down
+    wall_cut = time.monotonic()        # orders the statuses after the cut (arrival), measures nothing
     relay.cut()
-    # link_lost while the link is down: within heartbeat_timeout_s + a status period (+1 s)
-    lost = None
-    deadline = wall_cut + 4.0
-    while time.monotonic() < deadline:
-        lost = lost or next((d for d in f.status.history(boat, wall_cut) if d["failsafe"] == "link_lost"), None)
+
+    def lost():
         f.assert_alive()
-        time.sleep(0.05)
-    lost_during_cut = lost is not None
-    during = len(f.status.history(boat, wall_cut))
-    print(f"link_lost reported during the 4 s cut: {lost_during_cut}")
+        return next((d for d in f.status.history(boat, wall_cut) if d["failsafe"] == "link_lost"), None)
+    wait_for(lost, f"boat {boat} reporting link_lost while its autopilot link is cut", 0.05)
+    assert relay.connections() == 0
     wall_restore = time.monotonic()
     relay.restore()
 
@@ -153,26 +202,24 @@ def test_autopilot_link_cut_and_restored_without_restart(fleet):
         docs = f.status.history(boat, wall_restore)
         return next((d for d in docs if d["failsafe"] == "none" and d["mode"] == "running"
                      and d["ticks"] > before["ticks"] and d["time"] is not None), None)
-    again = wait_for(back, 20.0, 0.1, f"boat {boat} running again after the restore")
-    lost = lost or next((d for d in f.status.history(boat, wall_cut) if d["failsafe"] == "link_lost"), None)
-    assert lost is not None, "no status with failsafe link_lost"
+    again = wait_for(back, f"boat {boat} running again after the restore", 0.1)
     assert proc.poll() is None and proc.pid == pid             # not restarted
     assert relay.accepted >= 2 and relay.connections() >= 1    # it reconnected through the relay
     # ticks keep increasing after the reconnection
     t1 = again["ticks"]
     later = wait_for(lambda: next((d for d in f.status.history(boat, wall_restore) if d["ticks"] > t1 + 10), None),
-                     10.0, 0.1, "ticks increasing")
+                     "ticks increasing", 0.1)
     assert later["failsafe"] == "none"
     f.assert_alive()
-    assert lost_during_cut, (f"link_lost was only reported after the link came back (heartbeat_timeout_s "
-                             f"{hb_timeout} s, link cut for 4 s; {during} statuses of boat {boat} during the cut)")
 
 
 # --------------------------------------------------------------------------------------------------------
 def _zenoh_session(endpoint: str) -> zenoh.Session:
+    """A peer session linked to ``endpoint`` only (gossip off: it learns no other peer), so that the one
+    subscriber its publishers can match is that daemon's."""
     c = zenoh.Config()
     for k, v in (("mode", '"peer"'), ("connect/endpoints", f'["{endpoint}"]'), ("listen/endpoints", "[]"),
-                 ("scouting/multicast/enabled", "false")):
+                 ("scouting/multicast/enabled", "false"), ("scouting/gossip/enabled", "false")):
         c.insert_json5(k, v)
     return zenoh.open(c)
 
@@ -212,52 +259,61 @@ def test_malformed_zenoh_and_mavlink_garbage_are_counted_and_ignored(fleet):
     f.start()
     f.wait_sim(f.warmup + 15.0)
 
+    # converged: within the fleet's networked acceptance tolerance (seed-6 `tolerance`: l 0.05 m, angle
+    # 0.01 rad, what a follower holds over real links with 1 % throttle steps and bus latency, issue 4);
+    # boat 2 (l-psi on the virtual leader, errors [l, psi]) is there from t ~ 10 s
+    tol = (f.sc.tolerance_l, f.sc.tolerance_angle)
+
+    def within(doc) -> bool:
+        return all(e is not None and abs(e) < t for e, t in zip(doc["errors"], tol))
+
     def settled():
         f.assert_alive()
         d = f.status.latest(boat)
-        return d if d["failsafe"] == "none" and max(abs(e) for e in d["errors"]) < 0.1 else None
-    s0 = wait_for(settled, 30.0, 0.2, f"boat {boat} converged (errors < 0.1)")
+        return d if d["failsafe"] == "none" and within(d) else None
+    s0 = wait_for(settled, f"boat {boat} converged (errors within {tol})", 0.2)
     rng = random.Random(4)
     payloads, n_malformed, n_version = _bad_states(rng, f.fleet, 100)
-    wall0 = time.monotonic()
+    # the fence: a well-formed state of another fleet on the same key, counted dropped_foreign (nothing else
+    # sends one); put after the bad payloads on the same session and key, it arrives after all of them
+    fence = encode(NeighbourState(1, 0, 0, 1.0, 1, 2, 0.1, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, True), fleet_tag("other"))
+    wall0 = time.monotonic()              # orders the statuses after the garbage (arrival), measures nothing
     sess = _zenoh_session(f.zenoh_listen(boat))
     try:
-        pub = sess.declare_publisher(f"usv/{f.fleet}/1/state")
-        time.sleep(1.0)                    # the daemon's subscription reaches the new session
+        pub = sess.declare_publisher(f"usv/{f.fleet}/1/state", congestion_control=zenoh.CongestionControl.BLOCK)
+        wait_for(lambda: pub.matching_status.matching, f"boat {boat}'s subscription known to the session")
         junk = 0
         for i, p in enumerate(payloads):
             pub.put(p)
             if i % 5 == 0:
                 junk += relay.inject(garbage(rng, 200))
-            time.sleep(0.02)
+        pub.put(fence)
         assert junk >= 10
-        time.sleep(1.0)
+
+        def counted():
+            f.assert_alive()
+            d = f.status.latest(boat)
+            return d if (d["bus"]["dropped_foreign"] > s0["bus"]["dropped_foreign"]
+                         and d["autopilot"]["bad_data"] > s0["autopilot"]["bad_data"]) else None
+        d = wait_for(counted, "the fence and the MAVLink garbage counted in the status", 0.2)
     finally:
         sess.close()
-
-    def counted():
-        f.assert_alive()
-        d = f.status.latest(boat)
-        return d if (d["bus"]["dropped_malformed"] - s0["bus"]["dropped_malformed"] >= n_malformed // 2
-                     and d["bus"]["dropped_version"] > s0["bus"]["dropped_version"]
-                     and d["autopilot"]["bad_data"] > s0["autopilot"]["bad_data"]) else None
-    try:
-        d = wait_for(counted, 10.0, 0.2, "the drops counted in the status")
-    except AssertionError:
-        raise AssertionError(f"counters before {s0['bus']} {s0['autopilot']}, now "
-                             f"{f.status.latest(boat)['bus']} {f.status.latest(boat)['autopilot']}") from None
-    assert d["bus"]["dropped_malformed"] - s0["bus"]["dropped_malformed"] <= n_malformed
     print("bus", {k: d["bus"][k] - s0["bus"][k] for k in d["bus"]}, "autopilot",
           {k: d["autopilot"][k] - s0["autopilot"][k] for k in d["autopilot"]})
+    # every payload reached the daemon's subscription (the fence came after them) and each is counted
+    # once, by its kind; up to STATE_QUEUE (256) of them wait between two polls of the daemon's loop
+    assert d["bus"]["dropped_foreign"] - s0["bus"]["dropped_foreign"] == 1, (s0["bus"], d["bus"])
+    assert d["bus"]["dropped_malformed"] - s0["bus"]["dropped_malformed"] == n_malformed, (s0["bus"], d["bus"])
+    assert d["bus"]["dropped_version"] - s0["bus"]["dropped_version"] == n_version, (s0["bus"], d["bus"])
 
-    f.wait_sim(f.monitor.sim_time() + 3 * SPEEDUP)
+    # and nothing changed for the controller: three more statuses, all flying, still converged
+    wait_for(lambda: f.assert_alive() or sum(x["ticks"] > d["ticks"] for x in f.status.history(boat, wall0)) >= 3,
+             "three statuses after the drops were counted", 0.2)
     docs = f.status.history(boat, wall0)
-    assert len(docs) >= 4
-    assert {d["failsafe"] for d in docs} == {"none"} and {d["mode"] for d in docs} == {"running"}
-    assert docs[-1]["ticks"] > s0["ticks"] + 50
-    worst = max(abs(e) for d in docs for e in d["errors"] if e is not None)
-    assert worst < 0.25, [d["errors"] for d in docs]                 # never thrown off
-    assert max(abs(e) for e in docs[-1]["errors"]) < 0.1, docs[-1]   # still converged
+    assert {x["failsafe"] for x in docs} == {"none"} and {x["mode"] for x in docs} == {"running"}
+    assert docs[-1]["ticks"] > d["ticks"]
+    # never thrown off: the drops never reach the controller, whose errors stay within the tolerance
+    assert all(within(x) for x in docs), [x["errors"] for x in docs]
     assert docs[-1]["neighbours"]["1"]["status"] == "fresh"
     f.assert_alive()
 
@@ -270,8 +326,10 @@ def test_sigterm_neutral_released_disarmed_exit_zero(fleet):
     # overrides that would never lapse within the test: trim can only come from the daemon's own exit
     for b in (4, 6):
         set_param(f.sitl_port(b), f.sysid(b), "RC_OVERRIDE_TIME", 30.0)
-        set_message_interval(f.sitl_port(b), f.sysid(b), MAV.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, SERVO_HZ)
-    # under load the four requests can take several simulated seconds: the SERVO_HZ window counts from the last ack
+        set_message_interval(f.sitl_port(b), f.sysid(b), MAV.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, TICK_HZ)
+    dt = f.sitl_dt()
+    slew = {b: _slew_s(f, b) for b in (4, 6)}
+    # under load the requests can take several simulated seconds: the TICK_HZ window counts from the last ack
     f.wait_sim(max(f.warmup + 12.0, f.monitor.sim_time() + SERVO_WINDOW_S))
 
     stopped: tuple[str, ...] = ()
@@ -282,27 +340,30 @@ def test_sigterm_neutral_released_disarmed_exit_zero(fleet):
         assert len(before) >= 5 and not all(_at_trim(s) for s in before), before
         assert f.monitor.armed(sysid) is True
         proc = f.proc(f.daemon_name(b))
-        t_term = f.monitor.sim_time()
-        w = time.monotonic()
+        t_term = f.monitor.sim_time()       # at or before the SITL's time of the signal (the monitor lags)
         os.kill(proc.pid, signal.SIGTERM)
         stopped += (f.daemon_name(b),)
         try:
-            rc = proc.wait(5.0)
+            rc = proc.wait(remaining())
         except Exception:
-            raise AssertionError(f"boat {b}'s daemon still running 5 s after SIGTERM\n{f.logs_tail([f.daemon_name(b)])}")
-        exit_wall = time.monotonic() - w
-        print(f"boat {b}: exit status {rc} {exit_wall:.2f} s (wall) after SIGTERM")
+            raise AssertionError(f"boat {b}'s daemon did not exit after SIGTERM\n{f.logs_tail([f.daemon_name(b)])}")
         assert rc == 0, f.logs_tail([f.daemon_name(b)])
-        f.wait_sim(t_term + 4.0, allowed_dead=stopped)
+        # the daemon sent neutral, released the overrides (and disarmed) before it exited, and closed the
+        # link gracefully (adapters.mavlink.AutopilotLink.close): the SITL applied all of it before t_exit
+        t_exit = sim_time_after(f.sitl_port(b))
+        # trim on the daemon's exit, not RC_OVERRIDE_TIME (30 s) later: the motors take the neutral input on
+        # the next tick, the throttle slews to 0 within `slew`, and SERVO_OUTPUT_RAW comes every tick
+        f.wait_sim(t_exit + dt + slew[b] + dt + 2.0, allowed_dead=stopped)      # + 2 s at trim
         after = f.monitor.servo_samples(sysid, after=t_term)
-        trim_at = next((s[0] for s in after if _at_trim(s)), None)
-        assert trim_at is not None, f"boat {b}: servos never at trim after SIGTERM: {after[-5:]}"
-        # right away: on the daemon's exit, not RC_OVERRIDE_TIME (set to 30 s) later
-        assert trim_at - t_term <= SPEEDUP * exit_wall + 1.5, (t_term, trim_at, exit_wall)
-        print(f"boat {b}: servos at trim {trim_at - t_term:.2f} s (sim) after SIGTERM")
+        trim = first_change(after, _at_trim)
+        assert trim is not None, f"boat {b}: servos never at trim after SIGTERM: {after[-5:]}"
+        trim_prev, trim_at = trim
+        print(f"boat {b}: servos at trim {trim_at - t_term:.2f} s (sim) after SIGTERM, the exit seen at "
+              f"{t_exit - t_term:.2f} s")
+        assert trim_prev < t_exit + dt + slew[b] + dt, (t_term, t_exit, trim, slew[b])
         assert all(_at_trim(s) for s in after if s[0] >= trim_at), after
-        hb = f.monitor.heartbeat_samples(sysid, after=trim_at + 0.5)
-        assert hb, "no heartbeat after the exit"
+        # the heartbeats built after t_exit show the arming state the exit left
+        hb = wait_for(lambda: f.monitor.heartbeat_samples(sysid, after=t_exit), f"a heartbeat of sysid {sysid}")
         armed = {bool(h[1] & MAV.MAV_MODE_FLAG_SAFETY_ARMED) for h in hb}
         assert armed == {not disarms}, (b, disarms, hb)
         assert "stopped (neutral, overrides released" in (f.tmp / "logs" / f"{f.daemon_name(b)}.log").read_text()

@@ -6,7 +6,10 @@ ArduPilot's integer controls (1 % throttle steps, shaped by error feedback), by 
 between a command and its effect, and by the throttle slew rate: after the start transient has decayed
 (at lambda = 0.4 the envelope (1 + lambda t) exp(-lambda t) is below 1 % by t = 17 s, 40 s leaves margin)
 each boat stays within 0.3 m of where `usvctl sim` puts it, the size of the quantisation wobble of the
-laws' 6 m lever arms (0.01 rad of neighbour heading noise moves an l-psi place by 6 cm) plus the lag.
+laws' 6 m lever arms plus the lag (derived where it is checked).
+
+No wall-clock bound: the runs are waited for (the test's overall timeout is the hang guard, tests/waiting.py),
+and a command to the running fleet waits for every daemon's status instead of a guess at its start-up.
 """
 
 from __future__ import annotations
@@ -17,25 +20,54 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from usvctl.adapters.zenoh_bus import FleetLink
 from usvctl.config import load_scenario
 from usvctl.offline.trace import read_trace
 from usvctl.offline.sim import simulate
+from usvctl.service.formation_cmd import ground_config
+from waiting import remaining, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 FLEET = ROOT / "config" / "fleets" / "seed-6.yaml"
 SCENARIOS = ROOT / "config" / "scenarios"
 
 
-def fleet_up(path: Path, out: Path, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+def fleet_up(path: Path, out: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "usvctl", "fleet", "up", str(path), "--out", str(out), *args],
-                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+                          capture_output=True, text=True, timeout=remaining(), cwd=ROOT)
+
+
+def wait_fleet_running(runner: subprocess.Popen, out: Path) -> Path:
+    """Wait until `fleet up` has written the resolved fleet file and every daemon reports mode running and
+    ticks (its status on the bus: connected to its autopilot and flying); returns the file."""
+    resolved = out / "fleet.resolved.yaml"
+
+    def loaded():
+        if runner.poll() is not None:
+            raise AssertionError(f"fleet up exited with status {runner.returncode}")
+        try:
+            return load_scenario(resolved)
+        except Exception:   # not written yet, or being written
+            return None
+    sc = wait_for(loaded, "the resolved fleet file", 0.2)
+    real = {b.id for b in sc.boats if b.law != "virtual"}
+    running: set[int] = set()
+    with FleetLink(ground_config(sc)) as link:
+        link.watch_statuses()
+
+        def all_running():
+            if runner.poll() is not None:
+                raise AssertionError(f"fleet up exited with status {runner.returncode}")
+            running.update(b for b, d in link.statuses() if d.get("mode") == "running" and d.get("ticks", 0) > 0)
+            return running >= real
+        wait_for(all_running, f"every daemon ({sorted(real)}) running", 0.1)
+    return resolved
 
 
 def processes_mentioning(text: str) -> list[str]:
@@ -67,10 +99,14 @@ def follower_errors(out: Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     return {b.id: (result.t, np.asarray(result.boats[b.id].errors)) for b in sc.boats if b.law in ("lpsi", "ll")}
 
 
+# Each test below runs a fleet in real time for duration / speedup wall seconds plus the start-up and the
+# evaluation: ~20 to ~60 s on an idle 2-core machine; the default timeout (600 s) is the hang guard, and the
+# two longest carry 1200 s (twenty times their idle time) so that a loaded machine is slow, not a failure.
 @pytest.mark.parametrize("command", ["rc_override", "manual_control"])
 def test_seed_4_2_three_boats_through_sitl_and_daemons(tmp_path, command):
     data = yaml.safe_load((SCENARIOS / "seed-4.2-ll-line.yaml").read_text())
     data["daemon"] = {"command": command}
+    data["compensation"] = "off"     # the seed's plain laws over the network (seed-6 below flies the compensated)
     fleet = tmp_path / "seed-4.2.yaml"
     fleet.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"
@@ -82,6 +118,7 @@ def test_seed_4_2_three_boats_through_sitl_and_daemons(tmp_path, command):
     assert processes_mentioning(str(out)) == []
 
 
+@pytest.mark.timeout(1200)
 def test_seed_6_fleet_up_converges_and_stays_near_the_offline_sim(tmp_path):
     out = tmp_path / "seed6"
     p = fleet_up(FLEET, out, "--speedup", "2")
@@ -103,7 +140,18 @@ def test_seed_6_fleet_up_converges_and_stays_near_the_offline_sim(tmp_path):
         angle = next(b for b in sc.boats if b.id == boat).law == "lpsi"
         assert rms[0] < 0.05, (boat, rms)
         assert rms[1] < (0.01 if angle else 0.05), (boat, rms)
-    # against the offline simulation of the same fleet file
+    # against the offline simulation of the same fleet file. After the transient the networked run differs
+    # by the wobble ArduPilot's integer controls give a follower's heading, up to the fleet's acceptance
+    # angle (seed-6 tolerance 0.01 rad): turned on the longest lever arm of the laws (an l-psi place at l =
+    # 6.4031 m from its neighbour, its own front point d = 1 m ahead of its centre) it moves a boat by
+    # (l + d) x 0.01 rad = 7.4 cm; plus the lag of one physics tick (20 ms) between a command and its effect,
+    # 2 cm along the track at the leader's 1 m/s. The l-l places follow their neighbours' positions only.
+    lever = max(v["l"] for shape in sc.formation.shapes.values() for v in shape.values() if "psi" in v)
+    d = max(b.d for b in sc.boats if b.law != "virtual")
+    speed = max(float(b["trajectory"]["speed"]) for b in sc.raw["boats"] if b["law"] == "virtual")
+    dt = float((out / "logs" / "sitl.log").read_text().split("dt=", 1)[1].split()[0])
+    bound = (lever + d) * sc.tolerance_angle + speed * dt
+    assert bound == pytest.approx(0.094, abs=1e-3)
     sim = simulate(sc)
     header, table = read_trace(out / "trace.csv")
     col = {n: k for k, n in enumerate(header)}
@@ -114,10 +162,12 @@ def test_seed_6_fleet_up_converges_and_stays_near_the_offline_sim(tmp_path):
         xs = np.interp(t, sim.t, sim.states[:, k, 0])
         ys = np.interp(t, sim.t, sim.states[:, k, 1])
         gap = np.hypot(table[:, col[f"x_{boat}"]] - xs, table[:, col[f"y_{boat}"]] - ys)
-        assert gap[late].max() < 0.3, (boat, gap[late].max())
+        print(f"boat {boat}: largest gap to the offline sim after t = 40 s {gap[late].max():.3f} m (bound {bound:.3f})")
+        assert gap[late].max() < bound, (boat, gap[late].max())
     assert processes_mentioning(str(out)) == []
 
 
+@pytest.mark.timeout(1200)
 def test_formation_change_published_during_the_run(tmp_path):
     """A fleet that would hold the rectangle is told to form the triangle at t = 20 s: every daemon applies it."""
     data = yaml.safe_load(FLEET.read_text())
@@ -130,24 +180,20 @@ def test_formation_change_published_during_the_run(tmp_path):
                                "--speedup", "3", "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
     try:
-        resolved = out / "fleet.resolved.yaml"
-        deadline = time.monotonic() + 30
-        while not resolved.exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        time.sleep(3.0)  # the daemons connect
+        resolved = wait_fleet_running(runner, out)
         p = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "set", "triangle",
-                            "--at", "20"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+                            "--at", "20"], cwd=ROOT, capture_output=True, text=True, timeout=remaining())
         assert p.returncode == 0, p.stdout + p.stderr
         assert "formation triangle at t = 20.0 s" in p.stdout
         show = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "show"],
-                              cwd=ROOT, capture_output=True, text=True, timeout=60)
+                              cwd=ROOT, capture_output=True, text=True, timeout=remaining())
         assert show.returncode == 0, show.stdout + show.stderr
         assert show.stdout.count('"shape": "triangle"') == 5, show.stdout  # boats 2..6
-        stdout, _ = runner.communicate(timeout=240)
+        stdout, _ = runner.communicate(timeout=remaining())
     finally:
         if runner.poll() is None:
             runner.send_signal(signal.SIGINT)
-            runner.wait(30)
+            runner.wait(60)
     assert runner.returncode == 0, stdout
     # the evaluation knows the change (fleet up asked the daemons what they flew): errors are against the triangle
     errors = follower_errors(out)
@@ -170,13 +216,12 @@ def test_sigint_stops_the_fleet_and_leaves_no_process(tmp_path):
     runner = subprocess.Popen([sys.executable, "-m", "usvctl", "fleet", "up", str(FLEET), "--out", str(out),
                                "--speedup", "1", "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
-    deadline = time.monotonic() + 30
-    while len(processes_mentioning(str(out))) < 7 and time.monotonic() < deadline:  # sitl, leader, 5 daemons
-        time.sleep(0.2)
-    assert len(processes_mentioning(str(out))) >= 7
-    time.sleep(2.0)
-    runner.send_signal(signal.SIGINT)
-    stdout, _ = runner.communicate(timeout=60)
+    try:
+        wait_fleet_running(runner, out)        # the SITL, the leader and the 5 daemons up, the daemons flying
+        assert len(processes_mentioning(str(out))) >= 7
+    finally:
+        runner.send_signal(signal.SIGINT)
+        stdout, _ = runner.communicate(timeout=remaining())
     assert runner.returncode == 130, stdout
     assert processes_mentioning(str(out)) == []
 
@@ -188,7 +233,7 @@ def test_a_failing_member_fails_the_run_and_leaves_no_process(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(data))
     out = tmp_path / "failed"
-    p = fleet_up(bad, out, "--speedup", "2", timeout=120)
+    p = fleet_up(bad, out, "--speedup", "2")
     assert p.returncode == 2, p.stdout + p.stderr  # the fleet file itself is refused before anything starts
     assert "daemon.rate_hz" in p.stderr
     assert processes_mentioning(str(out)) == []

@@ -20,13 +20,15 @@ import numpy as np
 import pytest
 import yaml
 
+from waiting import remaining
+
 ROOT = Path(__file__).resolve().parents[2]
 FLEET = yaml.safe_load((ROOT / "config" / "fleets" / "seed-6.yaml").read_text())
 
 
 def fleet_up(path: Path, out: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "usvctl", "fleet", "up", str(path), "--out", str(out), *args],
-                          cwd=ROOT, capture_output=True, text=True, timeout=1500)
+                          cwd=ROOT, capture_output=True, text=True, timeout=remaining())
 
 
 @pytest.mark.timeout(1800)

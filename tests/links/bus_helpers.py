@@ -1,7 +1,15 @@
-"""Helpers for the Zenoh bus tests: free loopback ports, bounded waits, certificates, child processes.
+"""Helpers for the Zenoh bus tests: free loopback ports, waits for events, certificates, child processes.
 
 Every session here is on 127.0.0.1 with explicit endpoints and multicast scouting off (BusConfig
 always sets it off).
+
+Nothing here waits for a length of time (tests/waiting.py): a test waits for the event it needs, bounded
+by the test's overall deadline. What a Zenoh test needs to know before it publishes is that the route
+exists: a sample put before the publishing session knows of a matching subscriber is not sent at all.
+``wait_routed`` waits for that (the publisher's matching status) where one subscriber can match;
+``settle`` sends probes until the newest one has arrived where several can. Both rest on Zenoh's
+delivery being in order on a link (reliable, one queue per priority): once a later sample has arrived,
+every earlier one on the same path that will ever arrive has.
 """
 
 from __future__ import annotations
@@ -11,11 +19,17 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
+
+import zenoh
+
+from waiting import remaining, wait_for
 
 HERE = Path(__file__).resolve().parent
 PEER_PROC = HERE / "peer_proc.py"
+
+__all__ = ["free_port", "wait_for", "remaining", "wait_routed", "settle", "polling", "spawn_peer", "read_line",
+           "make_pki"]
 
 
 def free_port() -> int:
@@ -24,14 +38,37 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_until(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
-    """Poll ``pred`` until it is true or ``timeout`` s have passed; returns its last value."""
-    deadline = time.monotonic() + timeout
-    while True:
-        v = pred()
-        if v or time.monotonic() > deadline:
-            return v
-        time.sleep(period)
+def wait_routed(session: zenoh.Session, key: str, what: str) -> None:
+    """Wait until ``session`` knows a subscriber of ``key`` elsewhere (a publisher's matching status), i.e.
+    until what it puts on ``key`` is sent. Only meaningful where that subscriber is the only one ``session``
+    can match (no local one, one remote)."""
+    pub = session.declare_publisher(key)
+    try:
+        wait_for(lambda: pub.matching_status.matching, f"{what}: a subscriber of {key} known to the publisher")
+    finally:
+        pub.undeclare()
+
+
+def settle(publish, arrived, what: str, period: float = 0.02, patience_max: float = 2.0):
+    """Send probe rounds until the newest one has arrived: ``publish()`` sends a round and returns what
+    identifies it, ``arrived(that)`` tells whether it got everywhere (checked every ``period`` s). The first
+    rounds may be sent before the routes exist, and are lost: a round not arrived after its patience is
+    followed by another, with twice the patience (up to ``patience_max`` s), so that it ends whatever the
+    machine's latency. Returns the identity of the round that arrived: from then on every probe that will
+    ever arrive has (delivery in order), so counters read now no longer move because of the probes."""
+    cap = max(1, int(patience_max / period))
+    st = {"round": publish(), "checks": 0, "patience": 1}
+
+    def newest_arrived():
+        if arrived(st["round"]):
+            return True
+        st["checks"] += 1
+        if st["checks"] >= st["patience"]:
+            st["round"], st["checks"], st["patience"] = publish(), 0, min(cap, 2 * st["patience"])
+        return False
+
+    wait_for(newest_arrived, what, period)
+    return st["round"]
 
 
 @contextlib.contextmanager
@@ -82,21 +119,25 @@ def spawn_peer(*args: str) -> subprocess.Popen:
                             cwd=str(HERE.parent.parent))
 
 
-def read_line(proc: subprocess.Popen, expect: str, timeout: float = 20.0) -> str:
-    """The child's next stdout line, which must start with ``expect`` (bounded wait)."""
+def read_line(proc: subprocess.Popen, expect: str) -> str:
+    """The child's next stdout line that starts with ``expect`` (its readiness line), waited for until the
+    test's deadline; AssertionError with the child's stderr if it exits or the deadline passes first."""
     import selectors
     sel = selectors.DefaultSelector()
     sel.register(proc.stdout, selectors.EVENT_READ)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if sel.select(timeout=max(0.0, deadline - time.monotonic())):
-            line = proc.stdout.readline()
-            if not line:
-                break
-            if line.startswith(expect):
-                return line.strip()
+    try:
+        while True:
+            left = remaining()
+            if sel.select(timeout=left):
+                line = proc.stdout.readline()
+                if not line:
+                    break
+                if line.startswith(expect):
+                    return line.strip()
+    except AssertionError:
+        pass
     proc.kill()
-    out, err = proc.communicate(timeout=5)
+    out, err = proc.communicate(timeout=30)
     raise AssertionError(f"child did not print {expect!r}; stderr:\n{err[-2000:]}")
 
 

@@ -11,18 +11,26 @@ from __future__ import annotations
 import os
 import socket
 import threading
-import time
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from usvctl.adapters.mavlink import AutopilotLink  # noqa: E402
+from waiting import remaining, wait_for  # noqa: E402
 
 MAV = mavutil.mavlink
+TCP_ESTABLISHED = 1                            # linux/tcp_states.h; tcp_info's first byte is the state
+
+
+def _tcp_state(conn: socket.socket) -> int:
+    return conn.getsockopt(socket.IPPROTO_TCP, socket.TCP_INFO, 8)[0]
 
 
 def _flooding_autopilot(listener: socket.socket, got: dict, flooded: threading.Event) -> None:
-    """Accept one client, fill its receive buffer with heartbeats, read nothing for a while, then read to EOF."""
+    """Accept one client, fill its receive buffer with heartbeats, read nothing until the client has ended its
+    side of the connection (its FIN, or a reset, has arrived: the socket left ESTABLISHED), then read to EOF.
+    Reading only then is what makes a reset lose the last commands: had it read them as they came, a close
+    that resets would go unnoticed."""
     conn, _ = listener.accept()
     enc = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
     hb = enc.heartbeat_encode(MAV.MAV_TYPE_SURFACE_BOAT, MAV.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0).pack(enc)
@@ -34,9 +42,12 @@ def _flooding_autopilot(listener: socket.socket, got: dict, flooded: threading.E
     except BlockingIOError:
         pass
     flooded.set()
-    time.sleep(0.3)                           # the client sends its last commands and closes meanwhile
+    try:
+        wait_for(lambda: _tcp_state(conn) != TCP_ESTABLISHED, "the client's FIN or reset")
+    except AssertionError as exc:
+        got["error"] = str(exc)
     conn.setblocking(True)
-    conn.settimeout(3.0)
+    conn.settimeout(remaining())              # after its FIN the data and the EOF are here: the deadline guards a hang
     data = b""
     try:
         while chunk := conn.recv(65536):
@@ -47,7 +58,9 @@ def _flooding_autopilot(listener: socket.socket, got: dict, flooded: threading.E
     conn.close()
 
 
-def test_last_commands_survive_close_with_unread_telemetry():
+def _last_commands(close) -> dict:
+    """A link to the flooding autopilot sends neutral, releases the overrides, disarms, and is closed with
+    ``close(link)``; what the autopilot read ({"data": bytes} and "error" if its read failed)."""
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
     listener.listen(1)
@@ -57,13 +70,18 @@ def test_last_commands_survive_close_with_unread_telemetry():
     t = threading.Thread(target=_flooding_autopilot, args=(listener, got, flooded), daemon=True)
     t.start()
     link = AutopilotLink(f"tcp:127.0.0.1:{port}", target_system=1)
-    assert flooded.wait(5.0)
+    assert flooded.wait(remaining()), "the autopilot never filled the client's buffers"
     link.send_rc_override(1500, 1500)
     link.release_overrides()
     link.arm(False)
-    link.close()
-    t.join(5.0)
+    close(link)
+    t.join(remaining())
     listener.close()
+    return got
+
+
+def test_last_commands_survive_close_with_unread_telemetry():
+    got = _last_commands(lambda link: link.close())
     assert "error" not in got, got.get("error")
     parser = MAV.MAVLink(None)
     msgs = [m for m in parser.parse_buffer(got["data"]) or []]
@@ -72,3 +90,10 @@ def test_last_commands_survive_close_with_unread_telemetry():
     release, disarm = msgs[-2], msgs[-1]
     assert (release.chan1_raw, release.chan3_raw) == (0, 0)
     assert disarm.command == MAV.MAV_CMD_COMPONENT_ARM_DISARM and disarm.param1 == 0.0
+
+
+def test_the_setup_catches_a_plain_close():
+    """The check above is not vacuous: in the same setup a plain close of the socket (no half-close, no
+    drain) resets the connection, and the autopilot's read fails."""
+    got = _last_commands(lambda link: link.conn.close())
+    assert "ConnectionResetError" in got.get("error", ""), got.get("error")

@@ -5,7 +5,7 @@ MAVLink 2 frames of what an autopilot sends (HEARTBEAT, GLOBAL_POSITION_INT, ATT
 COMMAND_ACK), mutated by class. Each mutant datagram is followed by a flush datagram (300 zero bytes: longer
 than any frame, so whatever half frame the mutant left is completed and rejected) and a sentinel frame from
 another system; the link is polled until the counters have moved by the expected amount (one generous
-overall deadline, no sleeps), then compared exactly.
+overall deadline: the test's, tests/waiting.py; no sleeps), then compared exactly.
 
 Oracles:
 - counting: a reference parser (pymavlink's, robust, as the link's) reads the same datagrams; every message
@@ -38,7 +38,6 @@ import os
 import random
 import socket
 import struct
-import time
 from collections import Counter
 
 import pytest
@@ -47,12 +46,12 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as m  # noqa: E402
 
 from usvctl.adapters.mavlink import AutopilotLink, Telemetry  # noqa: E402
+from waiting import wait_for  # noqa: E402
 
 SEED = 0xF00D13
 SCALE = float(os.environ.get("USVCTL_FUZZ_SCALE", "1"))   # more (or fewer) mutants: USVCTL_FUZZ_SCALE=10
 ROUNDS = max(1, round(300 * SCALE))                         # mutants per class (burst: BURST_ROUNDS)
 BURST_ROUNDS = max(1, round(8 * SCALE))
-DEADLINE_S = 120.0       # for the whole run: generous, only there so that a miscount fails instead of hanging
 TARGET, COMP = 1, 1      # the autopilot
 SENTINEL = (250, 250)    # sysid / compid of the frame after each flush (another system: counted foreign)
 FLUSH = bytes(300)
@@ -317,7 +316,6 @@ class Harness:
                              "other_component": 0})
         self.fresh_want = self.fresh_got = 0
         self.tm, self.acks = Telemetry(), {}
-        self.deadline = time.monotonic() + DEADLINE_S
 
     def close(self):
         self.tx.close()
@@ -340,10 +338,12 @@ class Harness:
                         self.want["other_component"] += 1
                 self.fresh_want += model(self.tm, self.acks, e)
         total = sum(v for k, v in self.want.items() if k in ("messages", "bad_data", "foreign"))
-        while sum(v for k, v in self.link.counters.items() if k in ("messages", "bad_data", "foreign")) < total:
-            assert time.monotonic() < self.deadline, (where, self.link.counters, dict(self.want))
+        def counted():
             self.link.wait_readable(0.05)
             self.fresh_got += self.link.poll()
+            return sum(v for k, v in self.link.counters.items() if k in ("messages", "bad_data", "foreign")) >= total
+
+        wait_for(counted, f"{where}: every frame counted ({dict(self.want)}, now {self.link.counters})", period=0.0)
         assert self.link.counters == dict(self.want), (where, self.link.counters, dict(self.want))
         assert self.fresh_got == self.fresh_want, (where, self.fresh_got, self.fresh_want)
         return [e for e in events if e != "error"]
@@ -450,11 +450,12 @@ def test_absurd_values_with_a_valid_crc_stay_out_of_the_telemetry(name, make, pl
     h, F = _link_with_target()
     try:
         h.tx.sendto(F.pack(make()), h.addr)
-        deadline = time.monotonic() + 10.0          # counted somewhere (today: messages)
-        while sum(v for k, v in h.link.counters.items() if k in ("messages", "bad_data", "foreign")) < 5:
-            assert time.monotonic() < deadline, h.link.counters
+        def counted():                               # counted somewhere (as messages, and implausible)
             h.link.wait_readable(0.05)
             h.link.poll()
+            return sum(v for k, v in h.link.counters.items() if k in ("messages", "bad_data", "foreign")) >= 5
+
+        wait_for(counted, f"the frame counted ({h.link.counters})", period=0.0)
         assert plausible(h.link.tm), (name, h.link.tm)
     finally:
         h.close()
@@ -472,5 +473,22 @@ def test_a_frame_from_the_future_does_not_pin_the_clock():
         tm = h.link.tm
         assert h.link.counters["implausible"] == 1
         assert tm.pos_boot_s == 1.04 and tm.pos_boot_s >= tm.boot_s - 1e-6
+    finally:
+        h.close()
+
+def test_fleet_time_is_unknown_until_the_autopilot_clock_is_heard():
+    """After a reconnection the SITL's position stream can arrive before its 1 Hz SYSTEM_TIME; boot seconds
+    used to pass for Unix time then, the daemon ticked 1.8e9 s before the fleet and died on a state the codec
+    could not pack. Until SYSTEM_TIME maps boot time to Unix time the fleet time is NaN (the daemon waits)."""
+    h = Harness()
+    F = Frames()
+    try:
+        h.send([F.pack(E.heartbeat_encode(BOAT, 3, 0, 0, 0))], "heartbeat")
+        h.send([F.pack(E.global_position_int_encode(1000, -353632620, 1491652370, 584000, 0, 10, -20, 0, 9000)),
+                F.pack(E.attitude_encode(1000, 0.0, 0.0, 0.5, 0.0, 0.0, 0.1))], "position and attitude")
+        tm = h.link.tm
+        assert tm.complete() and math.isnan(tm.fleet_time())
+        h.send([F.pack(E.system_time_encode(1_767_225_601_000_000, 1000))], "clock")
+        assert tm.fleet_time() == pytest.approx(1_767_225_601.0, abs=1e-6)
     finally:
         h.close()

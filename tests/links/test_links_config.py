@@ -9,7 +9,7 @@ import zenoh
 
 from usvctl.adapters.zenoh_bus import zenoh_config
 from usvctl.config.bus import BusConfig
-from usvctl.core.bus_messages import parse_formation_command
+from usvctl.config.formation_command import parse_formation_command
 
 
 def test_defaults():

@@ -15,6 +15,8 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+from waiting import remaining  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[2]
 PY = sys.executable
 
@@ -72,10 +74,10 @@ def sitl_env() -> dict:
     return env
 
 
-def run_sitl(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
-    """Run the simulator to completion (for the bad-flag tests)."""
+def run_sitl(*args: str, timeout: float | None = None) -> subprocess.CompletedProcess:
+    """Run the simulator to completion (for the bad-flag tests); bounded by the test's deadline."""
     return subprocess.run([PY, "-m", "sitl", *args], cwd=REPO, env=sitl_env(), capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout if timeout is not None else remaining())
 
 
 class Sitl:
@@ -102,7 +104,7 @@ class Sitl:
             self.proc = subprocess.Popen(cmd, cwd=REPO, env=sitl_env(), stdout=subprocess.PIPE, stderr=self._err,
                                          text=True)
             try:
-                self.ready = self._read_ready(30.0)
+                self.ready = self._read_ready()
                 break
             except RuntimeError as err:
                 text = Path(self._err_path).read_text()
@@ -111,14 +113,15 @@ class Sitl:
                     raise RuntimeError(f"{err}: {text[-2000:]}") from None
         if lockstep:
             port = int(self.ready.split("control=")[1].split()[0])
-            self.ctl = socket.create_connection(("127.0.0.1", port), timeout=60)
+            self.ctl = socket.create_connection(("127.0.0.1", port), timeout=remaining())   # the deadline
             self.ctl.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self.ctl_file = self.ctl.makefile("rw", encoding="ascii", newline="\n")
 
-    def _read_ready(self, timeout: float) -> str:
+    def _read_ready(self) -> str:
+        """The simulator's readiness line, waited for until the test's deadline (tests/waiting.py)."""
         sel = selectors.DefaultSelector()
         sel.register(self.proc.stdout, selectors.EVENT_READ)
-        if not sel.select(timeout):
+        if not sel.select(remaining()):
             self.proc.kill()
             self.proc.wait(10)
             raise RuntimeError("simulator did not become ready")

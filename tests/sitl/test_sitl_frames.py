@@ -77,12 +77,18 @@ def test_latlon_is_pymap3d_of_local_position(rig):
     home = gcs.last(msgs, "HOME_POSITION")
     assert (org.latitude, org.longitude) == (home.latitude, home.longitude) == (-353632620, 1491652370)
     lpns = {m.time_boot_ms: m for m in gcs.of(msgs, "LOCAL_POSITION_NED")}
+    # The boat starts at --home, a whole number of 1e-7 deg: its EKF origin (LOCAL_POSITION_NED's zero) is
+    # exactly the GPS_GLOBAL_ORIGIN above. The SITL rounds the exact lat/lon to the nearest 1e-7 deg (0.5);
+    # LOCAL_POSITION_NED is float32, |x| < 2^4 m here: half an ulp, 2^-21 m = 0.48 um, is < 6e-5 of 1e-7 deg
+    # (1.11 cm of latitude, 0.91 cm of longitude); the SITL's pymap3d call on arrays equals the scalar one
+    # (the next test). So 0.5 of rounding, and 1e-3 for the rest.
     checked = 0
     for g in gcs.of(msgs, "GLOBAL_POSITION_INT"):
         lp = lpns[g.time_boot_ms]
+        assert abs(lp.x) < 16 and abs(lp.y) < 16
         lat, lon, _ = pymap3d.ned2geodetic(lp.x, lp.y, lp.z, org.latitude * 1e-7, org.longitude * 1e-7,
                                            org.altitude * 1e-3)
-        assert abs(g.lat - lat * 1e7) <= 1.5 and abs(g.lon - lon * 1e7) <= 1.5
+        assert abs(g.lat - lat * 1e7) <= 0.501 and abs(g.lon - lon * 1e7) <= 0.501
         checked += 1
     assert checked >= 100 and math.hypot(lp.x, lp.y) > 5.0
 
@@ -91,7 +97,10 @@ def test_latlon_is_pymap3d_of_local_position(rig):
 @given(st.lists(st.tuples(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3)), min_size=1, max_size=20),
        st.floats(-80, 80), st.floats(-179, 179))
 def test_vectorised_geodetic_equals_frames(points, lat0, lon0):
-    """sitl.geo calls pymap3d on arrays; it must agree with the scalar usvctl.core.frames reference."""
+    """sitl.geo calls pymap3d on arrays; it must agree with the scalar usvctl.core.frames reference. They are
+    the same double-precision operations (equal on this machine); numpy's vector sin/cos/arctan2 may use SIMD
+    code a few ulps from the scalar libm, 1e-15 deg each, and 1e-10 deg (11 um on the ground) bounds that
+    through enu2geodetic's iteration with room to spare."""
     origin = (lat0, lon0, 10.0)
     e = np.array([p[0] for p in points])
     n = np.array([p[1] for p in points])

@@ -8,6 +8,7 @@ from pymavlink import mavutil
 
 from sitl.mav import mavlink as m
 from sitl_helpers import PY, REPO, Sitl, free_base_port, sitl_env, tcp_connect
+from waiting import remaining
 
 FLEET = REPO / "config" / "sitl" / "fleet-2-mismatch-env.yaml"   # current, wind, noise, latency, loss, lag
 EPOCH_US = 1767225600 * 10 ** 6
@@ -102,7 +103,7 @@ def test_tlog_and_trace_format(tmp_path):
     assert stamps == sorted(stamps)
     dump = subprocess.run([PY, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT",
                            str(run / "tlog" / "vessel1.tlog")], capture_output=True, text=True, env=sitl_env(),
-                          timeout=60)
+                          timeout=remaining())
     assert dump.returncode == 0 and "HEARTBEAT" in dump.stdout and "type : 11" in dump.stdout
     with open(run / "trace.csv") as fh:
         rows = list(csv.reader(fh))
@@ -129,7 +130,7 @@ def test_real_time_with_speedup_stops_after_duration(tmp_path):
     proc = subprocess.run([PY, "-m", "sitl", "--vessels", "2", "--speedup", "20", "--duration", "3",
                            "--rate", "50", "--base-port", str(free_base_port(2)),
                            "--trace", str(trace), "--tlog", str(tmp_path / "tl"), "--status-interval", "0"],
-                          cwd=REPO, env=sitl_env(), capture_output=True, text=True, timeout=60)
+                          cwd=REPO, env=sitl_env(), capture_output=True, text=True, timeout=remaining())
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("usv-sitl ready vessels=2") and "t=3.00s" in proc.stderr
     rows = trace.read_text().splitlines()

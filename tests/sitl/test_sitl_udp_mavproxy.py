@@ -6,13 +6,13 @@ import shutil
 import signal
 import socket
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
 
 from sitl.mav import mavlink as m, new_parser
 from sitl_helpers import Gcs, Sitl, free_udp_port, sitl_env
+from waiting import wait_for
 
 
 def _waiting(sock: socket.socket, parser) -> list:
@@ -79,14 +79,13 @@ def _mavproxy() -> str:
     return found
 
 
-def _wait_for(path: Path, pattern: str, timeout: float) -> re.Match:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        found = re.search(pattern, path.read_text(errors="replace"))
-        if found:
-            return found
-        time.sleep(0.2)
-    raise AssertionError(f"MAVProxy never printed {pattern!r}:\n{path.read_text(errors='replace')[-3000:]}")
+def _wait_for(path: Path, pattern: str) -> re.Match:
+    """MAVProxy's output until it shows ``pattern`` (bounded by the test's deadline, tests/waiting.py)."""
+    try:
+        return wait_for(lambda: re.search(pattern, path.read_text(errors="replace")), f"MAVProxy printing {pattern!r}",
+                        0.2)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}:\n{path.read_text(errors='replace')[-3000:]}") from None
 
 
 def test_mavproxy_reads_mode_and_position(tmp_path):
@@ -101,35 +100,39 @@ def test_mavproxy_reads_mode_and_position(tmp_path):
                                     cwd=tmp_path, stdout=fh, stderr=subprocess.STDOUT, env=sitl_env(),
                                     stdin=subprocess.DEVNULL, start_new_session=True)
         try:
-            _wait_for(out, r"online system 1", 60)
-            _wait_for(out, r"Mode MANUAL", 30)
-            pos = _wait_for(out, r"GLOBAL_POSITION_INT \{[^}]*lat : (-?\d+), lon : (-?\d+)", 30)
+            _wait_for(out, r"online system 1")
+            _wait_for(out, r"Mode MANUAL")
+            pos = _wait_for(out, r"GLOBAL_POSITION_INT \{[^}]*lat : (-?\d+), lon : (-?\d+)")
             assert abs(int(pos.group(1)) - home[0] * 1e7) <= 1 and abs(int(pos.group(2)) - home[1] * 1e7) <= 1
-            hdg = _wait_for(out, r"GLOBAL_POSITION_INT \{[^}]*hdg : (\d+)", 30)
+            hdg = _wait_for(out, r"GLOBAL_POSITION_INT \{[^}]*hdg : (\d+)")
             assert int(hdg.group(1)) == 9000                         # --home heading 90 = East
             gcs = Gcs(sim.ports[0])                                  # a second station changes the mode
             gcs.set_mode(4)
-            _wait_for(out, r"Mode HOLD", 30)
+            _wait_for(out, r"Mode HOLD")
             gcs.close()
         finally:
             os.killpg(proc.pid, signal.SIGTERM)
             try:
-                proc.wait(15)
+                proc.wait(30)
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(5)
 
 
-def _recv_msgs(sock, parser, until, timeout=20.0):
-    """Messages read from a UDP socket until until(msgs) holds (real-time mode; a timeout, no timing)."""
+def _recv_msgs(sock, parser, until):
+    """Messages read from a UDP socket until until(msgs) holds (real-time mode; the test's deadline bounds
+    the wait, tests/waiting.py)."""
     sock.settimeout(0.2)
-    msgs, end = [], time.monotonic() + timeout
-    while time.monotonic() < end and not until(msgs):
+    msgs = []
+
+    def done():
         try:
             data, addr = sock.recvfrom(65536)
         except socket.timeout:
-            continue
-        msgs += [(m_, addr) for m_ in parser.parse_buffer(data) or []]
+            return until(msgs)
+        msgs.extend((m_, addr) for m_ in parser.parse_buffer(data) or [])
+        return until(msgs)
+    wait_for(done, "the messages awaited on a UDP socket", period=0)
     return msgs
 
 

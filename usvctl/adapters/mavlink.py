@@ -66,8 +66,9 @@ class Telemetry:
         return Measurement(east, north, *core_from_nav(self.yaw, self.vn, self.ve, self.yawspeed))
 
     def fleet_time(self) -> float:
-        """Unix time of the newest sample on the autopilot's clock (boot time when SYSTEM_TIME is absent)."""
-        return self.boot_s + (self.unix_at_boot_s if math.isfinite(self.unix_at_boot_s) else 0.0)
+        """Unix time of the newest sample on the autopilot's clock; NaN until its SYSTEM_TIME has been heard
+        (the fleet's shared clock is Unix time: boot seconds would put the boat decades before the fleet)."""
+        return self.boot_s + self.unix_at_boot_s
 
 
 class AutopilotLink:

@@ -47,8 +47,9 @@ from typing import Any, Callable, Iterable, Mapping
 import zenoh
 
 from usvctl.config.bus import BusConfig
+from usvctl.config.formation_command import parse_formation_command
 from usvctl.core.bus_messages import (
-    alive_key, boat_of_key, dumps, formation_command_key, formation_query_key, loads, parse_formation_command,
+    alive_key, boat_of_key, dumps, formation_command_key, formation_query_key, loads,
     state_key, status_key,
 )
 from usvctl.core.neighbours import FRESH, LOST, STALE, NeighbourTable  # noqa: F401 - re-exported names

@@ -233,8 +233,8 @@ class BoatController:
 
     # ---- formation commands --------------------------------------------------------------------------
     def command(self, cmd: dict) -> ShapeChange:
-        """Apply a validated formation command (``bus_messages.parse_formation_command``; ``at`` in fleet
-        time): later entries of the schedule are replaced by it. ``ValueError`` for an unknown shape."""
+        """Apply a validated formation command (``config.formation_command``; ``at`` in fleet time):
+        later entries of the schedule are replaced by it. ``ValueError`` for an unknown shape."""
         leader = next(m for m in self.formation.order if self.formation.members[m].law in LAWS_ROOT)
         change = self.formation.command(cmd["shape"], float(cmd["at"]) - self.start, cmd.get("over", "auto"),
                                         cmd.get("profile", "slots"), self.formation.trajectories[leader])

@@ -80,6 +80,11 @@ class FleetEstimator:
                           velocity_mps ** 2, math.radians(yaw_rate_dps) ** 2])
         fp = self.model.fp
         self._m = (fp.m11, fp.m22, fp.m33, fp.d11, fp.d22, fp.d33)
+        self._eye = np.eye(NX)
+        self._H0 = np.zeros((1, 6, NX))       # the measurement's Jacobian where it does not depend on the state
+        self._H0[0, 0, X_] = self._H0[0, 1, Y_] = self._H0[0, 2, TH] = self._H0[0, 5, R_] = 1.0
+        self._H0[0, 3, CX] = self._H0[0, 4, CY] = 1.0
+        self._Q = np.diag(Q_RATE)
 
     # ---- life ------------------------------------------------------------------------------------------
     def start(self, k: int, z) -> None:
@@ -110,7 +115,11 @@ class FleetEstimator:
         on = self.started
         self.x[on, :6] = m.state[on]
         if Phi is not None:
-            self.P[on] = Phi[on] @ self.P[on] @ np.swapaxes(Phi[on], 1, 2) + np.diag(Q_RATE * dt)
+            self.P[on] = Phi[on] @ self.P[on] @ np.swapaxes(Phi[on], 1, 2) + self._Q * dt
+
+    # the entries of the Jacobian J that are not zero, in the order _transition fills them
+    _J_ROWS = np.array([X_, X_, X_, X_, Y_, Y_, Y_, Y_, TH, U_, U_, U_, U_, U_, U_, V_, V_, V_, V_, V_, V_, R_, R_, R_])
+    _J_COLS = np.array([TH, U_, V_, CX, TH, U_, V_, CY, R_, TH, WX, WY, U_, V_, R_, TH, WX, WY, U_, V_, R_, U_, V_, R_])
 
     def _transition(self, dt: float) -> np.ndarray:
         """Phi = I + J dt + J^2 dt^2 / 2 of Eq. 1 with the current and the world force, at the estimate."""
@@ -118,19 +127,22 @@ class FleetEstimator:
         th, u, v, r = self.x[:, TH], self.x[:, U_], self.x[:, V_], self.x[:, R_]
         wx, wy = self.x[:, WX], self.x[:, WY]
         c, s = np.cos(th), np.sin(th)
-        J = np.zeros((self.n, NX, NX))
-        J[:, X_, TH], J[:, X_, U_], J[:, X_, V_], J[:, X_, CX] = -u * s - v * c, c, -s, 1.0
-        J[:, Y_, TH], J[:, Y_, U_], J[:, Y_, V_], J[:, Y_, CY] = u * c - v * s, s, c, 1.0
-        J[:, TH, R_] = 1.0
-        # the force's body components X = wx c + wy s, Y = -wx s + wy c
-        J[:, U_, TH], J[:, U_, WX], J[:, U_, WY] = (-wx * s + wy * c) / m11, c / m11, s / m11
-        J[:, U_, U_], J[:, U_, V_], J[:, U_, R_] = -d11 / m11, m22 * r / m11, m22 * v / m11
-        J[:, V_, TH], J[:, V_, WX], J[:, V_, WY] = (-wx * c - wy * s) / m22, -s / m22, c / m22
-        J[:, V_, U_], J[:, V_, V_], J[:, V_, R_] = -m11 * r / m22, -d22 / m22, -m11 * u / m22
+        one = np.ones_like(th)
         md = m22 - m11
-        J[:, R_, U_], J[:, R_, V_], J[:, R_, R_] = -md * v / m33, -md * u / m33, -d33 / m33
-        Jdt = J * dt
-        return np.eye(NX) + Jdt + 0.5 * (Jdt @ Jdt)
+        # the force's body components X = wx c + wy s, Y = -wx s + wy c
+        entries = np.stack([
+            -u * s - v * c, c, -s, one,                      # x' = u c - v s + cx
+            u * c - v * s, s, c, one,                        # y' = u s + v c + cy
+            one,                                             # theta' = r
+            (-wx * s + wy * c) / m11, c / m11, s / m11,      # u' = (F + X + m22 v r - d11 u) / m11
+            -d11 / m11 * one, m22 * r / m11, m22 * v / m11,
+            (-wx * c - wy * s) / m22, -s / m22, c / m22,     # v' = (Y - m11 u r - d22 v) / m22
+            -m11 * r / m22, -d22 / m22 * one, -m11 * u / m22,
+            -md * v / m33, -md * u / m33, -d33 / m33 * one,  # r' = (T - (m22 - m11) u v - d33 r) / m33
+        ], axis=1)
+        Jdt = np.zeros((self.n, NX, NX))
+        Jdt[:, self._J_ROWS, self._J_COLS] = entries * dt
+        return self._eye + Jdt + 0.5 * (Jdt @ Jdt)
 
     def update(self, z: np.ndarray, received: np.ndarray | None = None) -> None:
         """Correct with measurements z (N, 6) = x, y, theta, vx, vy, r; boats not started are started,
@@ -145,19 +157,18 @@ class FleetEstimator:
         th, u, v = x[:, TH], x[:, U_], x[:, V_]
         c, s = np.cos(th), np.sin(th)
         h = np.stack([x[:, X_], x[:, Y_], th, u * c - v * s + x[:, CX], u * s + v * c + x[:, CY], x[:, R_]], axis=1)
-        H = np.zeros((len(x), 6, NX))
-        H[:, 0, X_] = H[:, 1, Y_] = H[:, 2, TH] = H[:, 5, R_] = 1.0
-        H[:, 3, TH], H[:, 3, U_], H[:, 3, V_], H[:, 3, CX] = -u * s - v * c, c, -s, 1.0
-        H[:, 4, TH], H[:, 4, U_], H[:, 4, V_], H[:, 4, CY] = u * c - v * s, s, c, 1.0
+        H = np.repeat(self._H0, len(x), axis=0)
+        H[:, 3, TH], H[:, 3, U_], H[:, 3, V_] = -u * s - v * c, c, -s
+        H[:, 4, TH], H[:, 4, U_], H[:, 4, V_] = u * c - v * s, s, c
         innov = z[on] - h
         innov[:, 2] = (innov[:, 2] + math.pi) % (2 * math.pi) - math.pi
-        PHt = P @ np.swapaxes(H, 1, 2)
+        Ht = np.swapaxes(H, 1, 2)
+        PHt = P @ Ht
         S = H @ PHt + self.R
         K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, 1, 2)), 1, 2)     # P H^T S^-1
         x = x + (K @ innov[:, :, None])[:, :, 0]
-        IKH = np.eye(NX) - K @ H
-        P = IKH @ P @ np.swapaxes(IKH, 1, 2) + K @ self.R @ np.swapaxes(K, 1, 2)   # Joseph form
-        self.x[on], self.P[on] = x, P
+        P = P - K @ np.swapaxes(PHt, 1, 2)                                      # (I - K H) P
+        self.x[on], self.P[on] = x, 0.5 * (P + np.swapaxes(P, 1, 2))            # kept symmetric
 
     # ---- the timeline ----------------------------------------------------------------------------------
     def _acting(self, t: float) -> np.ndarray:

@@ -7,8 +7,8 @@ actuator commands to the autopilot as RC overrides or MANUAL_CONTROL with ArduPi
 (``core.ardupilot_rc.OutputShaper``), and the boat's own state with the acceleration it now commands on
 the bus (seed Eq. 2). With ``compensation: on`` (the default) the measurement goes through the boat's
 estimator first (``core.estimator``: the water current and a lumped force, carried over the telemetry's
-latency with the commands already sent), and the controller flies on the estimate. Formation commands and queries are taken from the bus in the same loop, so nothing
-else ever touches the controller. One GLOBAL_POSITION_INT reaches one RC_CHANNELS_OVERRIDE through
+latency with the commands already sent), and the controller flies on the estimate. Formation commands
+and queries are taken from the bus in the same loop, so nothing else ever touches the controller. One GLOBAL_POSITION_INT reaches one RC_CHANNELS_OVERRIDE through
 ``AutopilotLink.poll`` -> ``Telemetry.measurement`` -> ``FleetEstimator.observe`` -> ``BoatController.step`` ->
 ``OutputShaper.override`` -> ``AutopilotLink.send_rc_override``.
 
@@ -86,8 +86,11 @@ class BoatDaemon:
         self.link_lost = False
         self.last: ControlOutput | None = None
         self.ticks = 0
+        self.tick_time = math.nan       # fleet time of the last tick (the time its command is for)
+        self.failsafe_since = math.nan  # fleet time the current failsafe mode began
         self.comp = scenario.compensation
         self.estimator: FleetEstimator | None = None
+        self.unpublishable = 0                         # states the codec refused (non-finite, out of range)
         self._open_failures = 0   # consecutive failures to open the autopilot link (for the log)
 
     # ---- lifecycle --------------------------------------------------------------------------------------
@@ -162,9 +165,9 @@ class BoatDaemon:
             if not self.link.alive(self.policy.heartbeat_timeout_s):
                 return
             tm = self.link.tm
-            if not tm.complete():
-                continue
             now = tm.fleet_time()
+            if not tm.complete() or not math.isfinite(now):   # a position, an attitude and the clock
+                continue
             if tm.pos_boot_s >= tm.boot_s - 1e-6 and ticks.due(now):  # tick on a fresh position
                 self._tick(now)
             if wall >= next_log:
@@ -206,11 +209,17 @@ class BoatDaemon:
         if est is not None:   # what the ESCs really get, after ArduPilot's roundings
             est.sent(now, np.array([self.shaper.output]))
         p = out.published
-        self.bus.publish_state(NeighbourState(self.boat.id, self.controller.epoch, 0, at, p.x, p.y, p.theta, p.vx,
-                                              p.vy, p.omega, p.ax, p.ay, p.alpha, True))
+        try:
+            self.bus.publish_state(NeighbourState(self.boat.id, self.controller.epoch, 0, at, p.x, p.y, p.theta,
+                                                  p.vx, p.vy, p.omega, p.ax, p.ay, p.alpha, True))
+        except ValueError as exc:   # a value the wire cannot carry: the followers see this boat go stale
+            self.unpublishable += 1
+            if self.unpublishable == 1 or self.unpublishable % 100 == 0:
+                log.warning("boat %d: state not published (%d so far): %s", self.boat.id, self.unpublishable, exc)
         if out.mode != (self.last.mode if self.last else "none"):
             log.warning("boat %d: failsafe %s: %s", self.boat.id, out.mode, out.reason or "all neighbours usable")
-        self.last, self.ticks = out, self.ticks + 1
+            self.failsafe_since = at
+        self.last, self.ticks, self.tick_time = out, self.ticks + 1, at
 
     def _send(self, c0: float, c1: float, neutral: bool = False) -> None:
         """Thruster commands to the autopilot: RC override ch1/ch3 (ArduPilot's chain inverted, rounding shaped)
@@ -263,6 +272,7 @@ class BoatDaemon:
                "errors": [None if not math.isfinite(e) else e for e in errors],
                "guard": out.result.guard if out else None, "saturated": out.saturated if out else False,
                "F": out.F if out else 0.0, "T": out.T if out else 0.0, "ticks": self.ticks, "time": now,
+               "tick_time": self.tick_time, "failsafe_since": self.failsafe_since, "unpublishable": self.unpublishable,
                "neighbours": self.bus.neighbour_report(now) if math.isfinite(now) else {},
                "autopilot": dict(self.link.counters) if self.link else {}, "bus": self.bus.counters,
                "water": self._water()}

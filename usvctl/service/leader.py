@@ -43,7 +43,8 @@ class Clock:
         self.link.wait_readable(period)
         self.link.poll()
         tm = self.link.tm
-        return tm.fleet_time() if math.isfinite(tm.boot_s) and math.isfinite(tm.unix_at_boot_s) else None
+        now = tm.fleet_time()
+        return now if math.isfinite(now) else None
 
     def close(self) -> None:
         if self.link is not None:

@@ -1,0 +1,22 @@
+"""The formation command of the bus (``usv/<fleet>/formation``), checked against its JSON Schema.
+
+``{"shape", "at", "over", "profile", "epoch"}``: shape a non-empty string; at a fleet time (s, >= 0);
+over seconds >= 0 or "auto" (the default); profile step | values | slots (default slots); epoch an
+integer 0..65535 (carried by the states). The schema is ``schema.FORMATION_COMMAND``, the one that
+``usvctl formation`` and every daemon apply.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from usvctl.config.schema import FORMATION_COMMAND, validate
+
+
+def parse_formation_command(doc: Any) -> dict:
+    """The normalised command (defaults filled, numbers as float, epoch as int); ``SchemaViolation``
+    (a ``ValueError``) naming the field otherwise, unknown keys included."""
+    validate(doc, FORMATION_COMMAND)
+    over = doc.get("over", "auto")
+    return {"shape": doc["shape"], "at": float(doc["at"]), "over": over if over == "auto" else float(over),
+            "profile": doc.get("profile", "slots"), "epoch": int(doc["epoch"])}
