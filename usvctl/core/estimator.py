@@ -113,6 +113,11 @@ class FleetEstimator:
         self._to_model()
         m.step(commands, dt)
         on = self.started
+        if on.all():      # the usual case: no boolean indexing (each one copies)
+            self.x[:, :6] = m.state
+            if Phi is not None:
+                self.P = Phi @ self.P @ np.swapaxes(Phi, 1, 2) + self._Q * dt
+            return
         self.x[on, :6] = m.state[on]
         if Phi is not None:
             self.P[on] = Phi[on] @ self.P[on] @ np.swapaxes(Phi[on], 1, 2) + self._Q * dt
@@ -151,9 +156,10 @@ class FleetEstimator:
         for k in np.flatnonzero(received & ~self.started):
             self.start(int(k), z[k])
         on = received & self.started
-        if not on.any():
+        every = bool(on.all())
+        if not every and not on.any():
             return
-        x, P = self.x[on], self.P[on]
+        x, P = (self.x, self.P) if every else (self.x[on], self.P[on])
         th, u, v = x[:, TH], x[:, U_], x[:, V_]
         c, s = np.cos(th), np.sin(th)
         h = np.stack([x[:, X_], x[:, Y_], th, u * c - v * s + x[:, CX], u * s + v * c + x[:, CY], x[:, R_]], axis=1)
@@ -168,7 +174,11 @@ class FleetEstimator:
         K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, 1, 2)), 1, 2)     # P H^T S^-1
         x = x + (K @ innov[:, :, None])[:, :, 0]
         P = P - K @ np.swapaxes(PHt, 1, 2)                                      # (I - K H) P
-        self.x[on], self.P[on] = x, 0.5 * (P + np.swapaxes(P, 1, 2))            # kept symmetric
+        P = 0.5 * (P + np.swapaxes(P, 1, 2))                                     # kept symmetric
+        if every:
+            self.x, self.P = x, P
+        else:
+            self.x[on], self.P[on] = x, P
 
     # ---- the timeline ----------------------------------------------------------------------------------
     def _acting(self, t: float) -> np.ndarray:

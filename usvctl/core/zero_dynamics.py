@@ -17,11 +17,24 @@ where the steady sway v2 follows from Eq. 1's sway equation with v2' = 0: v2 = -
 branch is the stable one of Eq. 18: d(delta')/d(delta) = beta1 sin(delta - beta2) / d < 0. Because v2
 itself depends on delta through u2, the pair is solved in closed form: inserting u2 and v2 gives
 A sin(delta) + B cos(delta) = d22 d omega with A, B below.
+
+The same balance holds for any boat whose point p is carried by its outputs, whatever the neighbours:
+``steady_heading`` takes the velocity of p through the water, V at course chi, and the rate omega at
+which the formation turns. In the boat's frame [u, v + d r] = V [cos g, sin g] with g = chi - theta;
+with r = omega and the steady sway v = -m11 u omega / d22 (Eq. 1, v' = 0):
+
+    d22 V sin(g) + m11 omega V cos(g) = d22 d omega
+
+and the stable branch is the one in forward motion, u = V cos(g) > 0 (on the circle that is Eq. 18's
+sin(delta - beta2) < 0: delta - beta2 = g - pi/2). ``usvctl check`` judges a boat that ends a maneuver
+in a turn against this heading at each moment.
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from usvctl.core.frames import wrap_pi
 from usvctl.core.model import VesselParams
@@ -49,3 +62,21 @@ def lpsi_circle_equilibrium(p: VesselParams, d: float, s1: float, omega: float, 
             assert abs(wrap_pi(check - delta)) < 1e-9, "Eq. 19 (corrected) disagrees with the closed form"
             return delta, u2, v2
     raise ValueError("no stable steady state of the zero dynamics")
+
+
+def steady_heading(p: VesselParams, d: float, vpx, vpy, omega):
+    """Heading theta_e (rad, CCW from East) at which the zero dynamics rest while the point p moves at
+    (vpx, vpy) m/s through the water and the formation turns at omega rad/s (module docstring); arrays
+    broadcast. NaN where no steady state exists (p too slow for the turn at this d, or p at rest)."""
+    vpx, vpy, omega = np.asarray(vpx, dtype=float), np.asarray(vpy, dtype=float), np.asarray(omega, dtype=float)
+    V, chi = np.hypot(vpx, vpy), np.arctan2(vpy, vpx)
+    A, B = p.d22 * V, p.m11 * omega * V
+    rho, phi = np.hypot(A, B), np.arctan2(B, A)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = p.d22 * d * omega / rho
+        s = np.arcsin(ratio)
+    g = s - phi                                       # the two roots of sin(g + phi) = ratio
+    g = np.where(np.cos(g) > 0.0, g, math.pi - s - phi)   # the one in forward motion
+    ok = (rho > 0.0) & (np.abs(ratio) <= 1.0) & (np.cos(g) > 0.0)
+    out = np.where(ok, chi - g, math.nan)
+    return (out + math.pi) % (2 * math.pi) - math.pi

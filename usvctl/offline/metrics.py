@@ -9,7 +9,9 @@ dynamics, heading and sway (seed Sec. 3.2, 3.4), which are only locally stable. 
   unstable in backward motion (the seed's stability argument assumes forward motion), so this is
   where divergence begins;
 - ``spinning`` / ``sway``: |r| or |v| beyond the limits of the scenario's ``check`` section;
-- ``not_settled``: delta still moving (range > 0.05 rad) over the last 10 % of the run;
+- ``not_settled``: the heading still moving about the zero dynamics' equilibrium of the moment (range of
+  theta - theta_e > 0.05 rad over the last 10 % of the run; ``zero_dynamics.steady_heading``), so a
+  fleet that ends in a turn of changing curvature is judged against where its headings should be;
 - ``not_converged``: output errors over the last 2 s (RMS) beyond the scenario tolerance;
 - ``saturated``: the actuators saturated more than ``max_saturated_fraction`` of the time;
 - ``close_quarters``: its centre came within ``min_separation`` (default 2 m) of another boat's;
@@ -23,7 +25,7 @@ import math
 
 import numpy as np
 
-from usvctl.core import laws
+from usvctl.core import laws, zero_dynamics
 from usvctl.core.frames import offset_point
 from usvctl.offline.sim import SimResult
 
@@ -44,6 +46,23 @@ def _delta(result: SimResult, boat_id: int) -> np.ndarray | None:
         return None
     k, j = result.column(boat_id), result.column(b.neighbours[0])
     raw = result.states[:, j, 2] - result.states[:, k, 2]
+    return np.unwrap((raw + math.pi) % (2 * math.pi) - math.pi)
+
+
+def _off_equilibrium(result: SimResult, boat_id: int) -> np.ndarray:
+    """Unwrapped theta - theta_e against time: the boat's heading from the zero dynamics' equilibrium of
+    the moment (``zero_dynamics.steady_heading``: the velocity of its point p through the water, the
+    formation turning at its first neighbour's rate). Where no equilibrium exists (p at rest, a turn too
+    tight for d) the heading difference to that neighbour stands in, as the seed's Eq. 24 / 39 would."""
+    b = result.scenario.boat(boat_id)
+    x = result.states[:, result.column(boat_id), :]
+    th, u, v, r = x[:, 2], x[:, 3], x[:, 4], x[:, 5]
+    c, s = np.cos(th), np.sin(th)
+    vpx = u * c - v * s - b.d * r * s            # d/dt of p = (x, y) + d (cos, sin) theta, through the water
+    vpy = u * s + v * c + b.d * r * c
+    omega = result.states[:, result.column(b.neighbours[0]), 5]
+    theta_e = zero_dynamics.steady_heading(b.vessel, b.d, vpx, vpy, omega)
+    raw = np.where(np.isfinite(theta_e), th - theta_e, -_delta(result, boat_id))
     return np.unwrap((raw + math.pi) % (2 * math.pi) - math.pi)
 
 
@@ -81,10 +100,11 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
             i = int(np.argmax(off))
             found.append((float(t[i]), "turned_over", f"heading {math.degrees(delta[i]):.0f} deg off its neighbour's "
                                                       "(zero dynamics left their equilibrium)"))
-        tail = delta[int(0.9 * len(delta)):]
-        if tail.size and np.ptp(tail) > SETTLE_RANGE:
-            found.append((float(t[-1]), "not_settled", f"heading difference still moving over the last 10 % "
-                                                       f"({math.degrees(np.ptp(tail)):.1f} deg)"))
+        tail = slice(int(0.9 * len(delta)), None)
+        off_eq = _off_equilibrium(result, boat_id)[tail]
+        if off_eq.size and np.ptp(off_eq) > SETTLE_RANGE:
+            found.append((float(t[-1]), "not_settled", f"heading still moving about its equilibrium over the "
+                                                       f"last 10 % ({math.degrees(np.ptp(off_eq)):.1f} deg)"))
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     astern = x[:, 3] < ASTERN_SPEED
     run = _longest_run(astern)

@@ -1,0 +1,737 @@
+"""Tests that kill the mutants of the core that survived the rest of the fast suite (issue 13 item 6).
+
+benchmarks/mutation_score.py runs mutmut 3 on usvctl/core; each test here names the mutation it kills
+(module, function, the edit) and was checked to fail with that mutant applied. Tolerances come from the
+arithmetic in the comments: an exact equality where the computation is exact in binary floating point,
+otherwise a bound on the rounding, far below the mutant's error. Pure functions only: no process, no socket.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from usvctl.config import scenario_from_dict
+from usvctl.core import frames, laws, model
+from usvctl.core.controller import (NEUTRAL, NONE, STOPPED_SPEED, BoatController, ControlOutput, Estimate, Failsafe,
+                                    Measurement, virtual_vehicle)
+from usvctl.core.formation import ShapeChange, auto_over
+from usvctl.core.frames import body_velocity, enu_from_ned, flu_from_frd, wrap_pi
+from usvctl.core.laws import Desired, Drift, LawResult, Neighbour, Own
+from usvctl.core.mixer import mixer_from_config
+from usvctl.core.model import VesselParams, world_accelerations
+
+
+# ==== frames ===================================================================================================
+
+def test_wrap_pi_leaves_a_wrapped_angle_untouched_when_a_plus_pi_is_exact():
+    """frames.wrap_pi, ``angle + pi`` -> ``angle - pi``: the same angle mod 2 pi, not the same number.
+
+    For a in [-pi, pi) with a + pi exact in floating point, r = a + pi lies in [0, 2 pi), r % 2 pi = r exactly
+    and r - pi = a exactly (a is representable): wrap_pi(a) == a bit for bit. The mutant's a - pi lies in
+    [-2 pi, 0), and the % adds 2 pi with a rounding of its own, so for about a fifth of such angles the
+    result is off by an ulp."""
+    checked = 0
+    for k in range(-3141, 3142):
+        a = k / 1000.0
+        if Fraction(a) + Fraction(math.pi) != Fraction(a + math.pi):
+            continue            # a + pi rounded: both forms may be off by that rounding
+        checked += 1
+        assert wrap_pi(a) == a, a
+    assert checked > 3000
+
+
+def test_wrap_pi_just_below_minus_pi_stays_in_range_and_on_the_angle():
+    """frames.wrap_pi, ``0.0 if r >= TWO_PI`` -> ``1.0 if ...``: the branch for r rounding up to 2 pi.
+
+    a = the float just below -pi: a + pi = -2^-51 exactly, and (-2^-51) % 2 pi = 2 pi - 2^-51 rounds to 2 pi
+    (a tie to even at the ulp 2^-50 of [4, 8)). The result must lie in [-pi, pi) and equal a mod 2 pi to
+    within that rounding (2^-51 + the ulp of pi); the mutant gives 1 - pi, one radian off."""
+    a = math.nextafter(-math.pi, -math.inf)
+    assert (a + math.pi) % frames.TWO_PI >= frames.TWO_PI          # the branch is taken
+    r = wrap_pi(a)
+    assert -math.pi <= r < math.pi
+    assert abs(math.remainder(r - a, frames.TWO_PI)) <= 2.0 ** -50
+
+
+def test_the_down_and_up_components_default_to_zero():
+    """frames.enu_from_ned / flu_from_frd, default ``down: float = 0.0`` -> ``1.0``: a planar vector (two
+    arguments) has no vertical component: (east, north, 0) and (forward, left, 0), exactly (negation of 0.0
+    gives -0.0, which equals 0.0)."""
+    assert enu_from_ned(3.0, 2.0) == (2.0, 3.0, 0.0)
+    assert flu_from_frd(3.0, 2.0) == (3.0, -2.0, 0.0)
+    assert frames.ned_from_enu(3.0, 2.0) == (2.0, 3.0, 0.0)
+    assert frames.frd_from_flu(3.0, 2.0) == (3.0, -2.0, 0.0)
+
+
+# ==== ardupilot_motors ==========================================================================================
+
+def test_skid_mix_between_half_and_full_steering_priority_interpolates_the_steering_scale():
+    """ardupilot_motors._lerp, ``/ (t_hi - t_lo)`` -> ``/ (t_hi + t_lo)``: MOT_STR_THR_MIX strictly between 0.5
+    and 1 (the existing tests use 0.5 and 1, where the two denominators give the same end points).
+
+    steering 2250 (s = 0.5), throttle 100 (t = 1), no asymmetry: lower = -1, best = 0, range 1, saturation
+    max(1 + 0.5, (1 - 0.5) / -1) = 1.5, so fair = 2/3. mix = 0.75 scales s by lerp(2/3, 1, 0.75, 0.5, 1) =
+    2/3 + (1/3)(0.25 / 0.5) = 5/6: s = 5/12, t = 1 - 5/12 = 7/12, left = 1, right = 1/6. The mutant's
+    0.25 / 1.5 gives s = 13/36 and right = 5/18. A handful of roundings on numbers below 2: 1e-12 is ample."""
+    from usvctl.core.ardupilot_motors import skid_mix
+
+    left, right = skid_mix(2250.0, 100.0, str_thr_mix=0.75)
+    assert left == pytest.approx(1.0, abs=1e-12)
+    assert right == pytest.approx(1.0 / 6.0, abs=1e-12)
+
+
+def test_esc_command_of_no_pulse_and_of_a_tiny_pulse():
+    """ardupilot_motors.esc_command, ``pwm <= 0`` -> ``pwm < 0`` / ``pwm <= 1``, ``return 0.0`` -> ``1.0``:
+    PWM 0 is "no pulse", neutral, exactly 0; PWM 1 is a pulse far below pwm_min: (1 - 1500) / 500 < -1,
+    clipped to full reverse, exactly -1."""
+    from usvctl.core.ardupilot_motors import esc_command
+
+    assert esc_command(0, 1000, 1500, 2000) == 0.0
+    assert esc_command(-5, 1000, 1500, 2000) == 0.0
+    assert esc_command(1, 1000, 1500, 2000) == -1.0
+
+
+# ==== state_codec ==============================================================================================
+
+def test_fleet_tag_is_the_little_endian_reading_of_the_blake2s_16_digest():
+    """state_codec.fleet_tag, ``int.from_bytes(..., "little")`` -> ``int.from_bytes(...)`` (big-endian by
+    default in Python >= 3.11): the documented tag is byte 0 + 256 byte 1 of the 2-byte digest. "seed"
+    digests to 0a c1, so the tag is 0xc10a, the mutant's 0x0ac1."""
+    import hashlib
+
+    from usvctl.core.state_codec import fleet_tag
+
+    digest = hashlib.blake2s(b"seed", digest_size=2).digest()
+    assert digest[0] != digest[1]
+    assert fleet_tag("seed") == digest[0] + 256 * digest[1] == 0xC10A
+
+
+def test_esc_command_clips_to_full_reverse_and_full_forward():
+    """ardupilot_motors.esc_command, the final clip ``-1.0 if c < -1.0 else 1.0 if c > 1.0 else c`` (dropped
+    comparisons, -1.0 -> +1.0 / -2.0, -1.0 -> -2.0 as the bound): pulses 100 us beyond pwm_min / pwm_max of a
+    1000-1500-2000 ESC give c = -1.2 / +1.2, clipped to exactly -1 / +1; inside, c is linear and exact
+    ((1250 - 1500) / 500 = -0.5)."""
+    from usvctl.core.ardupilot_motors import esc_command
+
+    assert esc_command(900, 1000, 1500, 2000) == -1.0
+    assert esc_command(2100, 1000, 1500, 2000) == 1.0
+    assert esc_command(1250, 1000, 1500, 2000) == -0.5
+    assert esc_command(1750, 1000, 1500, 2000) == 0.5
+
+
+def test_esc_command_with_a_one_microsecond_range_is_full_one_step_from_trim():
+    """ardupilot_motors.esc_command, ``max(pwm_max - pwm_trim, 1)`` -> ``max(..., 2)`` (and the same below
+    trim): the floor 1 only guards a zero range, so with max = trim + 1 (min = trim - 1) one microsecond from
+    trim is the full command, exactly +-1 (the mutant halves it)."""
+    from usvctl.core.ardupilot_motors import esc_command
+
+    assert esc_command(1501, 1499, 1500, 1501) == 1.0
+    assert esc_command(1499, 1499, 1500, 1501) == -1.0
+
+
+# ==== mixer ====================================================================================================
+
+def test_propeller_rudder_validation_names_the_field():
+    """mixer.PropellerRudder.__post_init__, the field names in the messages ("XXrudder_gainXX", a message of
+    None): the error must say which field of the actuator config is wrong."""
+    from usvctl.core.mixer import PropellerRudder, ThrustCurve
+
+    prop = ThrustCurve(100.0, 50.0)
+    with pytest.raises(ValueError, match=r"^propeller must be a ThrustCurve, got 3"):
+        PropellerRudder(3, 1.0)
+    with pytest.raises(ValueError, match=r"^rudder_gain must be a finite number > 0"):
+        PropellerRudder(prop, 0.0)
+    with pytest.raises(ValueError, match=r"^wash_gain must be a finite number >= 0"):
+        PropellerRudder(prop, 1.0, -1.0)
+    with pytest.raises(ValueError, match=r"^priority must be one of force, torque"):
+        PropellerRudder(prop, 1.0, 0.0, "scale")
+
+
+def test_propeller_rudder_forces_clip_the_rudder_command():
+    """mixer.PropellerRudder.to_forces, ``_clip(rudder, -1.0, 1.0)`` -> bounds -2 / 2: a rudder command beyond
+    full deflection makes the full-deflection torque. Linear propeller 100 N, throttle 0.5: t = 50 N;
+    u = 2, wash 0.1: q = 4 + 5 = 9; k_r = 3: T = 3 * 9 * (+-1) = +-27 exactly (small integers)."""
+    from usvctl.core.mixer import PropellerRudder, ThrustCurve
+
+    m = PropellerRudder(ThrustCurve(100.0, 50.0), 3.0, 0.1)
+    assert m.to_forces(0.5, 1.5, 2.0) == (50.0, 27.0)
+    assert m.to_forces(0.5, -1.5, 2.0) == (50.0, -27.0)
+
+
+def test_propeller_rudder_exactly_full_rudder_is_not_saturated():
+    """mixer.PropellerRudder.to_commands, ``abs(raw) > 1.0`` -> ``>= 1.0``: saturated means the request was
+    changed. k_r = 2, u = 1, no wash: q = 1, and T = 2 needs raw = 2 / (2 * 1) = 1 exactly: full rudder makes
+    T exactly, nothing changed, not saturated."""
+    from usvctl.core.mixer import PropellerRudder, ThrustCurve
+
+    res = PropellerRudder(ThrustCurve(100.0, 50.0), 2.0).to_commands(10.0, 2.0, 1.0)
+    assert res.commands == (0.1, 1.0) and res.T == 2.0 and res.F == 10.0
+    assert res.saturated is False
+
+
+def test_propeller_rudder_has_no_authority_at_exactly_q_min():
+    """mixer.PropellerRudder.to_commands, ``q > Q_MIN`` -> ``q >= Q_MIN``: the convention at the boundary is
+    "no authority unless q exceeds Q_MIN". Propeller 1 N linear, wash 1, u = 0, F = Q_MIN: the throttle is
+    Q_MIN / 1 and its thrust Q_MIN * 1, both exact, so q = 0 + 1 * Q_MIN = Q_MIN exactly: rudder 0 and
+    saturated (T != 0 not made); the mutant steers with rudder 0.1."""
+    from usvctl.core.mixer import Q_MIN, PropellerRudder, ThrustCurve
+
+    res = PropellerRudder(ThrustCurve(1.0, 1.0), 1.0, 1.0).to_commands(Q_MIN, 0.1 * Q_MIN, 0.0)
+    assert res.commands == (Q_MIN, 0.0) and res.T == 0.0
+    assert res.saturated is True
+
+
+def test_c_integer_division_by_one():
+    """ardupilot_motors._cdiv, ``(b > 0)`` -> ``(b > 1)``: a / 1 is a, with its sign (the mutant negates it).
+    Also reached through pwm_to_control when RCn_MAX is one step above trim + dead zone: 100 (1531 - 1530) / 1."""
+    from usvctl.core.ardupilot_motors import _cdiv, pwm_to_control
+
+    assert _cdiv(5, 1) == 5 and _cdiv(-5, 1) == -5
+    assert _cdiv(-7, 2) == -3 and _cdiv(7, -2) == -3 and _cdiv(-7, -2) == 3     # truncation toward zero
+    assert pwm_to_control(1531, 1000, 1531, 1500, 30, 100) == 100
+
+
+def test_pwm_from_angle_small_positive_values_go_above_trim():
+    """ardupilot_motors.pwm_from_angle, ``scaled > 0`` -> ``scaled > 1``: with high = 1, scaled 0.5 is half way
+    from trim to max: 1500 + int(0.5 * 500 / 1) = 1750 (the mutant takes the other side's scale, 1700)."""
+    from usvctl.core.ardupilot_motors import pwm_from_angle
+
+    assert pwm_from_angle(0.5, 1.0, 1100, 2000, 1500) == 1750
+    assert pwm_from_angle(1.0, 1.0, 1100, 2000, 1500) == 2000
+    assert pwm_from_angle(-0.5, 1.0, 1100, 2000, 1500) == 1300
+
+
+def test_scaled_throttle_min_offset():
+    """ardupilot_motors.scaled_throttle, MOT_THR_MIN: default 0 (-> 1.0), ``throttle_min > 0`` -> ``> 1``,
+    ``throttle < 0`` -> ``< 1``: throttle = sign(t) min + t (100 - min) / 100. Defaults: unchanged (50 -> 50);
+    min 0.5: 0.5 + 50 * 0.995 = 50.25; min 10, t = 0.5: 10 + 0.5 * 0.9 = 10.45 (positive side)."""
+    from usvctl.core.ardupilot_motors import scaled_throttle
+
+    assert scaled_throttle(50.0) == 50.0
+    assert scaled_throttle(50.0, 0.5) == pytest.approx(50.25, abs=1e-12)
+    assert scaled_throttle(0.5, 10.0) == pytest.approx(10.45, abs=1e-12)
+    assert scaled_throttle(-0.5, 10.0) == pytest.approx(-10.45, abs=1e-12)
+
+
+@pytest.mark.parametrize("expo", [1.0, 0.3, 0.5, -0.4, -1.0])
+@pytest.mark.parametrize("throttle", [0.5, 10.0, 25.0, 75.0, -25.0, -0.5])
+def test_scaled_throttle_expo_inverts_the_thrust_curve(expo, throttle):
+    """ardupilot_motors.scaled_throttle, MOT_THST_EXPO e in [-1, 1] \\ {0}: the output o (in [-1, 1]) is the
+    command whose thrust (1 - e) o + e o^2 (ArduPilot's curve, o >= 0, mirrored for o < 0) is |t| / 100:
+    o = ((e - 1) + sqrt((1 - e)^2 + 4 e |t| / 100)) / (2 e) with the sign of t. Kills the mutants of the
+    bounds (e = +-1 must use the curve), of the sign (t in (0, 1) is positive, t < 0 negative), of the
+    max(., 0) under the root (-> 1: radicands below 1 for small e |t|), of "/ (2 e)" -> "* (2 e)" (e != 0.5).
+    The residual is a few roundings of numbers <= 4: 1e-12."""
+    from usvctl.core.ardupilot_motors import scaled_throttle
+
+    o = scaled_throttle(throttle, 0.0, expo) / 100.0
+    assert math.copysign(1.0, o) == math.copysign(1.0, throttle)
+    a = abs(o)
+    assert (1.0 - expo) * a + expo * a * a == pytest.approx(abs(throttle) / 100.0, abs=1e-12)
+
+
+def test_scaled_throttle_expo_out_of_range_and_input_beyond_full_scale():
+    """ardupilot_motors.scaled_throttle: |e| > 1 is ignored (``or`` -> ``and``, bounds 1 -> 2); an input beyond
+    +-100 is clipped to full scale before the curve (bounds +-100 -> +-101): with e = 1, o = sqrt(1) = 1."""
+    from usvctl.core.ardupilot_motors import scaled_throttle
+
+    assert scaled_throttle(50.0, 0.0, 1.5) == 50.0
+    assert scaled_throttle(50.0, 0.0, -1.5) == 50.0
+    assert scaled_throttle(101.0, 0.0, 1.0) == 100.0
+    assert scaled_throttle(-101.0, 0.0, 1.0) == -100.0
+
+
+# ==== laws =====================================================================================================
+
+
+P = VesselParams()
+LAM = (0.4, 0.7)
+
+
+def test_neutral_result_has_nan_outputs_and_rates():
+    """laws._neutral, ``_NAN2`` -> ``None`` for outputs / error rates: a neutral result still carries two
+    NaN outputs, errors and error rates (traces and statuses index them)."""
+    res = laws.lpsi(Own(0.0, 0.0, math.nan, 1.0, 0.0, 0.0), Neighbour(5.0, 0.0, 0, 0, 0, 0),
+                    Desired(3.0), Desired(0.5), P, 1.0, LAM)
+    assert res.guard == "non_finite" and (res.F, res.T) == (0.0, 0.0)
+    for pair in (res.outputs, res.errors, res.error_rates):
+        assert len(pair) == 2 and all(math.isnan(x) for x in pair)
+
+
+def test_track_point_with_a_current_measures_the_ground_velocity_error():
+    """laws.track_point, ``point_kinematics(own, p, d, drift)`` -> drift dropped: with a current c the point's
+    ground velocity is R(theta) [u, v + d r] + c, so the velocity error includes c. theta = 0: p' = (u + cx,
+    v + d r + cy); exact sums of small binary fractions."""
+    own = Own(0.0, 0.0, 0.0, 1.0, 0.25, 0.5)
+    drift = Drift(cx=0.5, cy=-0.25)
+    res = laws.track_point(own, P, 1.0, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), LAM, drift)
+    assert res.error_rates == (1.0 + 0.5, 0.25 + 1.0 * 0.5 - 0.25)
+
+
+def test_track_point_goes_neutral_when_only_one_force_overflows():
+    """laws.track_point, ``_finite(F, T)`` -> ``_finite(T)`` / ``_finite(F)``: at theta = 0 (c = 1, s = 0
+    exactly) F = m11 ax and T = m33 / d ay separately, so a commanded 1e308 on one axis overflows one force
+    only (200 * 1e308 = inf; 80 * 1e308 = inf) and the law must go neutral."""
+    own = Own(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for acc in ((1e308, 0.0), (0.0, 1e308)):
+        res = laws.track_point(own, P, 1.0, (1.0, 0.0), (0.0, 0.0), acc, LAM)
+        assert res.guard == "non_finite" and (res.F, res.T) == (0.0, 0.0), acc
+
+
+def test_ll_side_with_the_line_away_from_the_origin():
+    """laws.ll_side, sign slips in (y2 - y1), (px - x1) and the comparison (>= 0, > 1): the cross product
+    (x2 - x1)(py - y1) - (y2 - y1)(px - x1) of the line 1 -> 2 and p. Line (2, 3) -> (4, 5), direction
+    (2, 2): p = (3, 4) gives 2 * 1 - 2 * 1 = 0 (on the line: "right", not left); p = (2.75, 4) gives
+    2 * 1 - 2 * 0.75 = 0.5 ("left"); p = (4, 3) gives 2 * 0 - 2 * 2 = -4 ("right"); p = (0, 10): 14 - 4 = 10."""
+    assert laws.ll_side(3.0, 4.0, 2.0, 3.0, 4.0, 5.0) == "right"
+    assert laws.ll_side(2.75, 4.0, 2.0, 3.0, 4.0, 5.0) == "left"
+    assert laws.ll_side(4.0, 3.0, 2.0, 3.0, 4.0, 5.0) == "right"
+    assert laws.ll_side(0.0, 10.0, 2.0, 3.0, 4.0, 5.0) == "left"
+
+
+def _desired_point(nb, want_l, want_psi):
+    """The desired point D = q1 + L e^{i beta}, beta = theta1 + psi_d, and its two time derivatives, in complex
+    arithmetic (independent of the law's component formulas):
+    D' = q1' + (L' + i L beta') e^{i beta},  D'' = q1'' + (L'' - L beta'^2 + i (L beta'' + 2 L' beta')) e^{i beta}."""
+    L, Ld, Ldd = want_l
+    b = nb.theta + want_psi.value
+    bd = nb.omega + want_psi.rate
+    bdd = nb.alpha + want_psi.accel
+    e = complex(math.cos(b), math.sin(b))
+    D = complex(nb.x, nb.y) + L * e
+    Dd = complex(nb.vx, nb.vy) + complex(Ld, L * bd) * e
+    Ddd = complex(nb.ax, nb.ay) + complex(Ldd - L * bd * bd, L * bdd + 2.0 * Ld * bd) * e
+    return (D.real, D.imag), (Dd.real, Dd.imag), (Ddd.real, Ddd.imag)
+
+
+def test_lpsi_short_range_tracks_the_moving_desired_point():
+    """laws._lpsi_short_range (the sign / operator / argument mutants of beta', beta'', vel, radial,
+    tangential, acc, the finite check, the drift): at l < l_min, l-psi must give exactly what the tracking
+    law gives for the desired point and its derivatives, with every term alive (neighbour turning and
+    accelerating its turn, desired l and psi changing with rate and acceleration, a drift).
+
+    Both sides are ~30 operations on numbers of size <= 20 (X below); the forces then scale by m11, m33 / d
+    <= 200: a bound of 200 * 64 eps X ~ 6e-11 on the difference; the mutants change the acceleration by terms
+    of order L beta'^2 ~ 1, i.e. forces by ~100."""
+    nb = Neighbour(2.0, -3.0, 0.6, -0.4, 0.3, 0.2, 0.5, 0.8, 0.6)
+    want_l, want_psi = Desired(3.0, 0.7, 0.4), Desired(0.9, -0.5, 0.3)
+    drift = Drift(0.2, -0.1, 15.0, -8.0, 4.0)
+    (Dx, Dy), vel, acc = _desired_point(nb, want_l, want_psi)
+    d = 1.0
+    # p within l_min of the neighbour's centre
+    px, py, th = nb.x + 0.05, nb.y - 0.08, 0.9
+    own = Own(px - d * math.cos(th), py - d * math.sin(th), th, 1.2, 0.1, 0.2)
+    res = laws.lpsi(own, nb, want_l, want_psi, P, d, LAM, drift=drift)
+    ref = laws.track_point(own, P, d, (Dx, Dy), vel, acc, LAM, drift)
+    assert res.guard == "lpsi_short_range"
+    assert res.F == pytest.approx(ref.F, abs=1e-9) and res.T == pytest.approx(ref.T, abs=1e-9)
+    # what the law saw is l-psi's own outputs, errors and rates, not the tracking law's
+    l, psi, l_dot, psi_dot, *_ = laws.lpsi_io(own, nb, P, d, drift)
+    assert res.outputs == pytest.approx((l, psi), abs=1e-12)
+    assert res.errors == pytest.approx((l - 3.0, wrap_pi(psi - 0.9)), abs=1e-12)
+    assert res.error_rates == pytest.approx((l_dot - 0.7, psi_dot + 0.5), abs=1e-12)
+
+
+@pytest.mark.parametrize("field", ["omega", "alpha"])
+def test_lpsi_short_range_goes_neutral_on_a_non_finite_turn(field):
+    """laws._lpsi_short_range, ``_finite(beta, beta_dot, beta_dd)`` with one argument dropped: an infinite
+    neighbour yaw rate or yaw acceleration makes the desired point's derivatives non-finite: neutral."""
+    vals = {"x": 0.0, "y": 0.0, "vx": 0.0, "vy": 0.0, "ax": 0.0, "ay": 0.0, "theta": 0.0, "omega": 0.0, "alpha": 0.0}
+    vals[field] = math.inf
+    nb = Neighbour(**vals)
+    own = Own(-1.0 + 0.05, 0.0, 0.0, 1.0, 0.0, 0.0)      # p at (0.05, 0): within l_min
+    res = laws.lpsi(own, nb, Desired(3.0), Desired(0.5), P, 1.0, LAM)
+    assert res.guard == "non_finite" and (res.F, res.T) == (0.0, 0.0)
+
+
+# ==== controller ===============================================================================================
+
+
+FLEET = {   # as tests/test_failsafe_laws.py BASE, with a second shape to command
+    "name": "kills",
+    "duration": 10.0,
+    "defaults": {"d": 1.0, "lambda": [0.4, 0.4],
+                 "vessel": {"m11": 200.0, "m22": 250.0, "m33": 80.0, "d11": 70.0, "d22": 100.0, "d33": 50.0}},
+    "boats": [
+        {"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}},
+        {"id": 2, "law": "lpsi", "neighbours": [1]},
+        {"id": 3, "law": "ll", "neighbours": [1, 2], "side": "left"},
+    ],
+    "shapes": {"start": {2: {"l": 4.0, "psi_deg": -90.0}, 3: {"l": [4.0, 4.0]}},
+               "wide": {2: {"l": 6.0, "psi_deg": -90.0}, 3: {"l": [6.0, 6.0]}}},
+    "schedule": [{"at": 0, "shape": "start"}],
+}
+
+
+def test_measurement_of_a_hull_in_a_current():
+    """controller.Measurement.of_state, sign and operator slips in R(theta) [u, v] + current: the ground
+    velocity as a complex number (u + i v) e^{i theta} + (cx + i cy), an independent form; a few roundings."""
+    th, u, v, cur = 0.7, 1.5, -0.4, (0.3, -0.2)
+    m = Measurement.of_state([1.0, 2.0, th, u, v, 0.1], cur)
+    g = complex(u, v) * complex(math.cos(th), math.sin(th)) + complex(*cur)
+    assert (m.x, m.y, m.theta, m.r) == (1.0, 2.0, th, 0.1)
+    assert m.vx == pytest.approx(g.real, abs=1e-14) and m.vy == pytest.approx(g.imag, abs=1e-14)
+
+
+def test_hold_heading_says_why():
+    """controller.Failsafe.hold, ``self.reason = f"..."`` -> ``None``: the status names the heading held."""
+    fs = Failsafe((1,))
+    assert fs.hold(Own(0.0, 0.0, math.radians(30.0), 1.0, 0.0, 0.0)) == math.radians(30.0)
+    assert fs.reason == "no usable neighbour: holding heading 30 deg, slowing down"
+
+
+def _controller(start):
+    sc = scenario_from_dict(copy.deepcopy(FLEET))
+    return sc, BoatController(sc.boat(3), sc.formation, start)
+
+
+def test_formation_command_in_fleet_time_and_the_formation_document():
+    """controller.BoatController.command / formation_doc (no test of the fast suite reached them: the daemon's
+    tests are end to end): the command's ``at`` is fleet time, the schedule's is fleet time - start; every key
+    of the command is read (shape, at, over, profile, epoch) and the document gives them back in fleet time."""
+    sc, c = _controller(start=10.0)
+    change = c.command({"shape": "wide", "at": 12.0, "over": 4.0, "profile": "values", "epoch": 7})
+    assert change == ShapeChange(2.0, "wide", 4.0, "values")
+    assert c.formation.schedule[-1] == change and c.epoch == 7
+    assert c.formation_doc() == {"epoch": 7, "start": 10.0, "schedule": [
+        {"at": 10.0, "shape": "start", "over": 0.0, "profile": sc.formation.schedule[0].profile},
+        {"at": 12.0, "shape": "wide", "over": 4.0, "profile": "values"}]}
+
+
+def test_formation_command_defaults_auto_over_slots_and_the_next_epoch():
+    """controller.BoatController.command without over / profile / epoch: over "auto" from the leader's path
+    (the root member, boat 1), profile "slots", epoch + 1."""
+    _, c = _controller(start=10.0)
+    ref_sc, _ = _controller(start=10.0)
+    want_over = auto_over(ref_sc.formation, "start", "wide", ref_sc.formation.trajectories[1], 3.0)
+    assert want_over > 0.0
+    change = c.command({"shape": "wide", "at": 13.0})
+    assert change == ShapeChange(3.0, "wide", want_over, "slots")
+    assert c.epoch == 1
+    c.command({"shape": "start", "at": 20.0, "over": 1.0})
+    assert c.epoch == 2
+    with pytest.raises(ValueError, match="unknown shape"):
+        c.command({"shape": "nope", "at": 30.0})
+
+
+RUDDER = {"frame": "rudder", "propeller": {"max_forward": 400.0, "max_reverse": 200.0}, "rudder_gain": 50.0,
+          "wash_gain": 0.5}
+CIRCLE = {"kind": "circle", "center": [0.0, 10.0], "radius": 10.0, "speed": 1.0, "phase_deg": -90.0}
+
+
+def _fleet2(leader_law):
+    """Leader on a circle (virtual or track), l-psi boat 2 with a propeller and rudder, l-l boat 3 whose two
+    desired distances differ."""
+    cfg = copy.deepcopy(FLEET)
+    cfg["boats"][0] = {"id": 1, "law": leader_law, "trajectory": CIRCLE}
+    cfg["boats"][1]["actuators"] = RUDDER
+    cfg["shapes"]["start"][3] = {"l": [4.0, 5.0]}
+    return scenario_from_dict(cfg)
+
+
+def _own_of(m):
+    return Own(m.x, m.y, m.theta, *body_velocity(m.theta, m.vx, m.vy), m.r)
+
+
+def test_virtual_leader_step_publishes_its_path():
+    """controller.virtual_vehicle (argument drops in its Neighbour, hypot of one component) and the virtual
+    branch of BoatController.step (its constant fields): on a circle every published term is non-zero except
+    the yaw acceleration; the output is exactly the path's state."""
+    sc = _fleet2("virtual")
+    traj = sc.boat(1).trajectory
+    c = BoatController(sc.boat(1), sc.formation)
+    t = 3.0
+    out = c.step(t, None, {})
+    q = traj.at(t)
+    th, om, al = q.heading()
+    want = Neighbour(q.x, q.y, q.vx, q.vy, q.ax, q.ay, th, om, al)
+    assert out == ControlOutput(0.0, 0.0, 0.0, 0.0, None, False, None, None, NONE, "", want)
+    assert abs(q.ax) > 0.01 and abs(q.ay) > 0.01 and abs(om) > 0.01 and abs(q.vx) > 0.1 and abs(q.vy) > 0.1
+    state, nb = virtual_vehicle(traj, t)
+    assert nb == want and state == (q.x, q.y, th, math.hypot(q.vx, q.vy), 0.0, om)
+
+
+def test_track_leader_step_flies_the_tracking_law_from_schedule_time_zero():
+    """controller.BoatController._law "track" branch (its arguments) and __init__'s default start 0.0: the
+    leader's law is track_point on its path at t = now - start, exactly."""
+    sc = _fleet2("track")
+    b = sc.boat(1)
+    c = BoatController(b, sc.formation)
+    m = Measurement(0.5, -0.3, 0.1, 0.9, 0.2, 0.05)
+    out = c.step(2.5, m, {})
+    q = b.trajectory.at(2.5)
+    ref = laws.track_point(_own_of(m), b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam)
+    assert (out.F_law, out.T_law) == (ref.F, ref.T) and out.result == ref
+    assert out.desired == (q.x, q.y) and out.mode == NONE
+
+
+def test_rudder_boat_with_an_estimate_mixes_at_its_surge_speed_and_publishes_what_it_commands():
+    """controller.BoatController.step / _law with an Estimate (drift) and a propeller-rudder mixer: the drift
+    reaches the law, the ground velocity is R(theta) [u, v] + current, the rudder mixer gets the surge speed
+    through the water, and the published accelerations are Eq. 1's for the forces made plus the drift's
+    (world_accelerations with every argument). Same computations on both sides: exact equality."""
+    sc = _fleet2("virtual")
+    b = sc.boat(2)
+    c = BoatController(b, sc.formation)
+    assert c._rudder
+    own = Own(1.0, -4.5, 0.3, 1.2, 0.15, 0.08)
+    drift = Drift(0.2, -0.1, 12.0, -6.0, 3.0)
+    nb = Neighbour(0.5, 0.1, 1.0, 0.05, 0.02, 0.01, 0.05, 0.1, 0.0)
+    out = c.step(1.0, Estimate(own, drift), {1: (nb, "fresh")})
+    want = sc.formation.desired(2, 1.0)
+    ref = laws.lpsi(own, nb, want[0], want[1], b.vessel, b.d, b.lam, drift=drift)
+    assert (out.F_law, out.T_law) == (ref.F, ref.T)
+    mix = mixer_from_config(RUDDER).to_commands(ref.F, ref.T, own.u)
+    assert (out.F, out.T, out.commands, out.saturated) == (mix.F, mix.T, mix.commands, mix.saturated)
+    c_, s_ = math.cos(own.theta), math.sin(own.theta)
+    vx, vy = own.u * c_ - own.v * s_ + drift.cx, own.u * s_ + own.v * c_ + drift.cy
+    ax, ay, alpha = world_accelerations(b.vessel, own.theta, own.u, own.v, own.r, mix.F + drift.X, mix.T + drift.N,
+                                        drift.Y)
+    assert out.published == Neighbour(own.x, own.y, vx, vy, ax, ay, own.theta, own.r, alpha)
+    assert out.drift == drift
+
+
+def test_ll_boat_flies_both_desired_distances_and_falls_back_with_the_drift():
+    """controller.BoatController._law: the l-l law gets want[0] and want[1] (4 and 5 m here, so a swap or a
+    copy shows), and the fallback l-psi gets the drift; a fallback on the very first tick (neighbour 2 lost
+    from the start) works from a fresh Failsafe (its ``fallback`` starts as None)."""
+    sc = _fleet2("virtual")
+    b = sc.boat(3)
+    own = Own(-3.0, -2.0, 0.1, 1.0, 0.05, 0.02)
+    drift = Drift(0.1, 0.2, 5.0, -3.0, 2.0)
+    nb1 = Neighbour(0.5, 0.1, 1.0, 0.05, 0.02, 0.01, 0.05, 0.1, 0.0)
+    nb2 = Neighbour(0.0, -4.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    c = BoatController(b, sc.formation)
+    out = c.step(1.0, Estimate(own, drift), {1: (nb1, "fresh"), 2: (nb2, "fresh")})
+    want = sc.formation.desired(3, 1.0)
+    assert (want[0].value, want[1].value) == (4.0, 5.0) and out.desired == (4.0, 5.0)
+    ref = laws.ll(own, nb1, nb2, want[0], want[1], b.vessel, b.d, b.lam, drift=drift)
+    assert (out.F_law, out.T_law) == (ref.F, ref.T)
+
+    c = BoatController(b, sc.formation)
+    out = c.step(1.0, Estimate(own, drift), {1: (nb1, "fresh"), 2: (None, "lost")})
+    fb = c.failsafe.fallback
+    assert out.mode == "fallback_lpsi" and fb.to == 1
+    ref = laws.lpsi(own, nb1, Desired(fb.l), Desired(fb.psi), b.vessel, b.d, b.lam, drift=drift)
+    assert (out.F_law, out.T_law) == (ref.F, ref.T)
+
+
+def test_hold_heading_stops_only_below_the_stopped_speed():
+    """controller.BoatController._law, ``abs(own.u) < STOPPED_SPEED`` -> ``<=`` and the "stopped" result's
+    fields: at u = STOPPED_SPEED exactly (theta = 0: u = vx exactly) the boat still holds its heading; below,
+    the law result is exactly F = T = 0, outputs (theta, u), errors and rates 0, desired (theta_hold, 0)."""
+    sc = _fleet2("virtual")
+    c = BoatController(sc.boat(2), sc.formation)
+    out = c.step(1.0, Measurement(0.0, -4.0, 0.0, STOPPED_SPEED, 0.0, 0.0), {})
+    assert out.mode == "hold_heading" and out.result.guard == "hold_heading"
+    out = c.step(1.5, Measurement(0.0, -4.0, 0.0, 0.5 * STOPPED_SPEED, 0.0, 0.0), {})
+    assert out.result == LawResult(0.0, 0.0, (0.0, 0.5 * STOPPED_SPEED), (0.0, 0.0), (0.0, 0.0), "stopped")
+    assert out.desired == (0.0, 0.0)
+    out = c.step(2.0, Measurement(0.0, -4.0, 0.0, 0.5 * STOPPED_SPEED, 0.0, 0.0), {})
+    assert out.desired == (0.0, 0.0)      # theta_hold frozen at the first tick's 0.0
+
+
+def test_a_diverged_boat_goes_neutral_says_so_and_reports_what_it_has():
+    """controller.BoatController.step with a non-finite measurement: mode neutral with its reason, and the
+    diverged-boat output still carries the mixer's T and commands and the desired values (None in the
+    mutants); the published state is all NaN."""
+    sc = _fleet2("virtual")
+    c = BoatController(sc.boat(3), sc.formation)
+    nb1 = Neighbour(0.5, 0.1, 1.0, 0.05, 0.02, 0.01, 0.05, 0.1, 0.0)
+    nb2 = Neighbour(0.0, -4.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    out = c.step(1.0, Measurement(-3.0, -2.0, 0.1, math.nan, 0.0, 0.0), {1: (nb1, "fresh"), 2: (nb2, "fresh")})
+    assert out.mode == NEUTRAL and out.reason == "law output not finite: neutral thrust"
+    assert (out.F, out.T, out.commands, out.saturated) == (0.0, 0.0, (0.0, 0.0), False)   # neutral: nothing to clip
+    assert out.desired == (4.0, 5.0)
+    assert all(math.isnan(v) for v in out.published)
+
+
+def test_lpsi_goes_neutral_when_only_the_surge_force_overflows():
+    """laws.lpsi, ``_finite(F, T)`` -> ``_finite(T)``: p straight ahead of the neighbour along the heading
+    (gamma = 0: cos 1, sin 0 exactly) decouples F = m11 w1 from T = m33 / d w2, so a desired distance
+    acceleration of 1e308 overflows F alone (200 * 1e308 = inf); the law must go neutral."""
+    own = Own(4.0, 0.0, 0.0, 1.0, 0.0, 0.0)               # p = (5, 0), neighbour at the origin
+    nb = Neighbour(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    res = laws.lpsi(own, nb, Desired(5.0, 0.0, 1e308), Desired(0.0), P, 1.0, LAM)
+    assert res.guard == "non_finite" and (res.F, res.T) == (0.0, 0.0)
+
+
+def test_skid_mix_default_steering_throttle_mix_is_one_half():
+    """ardupilot_motors.skid_mix, default ``str_thr_mix = 0.5`` -> ``1.5`` (clipped to 1: full steering
+    priority): at MOT_STR_THR_MIX 0.5 both outputs scale by 1 / saturation. steering 2250 (s = 0.5), throttle
+    100: saturation 1.5, s = 1/3, t = 1 - 1/3: left = 1, right = 1/3 (the mutant: s = 0.5, right = 0)."""
+    from usvctl.core.ardupilot_motors import skid_mix
+
+    left, right = skid_mix(2250.0, 100.0)
+    assert left == pytest.approx(1.0, abs=1e-12) and right == pytest.approx(1.0 / 3.0, abs=1e-12)
+
+
+def test_a_boat_whose_velocity_sum_overflows_counts_as_diverged():
+    """controller.BoatController.step, ``isfinite(th + vx + vy + r)`` -> ``th + vx - vy + r``: the check is on
+    the sum, so velocities of 1e308 East and North (sum inf, difference 0) are a diverged boat: NaN published."""
+    sc = _fleet2("virtual")
+    c = BoatController(sc.boat(3), sc.formation)
+    out = c.step(1.0, Measurement(-3.0, -2.0, 0.1, 1e308, 1e308, 0.0), {})
+    assert all(math.isnan(v) for v in out.published)
+
+
+def test_mixer_config_errors_name_the_field():
+    """mixer: _keys / mixer_from_config / ThrustCurve messages ("XXXX" prefixes, rstrip(None), the kind's name):
+    each error names the config field as the user wrote it."""
+    from usvctl.core.mixer import ThrustCurve, mixer_from_config
+
+    thr = {"max_forward": 400.0, "max_reverse": 200.0}
+    with pytest.raises(ValueError, match=r"^separation is required$"):
+        mixer_from_config({"frame": "skid", "thruster": thr})
+    with pytest.raises(ValueError, match=r"^colour: unknown key"):
+        mixer_from_config({"frame": "skid", "separation": 1.0, "thruster": thr, "colour": "red"})
+    with pytest.raises(ValueError, match=r"^thruster must be a mapping, got 3$"):
+        mixer_from_config({"frame": "skid", "separation": 1.0, "thruster": 3})
+    with pytest.raises(ValueError, match=r"^kind must be one of linear, quadratic, got 'cubic'$"):
+        ThrustCurve(1.0, 1.0, "cubic")
+
+
+def test_rudder_mixer_from_config_has_no_wash_by_default():
+    """mixer.mixer_from_config, ``spec.get("wash_gain", 0.0)`` -> ``1.0`` / no default: an unnamed wash gain is 0."""
+    from usvctl.core.mixer import mixer_from_config
+
+    m = mixer_from_config({"frame": "rudder", "propeller": {"max_forward": 400.0, "max_reverse": 200.0},
+                           "rudder_gain": 50.0})
+    assert m.wash_gain == 0.0 and m.priority == "force"
+
+
+# ==== model ====================================================================================================
+
+
+def test_fleet_params_are_float_arrays_and_refuse_an_empty_fleet():
+    """model.FleetParams: ``dtype=float`` dropped (integer parameters would give int64 arrays), the message."""
+    fp = model.FleetParams([VesselParams(200, 250, 80, 70, 100, 50)])
+    assert fp.m11.dtype == np.float64 and fp.d33.dtype == np.float64
+    with pytest.raises(ValueError, match=r"^a fleet needs at least one vessel$"):
+        model.FleetParams([])
+
+
+def test_body_and_world_accelerations_with_a_sway_force():
+    """model.body_accelerations default ``Y = 0.0`` -> ``1.0``, world_accelerations dropping Y: Eq. 1 with a
+    sway force Y: v' = (Y - m11 u r - d22 v) / m22; the world acceleration R(theta) [u' - v r, v' + u r]
+    (complex form, independent). A few roundings of numbers below 10: 1e-12."""
+    p = VesselParams()
+    u, v, r, F, T, Y = 1.2, -0.3, 0.25, 150.0, -20.0, 40.0
+    assert model.body_accelerations(p, u, v, r, F, T) == model.body_accelerations(p, u, v, r, F, T, 0.0)
+    du, dv, dr = model.body_accelerations(p, u, v, r, F, T, Y)
+    assert dv == pytest.approx((Y - p.m11 * u * r - p.d22 * v) / p.m22, abs=1e-12)
+    th = 0.7
+    a = complex(du - v * r, dv + u * r) * complex(math.cos(th), math.sin(th))
+    assert model.world_accelerations(p, th, u, v, r, F, T, Y) == pytest.approx((a.real, a.imag, dr), abs=1e-12)
+
+
+def test_fleet_derivatives_with_wind_sway_and_current_match_eq_1():
+    """model.derivatives / rk4_step (wind turned into the body frame, sway force, current; ``w * c`` -> ``w / c``,
+    ``a_v * u`` -> ``a_v / u``, 1 / m22 -> 2 / m22, sway dropped in rk4_step): for one boat at heading 0.7 the
+    vectorised right-hand side is the scalar Eq. 1 with body force (F + w . e(theta), w . n(theta) + sway) plus
+    the kinematics R(theta) [u, v] + current; and rk4_step is rk4 of it. Numbers below 10, a few roundings."""
+    p = VesselParams()
+    fp = model.FleetParams([p])
+    th, u, v, r = 0.7, 1.3, -0.2, 0.15
+    state = np.array([[1.0, 2.0, th, u, v, r]])
+    F, T = np.array([120.0]), np.array([-15.0])
+    wind, sway, cur = np.array([30.0, -45.0]), np.array([25.0]), np.array([0.3, -0.1])
+    c, s = math.cos(th), math.sin(th)
+    X, Yw = wind[0] * c + wind[1] * s, -wind[0] * s + wind[1] * c
+    du, dv, dr = model.body_accelerations(p, u, v, r, F[0] + X, T[0], Yw + sway[0])
+    got = model.derivatives(state, F, T, fp, cur, wind, sway)[0]
+    want = [u * c - v * s + cur[0], u * s + v * c + cur[1], r, du, dv, dr]
+    assert got == pytest.approx(want, abs=1e-12)
+    dt = 0.05
+    step = model.rk4_step(state, F, T, fp, dt, cur, wind, sway)
+    ref = model.rk4(lambda _t, x: model.derivatives(x, F, T, fp, cur, wind, sway), 0.0, state, dt)
+    assert np.array_equal(step, ref)
+    assert not np.array_equal(step, model.rk4_step(state, F, T, fp, dt, cur, wind, None))
+
+
+def test_vessel_params_error_names_the_parameter():
+    """model.VesselParams.__post_init__, the message -> None."""
+    with pytest.raises(ValueError, match=r"^vessel parameter d22 must be a finite number > 0, got -1.0$"):
+        VesselParams(d22=-1.0)
+
+
+# ==== laws: drift terms, l = 0, l-l outputs =====================================================================
+
+def test_point_kinematics_adds_the_drift_force_and_the_current():
+    """laws.point_kinematics (``b_left += Y/m22 + d N/m33`` -> ``=`` / ``Y * m22``, ``+ drift.cy`` -> ``-``):
+    at theta = 0 (c = 1, s = 0 exactly) the world terms are the body ones: p' = (u + cx, v + d r + cy) and
+    b = (b_fwd + X/m11, b_left + Y/m22 + d N/m33) with Eq. A's b_fwd, b_left. Small numbers, a few roundings."""
+    p, d = VesselParams(), 0.8
+    u, v, r = 1.1, 0.2, 0.3
+    drift = Drift(0.25, -0.5, 20.0, -10.0, 6.0)
+    k = laws.point_kinematics(Own(1.0, 2.0, 0.0, u, v, r), p, d, drift)
+    md = p.m22 - p.m11
+    b_fwd = (md * v * r - p.d11 * u) / p.m11 - d * r * r + drift.X / p.m11
+    b_left = (md * u * r - p.d22 * v) / p.m22 - d * (md * u * v + p.d33 * r) / p.m33 + drift.Y / p.m22 \
+        + d * drift.N / p.m33
+    assert (k.px, k.py) == (1.0 + d, 2.0)
+    assert (k.pvx, k.pvy) == pytest.approx((u + 0.25, v + d * r - 0.5), abs=1e-15)
+    assert (k.bx, k.by) == pytest.approx((b_fwd, b_left), abs=1e-13)
+
+
+def test_lpsi_at_zero_range_reports_a_zero_view_angle_rate():
+    """laws._relative at l = 0, ``alpha_dot = 0.0`` -> ``1.0``: with p exactly on the neighbour's centre the
+    direction is taken as East and its rate as 0, so the view-angle error rate reported is
+    0 - omega1 - psi_d' exactly."""
+    own = Own(-1.0, 0.0, 0.0, 1.0, 0.0, 0.0)                   # p = (0, 0)
+    nb = Neighbour(0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0)
+    res = laws.lpsi(own, nb, Desired(3.0), Desired(0.5, 0.125), P, 1.0, LAM)
+    assert res.guard == "lpsi_short_range"
+    assert res.outputs[0] == 0.0 and res.error_rates[1] == -0.25 - 0.125
+
+
+def test_ll_result_carries_its_rates_and_the_drift():
+    """laws.ll: the drift reaches ll_io (``ll_io(..., drift)`` -> drift dropped: the current changes l1', l2'),
+    and the result carries (l1' - l1_d', l2' - l2_d') (-> None)."""
+    own = Own(-1.0, 0.0, 0.3, 1.0, 0.1, 0.05)
+    nb1, nb2 = Neighbour(-4.0, 1.0, 1.0, 0, 0, 0), Neighbour(1.0, -4.0, 1.0, 0, 0, 0)
+    drift = Drift(0.5, 0.75)
+    w1, w2 = Desired(4.0, 0.1), Desired(4.5, -0.2)
+    res = laws.ll(own, nb1, nb2, w1, w2, P, 1.0, LAM, drift=drift)
+    l1, l2, l1d, l2d, *_ = laws.ll_io(own, nb1, nb2, P, 1.0, drift)
+    assert res.outputs == (l1, l2) and res.error_rates == (l1d - 0.1, l2d + 0.2)
+    assert res.error_rates != laws.ll(own, nb1, nb2, w1, w2, P, 1.0, LAM).error_rates
+
+
+def test_ll_goes_neutral_when_only_the_surge_force_overflows():
+    """laws.ll, ``_finite(F, T)`` -> ``_finite(T)``: p = (0, 0) heading East, neighbour 1 straight behind
+    (gamma1 = 0) and neighbour 2 straight to the right (gamma2 = pi/2): S = 1 and F = m11 w1 s2, T = m33 / d
+    w2 c1 decouple (the cross terms are exact zeros), so a desired l13'' of 1e308 overflows F alone."""
+    own = Own(-1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    nb1, nb2 = Neighbour(-4.0, 0.0, 0, 0, 0, 0), Neighbour(0.0, -4.0, 0, 0, 0, 0)
+    res = laws.ll(own, nb1, nb2, Desired(4.0, 0.0, 1e308), Desired(4.0), P, 1.0, LAM)
+    assert res.guard == "non_finite" and (res.F, res.T) == (0.0, 0.0)
+
+
+def test_hold_heading_cancels_the_drift_moment_and_reports_its_fields():
+    """laws.hold_heading (``- drift.N`` -> ``+``; the result's outputs -> None, error rates (r, 0) -> (r, 1)):
+    T = m33 (-2 lam r - lam^2 e) + (m22 - m11) u v + d33 r - N, the same expression evaluated here; the
+    result is exactly (F = 0, T, outputs (theta, u), errors (e, u), rates (r, 0), "hold_heading")."""
+    p, lam = VesselParams(), 0.5
+    own = Own(0.0, 0.0, 0.75, 1.25, 0.25, 0.125)
+    drift = Drift(N=12.0)
+    e = wrap_pi(0.75 - 0.5)
+    T = p.m33 * (-2.0 * lam * own.r - lam * lam * e) + (p.m22 - p.m11) * own.u * own.v + p.d33 * own.r - 12.0
+    res = laws.hold_heading(own, p, 0.5, lam, drift)
+    assert res == laws.LawResult(0.0, T, (0.75, 1.25), (e, 1.25), (0.125, 0.0), "hold_heading")
+
+
+def test_decode_error_messages_name_the_payload_fault():
+    """state_codec.decode messages ("XXempty payloadXX", ``data[0]`` -> ``data[1]``): the reason and the version
+    byte the payload really has."""
+    from usvctl.core.state_codec import MalformedPayload, UnsupportedVersion, decode
+
+    with pytest.raises(MalformedPayload, match=r"^empty payload$"):
+        decode(b"", 0)
+    with pytest.raises(UnsupportedVersion, match=r"^schema version 7, expected 1$"):
+        decode(bytes([7, 0]) + bytes(53), 0)
