@@ -77,7 +77,7 @@ def grid(n: int, columns: int = 6, spacing: float = 5.0, d: float = 1.0) -> tupl
     return boats, shape
 
 
-def fleet_doc(n: int, ports: list[int], mav_port: int | None, rate: float) -> dict:
+def fleet_doc(n: int, ports: list[int], mav_port: int | None, rate: float, compensation: str = "on") -> dict:
     """The grid fleet of n boats (boat 1 a virtual leader on a line East at 1 m/s) on loopback ports."""
     boats, shape = grid(n)
     for b in boats:
@@ -89,7 +89,8 @@ def fleet_doc(n: int, ports: list[int], mav_port: int | None, rate: float) -> di
     return {"name": f"grid-{n}", "fleet": f"grid{n}", "duration": 60, "start": 0.0,
             "origin": {"lat": ORIGIN[0], "lon": ORIGIN[1], "alt": ORIGIN[2]}, "daemon": {"rate_hz": rate},
             "zenoh": {"lease_s": 2.0}, "boats": boats, "shapes": {"grid": shape},
-            "schedule": [{"at": 0, "shape": "grid"}], "tolerance": {"l": 0.05, "angle": 0.01}}
+            "schedule": [{"at": 0, "shape": "grid"}], "tolerance": {"l": 0.05, "angle": 0.01},
+            "compensation": compensation}
 
 
 def proc_cpu_rss(pid: int) -> tuple[float, float]:
@@ -102,14 +103,14 @@ def proc_cpu_rss(pid: int) -> tuple[float, float]:
     return cpu, rss
 
 
-def latency_and_load(seconds: float, rate: float) -> None:
+def latency_and_load(seconds: float, rate: float, compensation: str) -> None:
     zports = free_ports(2)
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(1)
     mav_port = srv.getsockname()[1]
     start = math.floor(time.time())
-    doc = fleet_doc(2, zports, mav_port, rate)
+    doc = fleet_doc(2, zports, mav_port, rate, compensation)
     doc["start"] = float(start)
     with tempfile.TemporaryDirectory() as tmp:
         fleet = Path(tmp) / "fleet.yaml"
@@ -177,12 +178,12 @@ def latency_and_load(seconds: float, rate: float) -> None:
     n = len(lat_samples)
     if n:
         p50, p99 = lat_samples[n // 2] * 1e3, lat_samples[min(n - 1, int(0.99 * n))] * 1e3
-        print(f"telemetry -> command ({n} ticks at {rate:g} Hz): p50 {p50:.2f} ms, p99 {p99:.2f} ms, "
+        print(f"compensation {compensation}: telemetry -> command ({n} ticks at {rate:g} Hz): p50 {p50:.2f} ms, p99 {p99:.2f} ms, "
               f"max {lat_samples[-1] * 1e3:.2f} ms (target p99 < 2 ms)")
     else:
         print("no override received: the daemon did not run (see its log by running it by hand)")
     if cpu0 is not None:
-        print(f"daemon at {rate:g} Hz: CPU {100 * (cpu1 - cpu0) / (w1 - w0):.1f} % of a core, RSS max {rss_max:.0f} MB "
+        print(f"compensation {compensation}: daemon at {rate:g} Hz: CPU {100 * (cpu1 - cpu0) / (w1 - w0):.1f} % of a core, RSS max {rss_max:.0f} MB "
               "(targets < 5 %, < 100 MB)")
 
 
@@ -224,9 +225,13 @@ def main() -> None:
     ap.add_argument("--fleet-seconds", type=float, default=60.0, help="schedule length of each fleet run")
     ap.add_argument("--fleet-repeats", type=int, default=1, help="runs per fleet size (the machine's load varies)")
     ap.add_argument("--skip-latency", action="store_true", help="only the fleet sizes")
+    ap.add_argument("--compensation", nargs="+", choices=("on", "off"), default=["on", "off"],
+                    help="the latency / load run with the estimator and compensated laws (on, the default of a "
+                         "fleet file), the seed's plain laws (off), or both in turn (the default)")
     args = ap.parse_args()
     if not args.skip_latency:
-        latency_and_load(args.seconds, args.rate)
+        for comp in args.compensation:
+            latency_and_load(args.seconds, args.rate, comp)
     if args.fleet_sizes:
         largest_fleet(args.fleet_sizes, args.fleet_seconds, args.fleet_repeats)
 

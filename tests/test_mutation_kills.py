@@ -15,6 +15,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+import test_failsafe_laws as failsafe_laws   # its fleet (tests/ is on the path, as for waiting.py)
+
 from usvctl.config import scenario_from_dict
 from usvctl.core import frames, laws, model
 from usvctl.core.controller import (NEUTRAL, NONE, STOPPED_SPEED, BoatController, ControlOutput, Estimate, Failsafe,
@@ -352,20 +354,9 @@ def test_lpsi_short_range_goes_neutral_on_a_non_finite_turn(field):
 # ==== controller ===============================================================================================
 
 
-FLEET = {   # as tests/test_failsafe_laws.py BASE, with a second shape to command
-    "name": "kills",
-    "duration": 10.0,
-    "defaults": {"d": 1.0, "lambda": [0.4, 0.4],
-                 "vessel": {"m11": 200.0, "m22": 250.0, "m33": 80.0, "d11": 70.0, "d22": 100.0, "d33": 50.0}},
-    "boats": [
-        {"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}},
-        {"id": 2, "law": "lpsi", "neighbours": [1]},
-        {"id": 3, "law": "ll", "neighbours": [1, 2], "side": "left"},
-    ],
-    "shapes": {"start": {2: {"l": 4.0, "psi_deg": -90.0}, 3: {"l": [4.0, 4.0]}},
-               "wide": {2: {"l": 6.0, "psi_deg": -90.0}, 3: {"l": [6.0, 6.0]}}},
-    "schedule": [{"at": 0, "shape": "start"}],
-}
+FLEET = copy.deepcopy(failsafe_laws.BASE)    # the failsafe tests' fleet, with a second shape to command
+FLEET["name"] = "kills"
+FLEET["shapes"]["wide"] = {2: {"l": 6.0, "psi_deg": -90.0}, 3: {"l": [6.0, 6.0]}}
 
 
 def test_measurement_of_a_hull_in_a_current():

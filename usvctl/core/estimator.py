@@ -33,6 +33,7 @@ ATTITUDE of an autopilot), 1-sigma from the fleet file's ``compensation.noise``.
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -66,7 +67,8 @@ class FleetEstimator:
         self.latency_s = latency_s
         self.stamp = math.nan                       # time of the estimate
         self._mean_only = False                     # a forecast carries the mean, not the covariance
-        self._history: list[tuple[float, np.ndarray]] = []   # (acts from, commands (N, 2))
+        self._since: list[float] = []               # when each command sent starts to act (ascending)
+        self._commands: list[np.ndarray] = []       # the commands (N, 2)
         self.model = Plant(vessels, mixers, np.zeros((n, 6)), Water())
         self.model.tau[:] = lag_s
         self.model.current = np.zeros((n, 2))
@@ -183,19 +185,17 @@ class FleetEstimator:
     # ---- the timeline ----------------------------------------------------------------------------------
     def _acting(self, t: float) -> np.ndarray:
         """The commands acting on the water at stamp t (the last sent that has arrived by then)."""
-        cmd = np.zeros((self.n, 2))
-        for since, c in self._history:
-            if since <= t + 1e-9:
-                cmd = c
-            else:
-                break
-        return cmd
+        i = bisect.bisect_right(self._since, t + 1e-9) - 1
+        return self._commands[i] if i >= 0 else np.zeros((self.n, 2))
 
     def sent(self, stamp: float, commands: np.ndarray) -> None:
         """Commands (N, 2) sent at stamp: they act from stamp + latency_s."""
-        self._history.append((stamp + self.latency_s, np.array(commands, dtype=float)))
-        while len(self._history) > 2 and self._history[1][0] <= self.stamp - self.latency_s - 1.0:
-            self._history.pop(0)            # keep what may still act over the latency, and a second more
+        self._since.append(stamp + self.latency_s)
+        self._commands.append(np.array(commands, dtype=float))
+        # the filter and its forecasts only move forward from self.stamp: drop what stopped acting before it
+        keep = bisect.bisect_right(self._since, self.stamp + 1e-9) - 1 if math.isfinite(self.stamp) else 0
+        if keep > 0:
+            del self._since[:keep], self._commands[:keep]
 
     def observe(self, stamp: float, z: np.ndarray, received: np.ndarray | None = None) -> None:
         """Predict to ``stamp`` with the commands that were acting, then correct with z (N, 6)."""
@@ -207,14 +207,11 @@ class FleetEstimator:
     def _advance(self, t0: float, t1: float) -> None:
         """Predict from t0 to t1, switching commands where one that was sent arrives."""
         t = t0
-        for since, _ in self._history + [(t1, None)]:
+        first = bisect.bisect_right(self._since, t0 + 1e-9)
+        for since in self._since[first:bisect.bisect_left(self._since, t1 - 1e-9)] + [t1]:
             if since > t + 1e-9:
-                end = min(since, t1)
-                self.predict(self._acting(t), end - t)
-                t = end
-            if t >= t1 - 1e-9:
-                break
-
+                self.predict(self._acting(t), since - t)
+                t = since
     def forecast(self, to: float) -> FleetEstimator:
         """A copy of this estimator carried from its stamp to ``to`` with the commands already sent (the
         latency's worth that has not reached the water in what was measured); the filter itself is not moved."""
