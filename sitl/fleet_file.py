@@ -7,17 +7,21 @@ Keys read (all others are ignored, so scenario files of ``usvctl`` can be given 
     vessel: {m11, m22, m33, d11, d22, d33}      # defaults for every boat (seed Sec. 4 values if absent)
     actuators: {...}                   # usvctl.core.mixer.mixer_from_config spec; default skid, 1.0 m,
                                        # linear thrusters 400 N forward / 200 N reverse
+    autopilot: {RC1_TRIM: 1520, ...}   # every boat's autopilot parameters at start (sitl.params)
     boats:
       - id: 1                          # int, unique
         initial: {x, y, heading_deg, u?, v?, r?}   # core frame: East, North, CCW from East
         vessel: {...}                  # optional per-boat override (whole or partial)
         actuators: {...}               # optional per-boat mixer spec
+        autopilot: {...}               # optional per-boat parameters, over the fleet's (name by name)
     environment: {...}                 # the water and the sensors: usvctl.core.environment
     sitl: {rate_hz, sysids}            # see sitl.environment
 
 A usvctl scenario or fleet file (one with ``name`` and ``duration``) is resolved by ``usvctl.config``
 instead: its ``defaults``, per-boat ``vessel`` / ``actuators`` and ``initial`` (absolute or
-``slot_offset``) give the same start as ``usvctl sim``. Boats with ``law: virtual`` (a virtual leader,
+``slot_offset``) give the same start as ``usvctl sim``; its ``defaults.autopilot`` and per-boat ``autopilot``
+the parameters as above. Parameter names and ranges are checked by the schema
+(``usvctl.config.schema.AUTOPILOT``). Boats with ``law: virtual`` (a virtual leader,
 not a hull) are skipped. Every error is a ``FleetError`` that names the file and the field.
 """
 
@@ -50,6 +54,7 @@ class BoatSpec:
     vessel: VesselParams
     actuators: dict
     mixer: TwinThrusters | PropellerRudder
+    autopilot: dict = field(default_factory=dict)   # parameter name -> start value (the file's autopilot:)
 
     @property
     def frame(self) -> str:
@@ -125,6 +130,7 @@ def fleet_from_dict(data, source: str = "<fleet>") -> FleetSpec:
     vessel_base = data.get("vessel") or {}
     act_base = data.get("actuators") or DEFAULT_ACTUATORS
     _mixer(act_base, "actuators", fail)
+    ap_base = data.get("autopilot") or {}
     boats: list[BoatSpec] = []
     seen = set()
     for i, raw in enumerate(data["boats"]):
@@ -139,7 +145,8 @@ def fleet_from_dict(data, source: str = "<fleet>") -> FleetSpec:
                  float(init.get("v", 0.0)), float(init.get("r", 0.0)))
         vessel = VesselParams(**{**vessel_base, **(raw.get("vessel") or {})})
         act = raw.get("actuators") or act_base
-        boats.append(BoatSpec(raw["id"], 0, state, vessel, act, _mixer(act, f"{where}.actuators", fail)))
+        boats.append(BoatSpec(raw["id"], 0, state, vessel, act, _mixer(act, f"{where}.actuators", fail),
+                              {**ap_base, **(raw.get("autopilot") or {})}))
     if not boats:
         raise fail("boats", "no boat to simulate (only virtual ones)")
     settings = _settings(data.get("sitl"), data.get("environment"))
@@ -157,11 +164,14 @@ def _from_scenario(data: dict, source: str, fail) -> FleetSpec:
     except ConfigError as err:
         raise FleetError(str(err)) from None
     boats = []
+    ap_base = (sc.raw.get("defaults") or {}).get("autopilot") or {}
     for k, b in enumerate(sc.boats):
         if b.law == "virtual":
             continue
         act = b.truth_actuators or DEFAULT_ACTUATORS     # the SITL is the water: it flies the real hull
-        boats.append(BoatSpec(b.id, 0, tuple(b.initial), b.truth_vessel, act, _mixer(act, f"boats[{k}].actuators", fail)))
+        autopilot = {**ap_base, **(sc.raw["boats"][k].get("autopilot") or {})}
+        boats.append(BoatSpec(b.id, 0, tuple(b.initial), b.truth_vessel, act,
+                              _mixer(act, f"boats[{k}].actuators", fail), autopilot))
     if not boats:
         raise fail("boats", "no boat to simulate (only virtual ones)")
     settings = _settings(sc.raw.get("sitl"), sc.raw.get("environment"))

@@ -69,6 +69,8 @@ class Boat:
         self.mav, self.sink = new_encoder(spec.sysid, 1)
         fwd, rev = spec.thrust_limits
         self.params = Params(param_table(spec.sysid, spec.frame, fwd, rev, sim.settings.env.thruster_tau_s))
+        for name, value in spec.autopilot.items():     # the fleet file's autopilot: block, before the autopilot boots
+            self.params.configure(name, float(value))
         self.ap = Autopilot(self.params, spec.frame)
         self.streams = telemetry.Streams(sim.dt_us)
         self.pending: collections.deque = collections.deque()  # (due_us, frame) under latency

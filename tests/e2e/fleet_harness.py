@@ -464,8 +464,8 @@ class LocalFleet:
                 "lease_s": z.get("lease_s", 10.0)}
 
     # ---- running
-    def start(self, daemon_overrides: dict[int, dict] | None = None) -> None:
-        """Start everything, wait until every daemon reports mode running and ticks.
+    def start(self, daemon_overrides: dict[int, dict] | None = None, wait_boats: list[int] | None = None) -> None:
+        """Start everything, wait until every daemon (or those of ``wait_boats``) reports mode running and ticks.
 
         ``daemon_overrides`` {boat: {key: value}} gives that boat's daemon its own copy of the fleet file
         with those ``daemon:`` policy keys changed (e.g. ``disarm_on_exit``)."""
@@ -495,7 +495,7 @@ class LocalFleet:
         def running():
             self._check_alive()
             return all((d := self.status.latest(b)) is not None and d["mode"] == "running" and d["ticks"] > 0
-                       for b in self.real)
+                       for b in (self.real if wait_boats is None else wait_boats))
         wait_for(running, "every daemon running", 0.2)
 
     def _check_alive(self, allowed_dead: tuple[str, ...] = ()) -> bool:

@@ -9,6 +9,8 @@ What it does, as ArduPilot expects a companion computer to behave:
   MAV_CMD_SET_MESSAGE_INTERVAL (GLOBAL_POSITION_INT, ATTITUDE; SYSTEM_TIME at 1 Hz);
 - turns telemetry (NED, yaw clockwise from North, body FRD, 1e-7 deg, cm/s) into the core's
   ``Measurement`` (ENU plane of the fleet origin via pymap3d, ``usvctl.core.frames.core_from_nav``);
+- reads parameters by name with PARAM_REQUEST_READ (``read_params``: a few in flight at once, the unanswered
+  asked again, what never answered reported missing);
 - commands the thrusters through RC_CHANNELS_OVERRIDE (channel 1 steering, channel 3 throttle; 0
   releases a channel) or MANUAL_CONTROL, and sets MANUAL / HOLD and arms through COMMAND_LONG.
 
@@ -21,7 +23,8 @@ import math
 import os
 import socket
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -35,6 +38,10 @@ STREAMS = (MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAV.MAVLINK_MSG_ID_ATTITUDE) 
 CLOCK_STREAM_HZ = 1.0   # SYSTEM_TIME only maps boot time to Unix time: once a second is plenty
 RECV_CHUNK = 65536     # bytes per socket read in poll()
 LINK_TIMEOUT_S = 2.0   # no heartbeat for this long (autopilot time or wall time): the link is lost
+PARAM_TIMEOUT_S = 5.0  # a parameter not answered by then is missing (ArduPilot answers within tens of ms)
+PARAM_RETRY_S = 1.0    # a request unanswered this long is sent again (a lost frame, a full queue)
+PARAM_WINDOW = 8       # requests in flight at once: ArduPilot queues 20 for all its links and 5 replies
+#                        (libraries/GCS_MAVLink/GCS_Param.cpp param_requests(20), param_replies(5))
 
 
 @dataclass
@@ -71,6 +78,16 @@ class Telemetry:
         return self.boot_s + self.unix_at_boot_s
 
 
+@dataclass
+class ParamRead:
+    """The answer to ``read_params``: finite values by name, the names that never answered (in the order asked),
+    and the names that answered only with a value that is not a finite number (also missing)."""
+
+    values: dict[str, float] = field(default_factory=dict)
+    missing: list[str] = field(default_factory=list)
+    odd: dict[str, float] = field(default_factory=dict)
+
+
 class AutopilotLink:
     """One autopilot over pymavlink; ``poll()`` reads what arrived, the ``send_*`` methods command it."""
 
@@ -97,6 +114,7 @@ class AutopilotLink:
         self.last_heartbeat_boot_s = math.nan
         self.last_heartbeat_wall = math.nan
         self.acks: dict[int, int] = {}
+        self.params: dict[str, float] = {}      # every PARAM_VALUE of the autopilot's component, by name
 
     # ---- receiving --------------------------------------------------------------------------------------
     def poll(self, max_messages: int = 500) -> int:
@@ -176,6 +194,11 @@ class AutopilotLink:
                 tm.unix_at_boot_s = tm.unix_s - msg.time_boot_ms * 1e-3
         elif kind == "COMMAND_ACK":
             self.acks[msg.command] = msg.result
+        elif kind == "PARAM_VALUE":
+            if msg.get_srcComponent() != self.target_component:   # a camera's or a gimbal's parameter
+                self.counters["other_component"] += 1
+            else:
+                self.params[_param_name(msg.param_id)] = float(msg.param_value)
         return 0
 
     def wait_heartbeat(self, timeout_s: float) -> bool:
@@ -223,6 +246,47 @@ class AutopilotLink:
         self._command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_SYSTEM_TIME,
                       int(round(1e6 / min(rate_hz, CLOCK_STREAM_HZ))))
 
+    def read_params(self, names: list[str], timeout_s: float = PARAM_TIMEOUT_S, retry_s: float = PARAM_RETRY_S,
+                    idle: Callable[[], bool | None] | None = None) -> ParamRead:
+        """The autopilot's values of ``names``, by PARAM_REQUEST_READ (by name, param_index -1).
+
+        Up to PARAM_WINDOW requests are in flight; one unanswered for ``retry_s`` is sent again; after
+        ``timeout_s`` (wall time: a network wait) what has not answered is ``missing``. A name the autopilot does
+        not have is never answered (ArduPilot's ``param_io_timer`` drops it): missing, like a lost one. A PARAM_VALUE
+        that is not a finite number is kept out of ``values`` (``odd``, and missing unless a finite one follows).
+        ``idle()`` runs between reads (the daemon serves its bus and heartbeat); if it returns True, or the link
+        fails, the read stops early with what it has. Raises OSError if a request cannot be sent."""
+        for n in names:
+            self.params.pop(n, None)        # only answers to these requests count
+        start = time.monotonic()
+        sent: dict[str, float] = {}
+        odd: dict[str, float] = {}
+        pending = list(dict.fromkeys(names))
+        while pending:
+            now = time.monotonic()
+            if now - start >= timeout_s:
+                break
+            flying = sum(1 for n in pending if n in sent and now - sent[n] < retry_s)
+            for n in pending:
+                if flying >= PARAM_WINDOW:
+                    break
+                if n not in sent or now - sent[n] >= retry_s:
+                    self.conn.mav.param_request_read_send(self.target_system or 1, self.target_component,
+                                                          n.encode("ascii"), -1)
+                    sent[n] = now
+                    flying += 1
+            self.wait_readable(0.02)
+            self.poll()
+            for n in pending:
+                v = self.params.get(n)
+                if v is not None and not math.isfinite(v):
+                    odd[n] = self.params.pop(n)
+            pending = [n for n in pending if n not in self.params]
+            if self.broken or (idle is not None and idle()):
+                break
+        values = {n: self.params[n] for n in names if n in self.params}
+        return ParamRead(values, [n for n in dict.fromkeys(names) if n not in values], odd)
+
     def set_mode(self, name: str) -> None:
         """MAV_CMD_DO_SET_MODE with a Rover custom mode (MANUAL, HOLD, ...)."""
         self._command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODES[name])
@@ -239,11 +303,13 @@ class AutopilotLink:
     def release_overrides(self) -> None:
         self.conn.mav.rc_channels_override_send(self.target_system or 1, self.target_component, 0, 0, 0, 0, 0, 0, 0, 0)
 
-    def send_manual_control_pwm(self, ch1: int, ch3: int) -> None:
-        """MANUAL_CONTROL carrying the pulses ch1 (steering) and ch3 (throttle): ArduPilot maps y, z in
-        +-1000 linearly onto RC_MIN..RC_MAX (1000-2000 us by default), so y = 2 (ch1 - 1500)."""
-        y = max(-1000, min(1000, 2 * (int(ch1) - 1500)))
-        z = max(-1000, min(1000, 2 * (int(ch3) - 1500)))
+    def send_manual_control_pwm(self, ch1: int, ch3: int, steering_range: tuple[int, int] = (1000, 2000),
+                                throttle_range: tuple[int, int] = (1000, 2000)) -> None:
+        """MANUAL_CONTROL carrying the pulses ch1 (steering) and ch3 (throttle). ArduPilot maps y, z in +-1000
+        onto the channel's RCn_MIN..RCn_MAX (``GCS_MAVLINK::manual_override``: pwm = min + (max - min) (v + 1000)
+        / 2000, truncated); the smallest v that gives the pulse is v = ceil(2000 (pwm - min) / (max - min)) - 1000
+        (exact while max - min <= 2000 us), on the default 1000-2000 us y = 2 (ch1 - 1500)."""
+        y, z = _manual_axis(ch1, *steering_range), _manual_axis(ch3, *throttle_range)
         self.conn.mav.manual_control_send(self.target_system or 1, 0, y, z, 0, 0)
 
     def _command(self, command: int, *params: float) -> None:
@@ -311,6 +377,20 @@ def implausible(msg, tm: Telemetry) -> str | None:
     if ahead:
         return "time_boot_ms far ahead of the newest sample"
     return None
+
+
+def _manual_axis(pwm: int, lo: int, hi: int) -> int:
+    """The MANUAL_CONTROL axis value in [-1000, 1000] that ArduPilot turns into ``pwm`` on a channel of range lo..hi."""
+    if hi <= lo:
+        return 0
+    return max(-1000, min(1000, -((-2000 * (int(pwm) - lo)) // (hi - lo)) - 1000))
+
+
+def _param_name(raw) -> str:
+    """A PARAM_VALUE's param_id as text (pymavlink gives str, or bytes; up to the first NUL)."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).split("\x00", 1)[0]
 
 
 def _nan_to(x: float, default: float) -> float:

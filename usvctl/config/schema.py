@@ -2,8 +2,8 @@
 
 One schema serves usvctl and the SITL alike: the scenario (``SCENARIO``) with its water (``ENVIRONMENT``,
 ``TRUTH``, ``COMPENSATION``) and deployment sections (``ZENOH``, ``DAEMON``, ``SITL``, per-boat ``mavlink`` /
-``zenoh``), the SITL's own fleet files (``SITL_FLEET``), and the formation command that travels on the
-bus (``FORMATION_COMMAND``).
+``zenoh``, the simulated autopilots' parameters ``AUTOPILOT``), the SITL's own fleet files (``SITL_FLEET``), and
+the formation command that travels on the bus (``FORMATION_COMMAND``).
 
 Structure only: types, ranges, required and unknown keys. What needs the whole file (neighbours that
 exist, cycles, singular l-l places, files that exist) is checked by the code that resolves it.
@@ -17,6 +17,8 @@ import math
 import re
 
 import jsonschema
+
+from usvctl.core.ardupilot_params import rover_params
 
 _num = {"type": "number"}
 _pos = {"type": "number", "exclusiveMinimum": 0}
@@ -125,6 +127,13 @@ SITL = _obj({
                "additionalProperties": False},
 })
 
+# ---- the SITL's autopilot parameters (usvctl.core.ardupilot_params), per boat or as the fleet's default ----
+# ArduPilot's names and ranges; integer parameters (AP_Int8 / AP_Int16) take whole numbers. Not here: the SITL's
+# SYSID_THISMAV (sitl.sysids) and SIM_* (the actuators and environment blocks). On the water the daemon reads the
+# autopilot's own; usvctl sim and check model no autopilot.
+AUTOPILOT = _obj({p.name: {"type": "integer" if p.integer else "number", "minimum": p.lo, "maximum": p.hi}
+                  for p in rover_params("skid")})
+
 ORIGIN = _obj({"lat": _range(-90, 90), "lon": _range(-180, 180), "alt": _range(-1e4, 1e5)}, ("lat", "lon"))
 
 BOAT = _obj({
@@ -141,6 +150,7 @@ BOAT = _obj({
     "mavlink": _text,
     "zenoh": BOAT_ZENOH,
     "truth": TRUTH,
+    "autopilot": AUTOPILOT,
 }, ("id", "law"))
 
 SHAPE_VALUES = _obj({"l": {"oneOf": [_pos, _pair_pos]}, "psi_deg": _num})
@@ -154,7 +164,8 @@ SCENARIO = _obj({
                  "evaluation": {"enum": ["zoh", "continuous"]}, "record_every": {"type": "integer", "minimum": 1},
                  "warmup_s": _nonneg}),
     "tolerance": _obj({"l": _pos, "angle": _pos}),
-    "defaults": _obj({"vessel": VESSEL, "d": _pos, "lambda": _pair_pos, "actuators": ACTUATORS}),
+    "defaults": _obj({"vessel": VESSEL, "d": _pos, "lambda": _pair_pos, "actuators": ACTUATORS,
+                      "autopilot": AUTOPILOT}),
     "boats": {"type": "array", "items": BOAT, "minItems": 1},
     "shapes": {"type": "object", "minProperties": 1,
                "additionalProperties": {"type": "object", "patternProperties": {"^[0-9]+$": SHAPE_VALUES},
@@ -183,10 +194,12 @@ SITL_FLEET = {
     "type": "object",
     "properties": {
         "origin": ORIGIN, "vessel": VESSEL, "actuators": ACTUATORS, "sitl": SITL, "environment": ENVIRONMENT,
+        "autopilot": AUTOPILOT,
         "boats": {"type": "array", "minItems": 1, "items": {
             "type": "object", "required": ["id"],
             "properties": {
                 "id": {"type": "integer"}, "law": {"type": "string"}, "vessel": VESSEL, "actuators": ACTUATORS,
+                "autopilot": AUTOPILOT,
                 "initial": _obj({"x": _num, "y": _num, "heading_deg": _num, "u": _num, "v": _num, "r": _num},
                                 ("x", "y", "heading_deg")),
             },

@@ -12,6 +12,17 @@ and queries are taken from the bus in the same loop, so nothing else ever touche
 ``AutopilotLink.poll`` -> ``Telemetry.measurement`` -> ``FleetEstimator.observe`` -> ``BoatController.step`` ->
 ``OutputShaper.override`` -> ``AutopilotLink.send_rc_override``.
 
+At connect, before it arms, the daemon reads the autopilot's parameters that shape its commands (RC1 / RC3
+calibration, SERVO1 / SERVO3 ranges and functions, MOT_*, FRAME_CLASS: ``core.ardupilot_rc.SETTING_NAMES``) with
+PARAM_REQUEST_READ and builds its output shaping from them. An autopilot set up in a way the daemon cannot
+drive (``AutopilotSettings.problems``) is refused: never armed, no override, mode ``refused`` with the reasons
+in the status and an error in the log; the parameters are read again every REFUSED_RETRY_S on the same link
+(a ground station may fix them; FRAME_CLASS and SERVOn_FUNCTION need a reboot, i.e. a new link) and the boat
+flies once they can be driven. Parameters that do not answer within ``PARAM_TIMEOUT_S`` (an autopilot or
+router that does not serve parameters) take ArduPilot's defaults, the behaviour before this check, with a
+warning in the log and the status: refusing them would ground every boat behind such a link, while the
+defaults are what the autopilot ships with.
+
 Beyond the controller's failsafes (``core.controller``), the daemon's own:
 - ``link_lost``: no autopilot heartbeat for ``heartbeat_timeout_s``: stop sending overrides (the
   autopilot's RC_OVERRIDE_TIME then makes the boat safe), report it, keep trying to reconnect;
@@ -28,10 +39,10 @@ import time
 
 import numpy as np
 
-from usvctl.adapters.mavlink import AutopilotLink
+from usvctl.adapters.mavlink import AutopilotLink, ParamRead
 from usvctl.adapters.zenoh_bus import Bus
 from usvctl.config import Scenario, deploy
-from usvctl.core.ardupilot_rc import OutputShaper
+from usvctl.core.ardupilot_rc import SETTING_NAMES, AutopilotSettings, OutputShaper
 from usvctl.core.controller import BoatController, ControlOutput, Estimate
 from usvctl.core.estimator import FleetEstimator
 from usvctl.core.mixer import TwinThrusters
@@ -40,6 +51,7 @@ from usvctl.service.signals import stop_on_signals
 
 log = logging.getLogger("usvctl.run")
 OPEN_RETRY_LOG_EVERY = 30      # a link that cannot be opened is logged at the first attempt, then every 30th
+REFUSED_RETRY_S = 5.0          # a refused autopilot's parameters are read again this often (wall time)
 
 
 class TickClock:
@@ -78,11 +90,16 @@ class BoatDaemon:
         self.origin = scenario.origin
         self.controller = BoatController(self.boat, scenario.formation, self.start, self.policy.neighbour_timeout_s)
         self.period = 1.0 / self.policy.rate_hz
-        self.shaper = OutputShaper("skid" if isinstance(self.controller.mixer, TwinThrusters) else "rudder")
+        self.frame = "skid" if isinstance(self.controller.mixer, TwinThrusters) else "rudder"
+        self.settings = AutopilotSettings.default(self.frame)   # until the autopilot's are read (each session)
+        self.shaper = self._shaper(self.settings)
+        self.settings_doc: dict = {"source": "none"}  # the settings in use, for the status
+        self.warning = ""               # parameters that did not answer (flown with defaults)
+        self.refusal = ""               # why the autopilot cannot be driven (mode refused)
         self.stop = threading.Event()
         self.link: AutopilotLink | None = None
         self.bus: Bus | None = None
-        self.mode = "starting"          # starting | running (the session), for the status
+        self.mode = "starting"          # starting | running | refused (the session), for the status
         self.link_lost = False
         self.last: ControlOutput | None = None
         self.ticks = 0
@@ -92,6 +109,8 @@ class BoatDaemon:
         self.estimator: FleetEstimator | None = None
         self.unpublishable = 0                         # states the codec refused (non-finite, out of range)
         self._open_failures = 0   # consecutive failures to open the autopilot link (for the log)
+        self._next_beat = self._next_status = 0.0   # wall times of the next heartbeat and status off the control loop
+        self._sent_at = math.nan  # fleet time of the tick whose override was sent last (how long it was in force)
 
     # ---- lifecycle --------------------------------------------------------------------------------------
     def run(self) -> int:
@@ -134,14 +153,15 @@ class BoatDaemon:
             return
         log.info("boat %d: autopilot sysid %s found", self.boat.id, self.link.target_system)
         try:
-            self.link.request_streams(self.policy.rate_hz)
-            if self.policy.take_manual:
-                self.link.set_mode("MANUAL")
-            if self.policy.arm:
-                self.link.arm(True)
-            self.mode, self.link_lost = "running", False
-            self.estimator = self._new_estimator()     # a new link: the boat is estimated afresh
-            self._fly()
+            if self._configure():
+                self.link.request_streams(self.policy.rate_hz)
+                if self.policy.take_manual:
+                    self.link.set_mode("MANUAL")
+                if self.policy.arm:
+                    self.link.arm(True)
+                self.mode, self.link_lost = "running", False
+                self.estimator = self._new_estimator()     # a new link: the boat is estimated afresh
+                self._fly()
         except OSError as exc:  # the link failed while sending (the autopilot closed it, a cable came out)
             log.warning("boat %d: %s", self.boat.id, exc)
         if not self.stop.is_set():
@@ -150,6 +170,69 @@ class BoatDaemon:
             self._publish_status(math.nan)
         self.link.close()
         self.link = None
+
+    # ---- the autopilot's settings ---------------------------------------------------------------------
+    def _configure(self) -> bool:
+        """Read the autopilot's settings and build the shaper from them; True when it can be driven. Refused:
+        mode ``refused``, nothing armed or sent, the parameters read again every REFUSED_RETRY_S until they can
+        be driven; False if the link is lost or we stop first."""
+        while True:
+            read = self.link.read_params(list(SETTING_NAMES), idle=lambda: not self._service())
+            if self.stop.is_set() or not self.link.alive(self.policy.heartbeat_timeout_s):
+                return False
+            settings = self._settings_of(read)
+            problems = settings.problems(self.frame, self.policy.rate_hz)
+            if not problems:
+                self.settings, self.shaper, self.refusal = settings, self._shaper(settings), ""
+                self._sent_at = math.nan
+                log.info("boat %d: autopilot settings (%s): %s", self.boat.id, self.settings_doc["source"],
+                         " ".join(f"{k}={v:g}" for k, v in settings.params().items()))
+                return True
+            if self.refusal != "; ".join(problems):
+                log.error("boat %d: refusing to arm: the autopilot is set up in a way this daemon cannot drive: %s "
+                          "(parameters read again every %g s)", self.boat.id, "; ".join(problems), REFUSED_RETRY_S)
+            self.mode, self.refusal = "refused", "; ".join(problems)
+            self._next_status = 0.0
+            deadline = time.monotonic() + REFUSED_RETRY_S
+            while time.monotonic() < deadline:
+                self.link.wait_readable(0.05)
+                self.link.poll()
+                if not self._service():
+                    return False
+
+    def _shaper(self, settings: AutopilotSettings) -> OutputShaper:
+        """The output shaping of an autopilot so set up, with the thrust curves the mixer allocates for."""
+        mixer = self.controller.mixer
+        curves = (mixer.thruster, mixer.thruster) if isinstance(mixer, TwinThrusters) else (mixer.propeller, None)
+        return OutputShaper(self.frame, settings, curves)
+
+    def _settings_of(self, read: ParamRead) -> AutopilotSettings:
+        """The settings of what the autopilot answered, ArduPilot's defaults for what it did not (with a warning)."""
+        missing = list(read.missing)
+        source = "read" if not missing else ("defaults" if not read.values else "partly read")
+        if missing:
+            odd = f" (not finite: {', '.join(f'{k} = {v}' for k, v in read.odd.items())})" if read.odd else ""
+            self.warning = (f"no answer from the autopilot for {len(missing)} of {len(SETTING_NAMES)} parameters "
+                            f"({', '.join(missing)}){odd}: flown with ArduPilot's defaults for them")
+            log.warning("boat %d: %s", self.boat.id, self.warning)
+        else:
+            self.warning = ""
+        settings = AutopilotSettings.from_params(read.values, self.frame)
+        self.settings_doc = {"source": source, "missing": missing, "values": settings.params()}
+        return settings
+
+    def _service(self) -> bool:
+        """Off the control loop (reading parameters, refused): the bus, a heartbeat and a status once a second;
+        False when the link is lost or we stop."""
+        self._bus_io()
+        wall = time.monotonic()
+        if wall >= self._next_beat:
+            self.link.send_heartbeat()
+            self._next_beat = wall + 1.0
+        if wall >= self._next_status:
+            self._next_status = wall + 1.0
+            self._publish_status(math.nan)
+        return not self.stop.is_set() and self.link.alive(self.policy.heartbeat_timeout_s)
 
     def _fly(self) -> None:
         """The control loop on one live link; returns when the link is lost or we stop."""
@@ -205,7 +288,9 @@ class BoatDaemon:
             ahead = est.forecast(at) if at > now else est
             own = Estimate(ahead.own(0), ahead.drift(0))
         out = self.controller.step(at, own, self.bus.table.views(at))
-        self._send(*out.commands)
+        held = (now - self._sent_at) / self.period if math.isfinite(self._sent_at) else None
+        self._sent_at = now     # the override goes out now and is in force until the next tick's
+        self._send(*out.commands, held=held)
         if est is not None:   # what the ESCs really get, after ArduPilot's roundings
             est.sent(now, np.array([self.shaper.output]))
         p = out.published
@@ -221,15 +306,17 @@ class BoatDaemon:
             self.failsafe_since = at
         self.last, self.ticks, self.tick_time = out, self.ticks + 1, at
 
-    def _send(self, c0: float, c1: float, neutral: bool = False) -> None:
-        """Thruster commands to the autopilot: RC override ch1/ch3 (ArduPilot's chain inverted, rounding shaped)
-        or the same pulses as MANUAL_CONTROL (ArduPilot maps its y, z in +-1000 linearly onto RC 1000-2000 us,
-        then the same dead zone and mix apply)."""
+    def _send(self, c0: float, c1: float, neutral: bool = False, held: float | None = None) -> None:
+        """Thruster commands to the autopilot: RC override ch1/ch3 (ArduPilot's chain inverted on the autopilot's
+        settings, rounding shaped; ``held``: periods the previous override was in force) or the same pulses as
+        MANUAL_CONTROL (ArduPilot maps its y, z in +-1000 linearly onto RCn_MIN..RCn_MAX, then the same dead zone
+        and mix apply)."""
         if neutral:
             self.shaper.reset()
-        ch1, ch3 = self.shaper.override(c0, c1)
+        ch1, ch3 = self.shaper.override(c0, c1, held)
         if self.policy.command == "manual_control":
-            self.link.send_manual_control_pwm(ch1, ch3)
+            st, th = self.settings.steering, self.settings.throttle
+            self.link.send_manual_control_pwm(ch1, ch3, (st.radio_min, st.radio_max), (th.radio_min, th.radio_max))
         else:
             self.link.send_rc_override(ch1, ch3)
 
@@ -237,7 +324,13 @@ class BoatDaemon:
         """Neutral thrust, overrides released, disarm if asked; the bus closes with its context.
 
         If the link was between sessions when the signal came, a fresh one is opened for this (best effort,
-        about a second): the boat must not keep the last thrust until RC_OVERRIDE_TIME runs out."""
+        about a second): the boat must not keep the last thrust until RC_OVERRIDE_TIME runs out. A refused autopilot
+        is left as it is: this daemon never armed or commanded it."""
+        if self.mode == "refused":
+            log.info("boat %d: stopped (the autopilot was refused: nothing sent)", self.boat.id)
+            if self.link is not None:
+                self.link.close()
+            return
         if self.link is None:
             try:
                 self.link = AutopilotLink(self.url)
@@ -267,8 +360,10 @@ class BoatDaemon:
     def _publish_status(self, now: float) -> None:
         out = self.last
         errors = out.result.errors if out is not None else (math.nan, math.nan)
+        reason = "autopilot link lost" if self.link_lost else (out.reason if out else "")
         doc = {"boat": self.boat.id, "mode": self.mode, "law": self.boat.law, "failsafe": self._failsafe(),
-               "reason": "autopilot link lost" if self.link_lost else (out.reason if out else ""),
+               "reason": self.refusal if self.mode == "refused" else reason,
+               "warning": self.warning, "autopilot_settings": self.settings_doc,
                "errors": [None if not math.isfinite(e) else e for e in errors],
                "guard": out.result.guard if out else None, "saturated": out.saturated if out else False,
                "F": out.F if out else 0.0, "T": out.T if out else 0.0, "ticks": self.ticks, "time": now,
