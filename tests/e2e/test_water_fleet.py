@@ -40,6 +40,10 @@ def test_seed6_holds_in_current_wind_model_error_and_lag(tmp_path):
                              {"m11": 200.0, "m22": 250.0, "m33": 80.0, "d11": 70.0, "d22": 100.0, "d33": 50.0}.items()}}
     d["defaults"]["actuators"] = dict(d["defaults"]["actuators"], lag_s=0.2)   # the lag as identified
     d["tolerance"] = {"l": 0.05, "angle": 0.01}
+    # 30 s of warm-up, as offline (tests/test_water.py): the estimators find the current (within 30 s, the
+    # test below) before the formation is judged; 6 s (the daemons' start alone) leaves that transient, with
+    # boats turned over, in the judged window
+    d.setdefault("sim", {})["warmup_s"] = 30.0
     path = tmp_path / "water.yaml"
     path.write_text(yaml.safe_dump(d, sort_keys=False))
     p = fleet_up(path, tmp_path / "run", "--speedup", "2", "--no-figures")

@@ -13,7 +13,9 @@ virtual leader are served first, and a daemon that gets too little CPU shows it 
 which ``fleet up`` reports with the SITL's lag behind the wall clock (``realtime`` in metrics.json).
 
 Time: the SITL's t = 0 is fleet time ``epoch``; the schedule's t = 0 (``start``) is ``warmup`` simulated
-seconds later, time for the daemons to connect. Before it the boats already fly the starting shape.
+seconds later, time for the daemons to connect, or the file's ``sim.warmup_s`` if that is longer (as
+``usvctl sim`` flies it: in a current the daemons' estimators need it to find the water before the
+formation is judged). Before it the boats already fly the starting shape.
 """
 
 from __future__ import annotations
@@ -197,8 +199,12 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
 
 
 def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figures: bool = True,
-             progress: bool = True) -> int:
-    """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise."""
+             progress: bool = True, boat_argv=None, extra: dict | None = None) -> int:
+    """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise.
+
+    ``boat_argv(fleet_file, boat_id)`` is the command line of the process that flies a boat (default
+    ``usvctl run``; a benchmark flies another controller through the same SITL, leader and judgement), and
+    ``extra`` goes into metrics.json beside the run's figures."""
     from usvctl.offline import report
     from usvctl.offline.evaluate import evaluate_trace
     from usvctl.config.deploy import daemon_policy
@@ -212,7 +218,8 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     epoch = math.floor(time.time())
-    warmup = warmup_wall_s(sum(b.law != "virtual" for b in sc.boats)) * speedup
+    # time for the daemons to start, or the file's sim.warmup_s if longer (the estimators find the water)
+    warmup = max(warmup_wall_s(sum(b.law != "virtual" for b in sc.boats)) * speedup, sc.warmup_s)
     start = epoch + warmup
     doc, base, (clock_port, monitor_port) = local_fleet(sc, epoch, start, duration)
     fleet_file = out / "fleet.resolved.yaml"
@@ -241,8 +248,9 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         for b in sc.boats:
             if b.law != "virtual":
                 name = f"boat{b.id}"
-                procs.start(name, [py, "-m", "usvctl", "run", "--fleet", str(fleet_file), "--boat", str(b.id)],
-                            nice=DAEMON_NICE)
+                argv = (boat_argv(fleet_file, b.id) if boat_argv is not None else
+                        [py, "-m", "usvctl", "run", "--fleet", str(fleet_file), "--boat", str(b.id)])
+                procs.start(name, argv, nice=DAEMON_NICE)
                 daemons.append(name)
         ground = FleetLink(ground_config(load_scenario(fleet_file)))  # asks the boats what they flew
         bar = _bar(duration, progress)
@@ -277,8 +285,9 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         result = evaluate_trace(flown, sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration)
         realtime = watch.summary([b.id for b in sc.boats if b.law != "virtual"])
         doc_metrics = report.write_run(result, out, figures=figures, extra={
-            "realtime": realtime, "estimates": {"columns": ["t", "current_east", "current_north", "force_east",
-                                                            "force_north"], "boats": estimates}})
+            **(extra or {}), "realtime": realtime,
+            "estimates": {"columns": ["t", "current_east", "current_north", "force_east", "force_north"],
+                          "boats": estimates}})
         bad = [bid for bid, m in doc_metrics["boats"].items()
                if m.get("diverged") or any(p["kind"] == "not_converged" for p in m.get("problems", []))]
         print(f"{sc.name}: {duration:g} s on the SITL at x{speedup:g}; wrote {out}/")
