@@ -8,7 +8,6 @@ for the zero-order hold of the 20 Hz controller. No boat may diverge (usvctl.off
 
 from __future__ import annotations
 
-import copy
 import math
 import random
 from pathlib import Path
