@@ -67,7 +67,8 @@ TESTS = [
     "tests/test_config_errors.py", "tests/test_failsafe_laws.py", "tests/test_frames.py", "tests/test_guards.py",
     "tests/test_io_symbolic.py", "tests/test_mavlink_conversion.py", "tests/test_mixer.py",
     "tests/test_sim_faults.py", "tests/test_tick_clock.py", "tests/test_trajectory.py",
-    "tests/links/test_links_codec.py", "tests/links/test_ardupilot_rc.py", "tests/sitl/test_sitl_motors_ugv.py",
+    "tests/links/test_links_codec.py", "tests/links/test_ardupilot_rc.py", "tests/links/test_autopilot_settings.py",
+    "tests/sitl/test_sitl_motors_ugv.py",
     "tests/test_mutation_kills.py",
 ]
 # Closed-loop simulations of whole scenarios, seconds each (see the module docstring).

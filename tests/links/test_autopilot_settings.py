@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from usvctl.core import ardupilot_params as ap
@@ -149,6 +149,7 @@ def _float_error(expo: float) -> float:
 
 
 @given(st.floats(-100.0, 100.0, allow_nan=False), st.sampled_from([0, 1, 5, 20]), expos)
+@example(10.0, 20, 0.0)    # the midpoint of MOT_THR_MIN 20's jump, where hypothesis once found the tie
 def test_unscaled_throttle_round_trips_scaled_throttle(y, thr_min, expo):
     """scaled_throttle(unscaled_throttle(y)) = y wherever ArduPilot can make y, to floating point; in the jump
     (0, y0) of MOT_THR_MIN, the nearer of 0 and y0 (the inverse gives 0 or a throttle 1e-6 % above it)."""
@@ -158,6 +159,8 @@ def test_unscaled_throttle_round_trips_scaled_throttle(y, thr_min, expo):
     y0 = scaled_throttle(1e-12, thr_min, expo)      # the smallest output a throttle above 0 makes
     if abs(y) >= y0 or thr_min == 0:
         assert abs(back - y) <= _float_error(expo), (y, x, back)
+    elif abs(abs(y) - 0.5 * y0) <= 1e-9 * y0:    # the jump's midpoint (y0 here carries 1e-12 of throttle):
+        assert back == 0.0 or abs(abs(back) - y0) <= 1e-4, (y, x, back, y0)    # 0 and y0 are equally near
     else:
         nearest = 0.0 if abs(y) < 0.5 * y0 else math.copysign(y0, y)
         assert abs(back - nearest) <= 1e-4, (y, x, back, y0)     # 1e-6 % of throttle through a slope < 2.5
