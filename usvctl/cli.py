@@ -1,4 +1,4 @@
-"""The ``usvctl`` command line (argparse): ``sim`` and ``check`` on scenario files.
+"""The ``usvctl`` command line (argparse): ``sim`` and ``check`` on scenario files, the services, ``identify``.
 
 Exit status: 0 success, 1 ``check`` predicts a failure, 2 bad command line or configuration.
 """
@@ -15,6 +15,7 @@ from usvctl.config import ConfigError, load_scenario
 EPILOG = """examples:
   usvctl sim config/scenarios/seed-4.3a-rect-to-triangle.yaml --out runs/4.3a
   usvctl check config/scenarios/seed-4.3b-triangle-to-rect.yaml
+  usvctl identify runs/4.3a/trace.csv --boat 3 --from 10 --out boat3.yaml
 """
 
 
@@ -113,6 +114,26 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--start", type=float, help="fleet time of the schedule's t = 0 (default: the file's start)")
     ev.add_argument("--out", type=Path, required=True, help="output folder")
     ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+    ident = sub.add_parser(
+        "identify", help="estimate one boat's seed Eq. 1 parameters (m11 .. d33) from a trace.csv",
+        description="Fit seed Eq. 1 (m11 u' = F + m22 v r - d11 u, m22 v' = -m11 u r - d22 v, "
+                    "m33 r' = T - (m22 - m11) u v - d33 r) to one boat of a trace.csv (usvctl sim's or "
+                    "usv-sitl --trace's) by linear least squares on the equations integrated over 4 s windows "
+                    "(no differentiated velocities), and print each parameter with its 95 % interval and "
+                    "the problems found; write the estimates as a fleet file's vessel: block.",
+        epilog="assumptions: u, v are velocities through the water (the simulators write them so; a field trace must "
+               "have the current removed), F and "
+               "T are the forces really applied (they fix the scale: from PWM commands alone the masses and the "
+               "thrust gain are known only up to a common factor), the hull follows Eq. 1 (linear damping, no "
+               "wind), and the run excites it (a zig-zag in T with steps in F; a straight line at constant "
+               "thrust is reported as a problem). The intervals assume white residuals and are optimistic "
+               "otherwise. Exit status: 0 no problem, 1 estimates written with problems, 2 bad input.")
+    ident.add_argument("trace", type=Path, metavar="TRACE.csv", help="trace.csv (columns t, then x_K .. T_K per boat K)")
+    ident.add_argument("--boat", type=int, required=True, metavar="K", help="the boat id K of the trace's columns")
+    ident.add_argument("--from", dest="t_from", type=float, metavar="S", help="start of the span used [s of the trace's t]")
+    ident.add_argument("--to", dest="t_to", type=float, metavar="S", help="end of the span used [s of the trace's t]")
+    ident.add_argument("--out", type=Path, metavar="VESSEL.yaml", help="write the vessel: YAML here (default: to stdout, after the table)")
 
     fleet = sub.add_parser("fleet", help="run a whole fleet locally: SITL + one daemon per boat + virtual leader")
     fleet_sub = fleet.add_subparsers(dest="fleet_command", required=True, metavar="ACTION")
@@ -294,6 +315,21 @@ def cmd_router(args) -> int:
     return run_router(cfg)
 
 
+def cmd_identify(args) -> int:
+    from usvctl.offline.identify import identify_trace, table_lines, vessel_yaml
+
+    res = identify_trace(args.trace, args.boat, args.t_from, args.t_to)
+    for line in table_lines(res):
+        print(line)
+    text = vessel_yaml(res)
+    if args.out:
+        args.out.write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text, end="")
+    return 1 if res.problems else 0
+
+
 def cmd_fleet(args) -> int:
     from usvctl.service.fleet_up import fleet_up
 
@@ -304,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"sim": cmd_sim, "check": cmd_check, "run": cmd_run, "leader": cmd_leader,
-                "fleet": cmd_fleet, "evaluate": cmd_evaluate,
+                "fleet": cmd_fleet, "evaluate": cmd_evaluate, "identify": cmd_identify,
                 "formation": cmd_formation, "relay": cmd_relay, "router": cmd_router}[args.command](args)
     except ValueError as exc:  # ConfigError and the daemon's own refusals
         print(f"usvctl: error: {exc}", file=sys.stderr)
