@@ -128,8 +128,11 @@ def test_a_straight_line_at_constant_thrust_is_reported_not_fitted():
     text = " ".join(res.problems)
     assert "poor excitation" in text
     for p in ("m22", "m33", "d22", "d33"):
-        assert p in text
+        assert p in text and math.isnan(res.estimate[p])
     assert math.isinf(res.condition)
+    # what the run does excite, the surge equation on its transient, is still fitted
+    for p in ("m11", "d11"):
+        assert res.estimate[p] == pytest.approx(getattr(TRUTH, p), rel=1e-3)
 
 
 def test_a_steady_turn_is_reported_not_fitted():
@@ -184,7 +187,9 @@ def test_cli_reports_a_poorly_excited_boat_with_status_1(trace, capsys):
     assert cli.main(["identify", str(trace), "--boat", "4"]) == 1
     out = capsys.readouterr().out
     assert "problem: poor excitation" in out
-    assert "# problem: poor excitation" in out and "vessel:" in out   # the YAML says so too
+    assert "# problem: poor excitation" in out   # the YAML says so too, and holds only what was excited
+    doc = yaml.safe_load(out[out.index("# problem:"):])
+    assert set(doc["vessel"]) == {"m11", "d11"}
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -16,7 +16,9 @@ fixes only the ratios m11 : m22 : d22); the known F and T fix the scale. From an
 only PWM commands the thrust gain and the masses are identifiable only up to a common factor (Eq. 1 is
 homogeneous in (m, d, F, T)): one anchor, a known mass or a known thrust curve, is needed.
 
-The windows are disjoint (they share no sample), so white measurement noise gives independent windows.
+F and T are integrated by the same rule, as samples of continuous signals: a zero-order hold's step
+between two samples costs h/2 times the step in the window holding it (``usvctl sim``'s traces show it as a
+larger surge residual). The windows are disjoint (they share no sample), so white measurement noise gives independent windows.
 The equations are weighted by the inverse of their residual standard deviation (a first unweighted solve
 gives it), since the three differ in units and noise. The standard errors and 95 % intervals come from
 the residual variance and (A^T W A)^-1: they assume white, independent residuals and are optimistic
@@ -56,7 +58,7 @@ ZERO_COLUMN = 1e-9
 class Identification:
     """Estimates of theta in PARAM_NAMES order, their standard errors and 95 % intervals, and what is wrong."""
 
-    estimate: dict[str, float]
+    estimate: dict[str, float]                 # NaN for a parameter the run does not excite at all
     std_error: dict[str, float]
     interval95: dict[str, tuple[float, float]]
     residual_rms: tuple[float, float, float]   # per equation (surge N s, sway N s, yaw N m s), unweighted
@@ -68,7 +70,7 @@ class Identification:
     def relative_half_interval(self, name: str) -> float:
         lo, hi = self.interval95[name]
         est = self.estimate[name]
-        return (hi - lo) / 2 / abs(est) if est != 0 else float("inf")
+        return (hi - lo) / 2 / abs(est) if est != 0 and np.isfinite(est) else float("inf")
 
 
 def _cumtrapz(t: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -151,11 +153,11 @@ def identify(t, u, v, r, F, T, window_s: float = DEFAULT_WINDOW_S) -> Identifica
     res = (rhs - A @ theta).reshape(W, 3)
     rms_final = tuple(float(x) for x in np.sqrt(np.mean(res ** 2, axis=0)))
 
+    # the excited parameters' own sub-problem: on a straight line m11 and d11 still get an interval
     sv = np.linalg.svd(As, compute_uv=False)
-    condition = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
-    if dead.any():
-        condition = float("inf")
-    if condition > MAX_CONDITION:
+    cond_live = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    condition = float("inf") if dead.any() else cond_live
+    if np.isfinite(condition) and condition > MAX_CONDITION:
         problems.append(f"poor excitation: condition number of the scaled regressor {condition:.3g} > "
                         f"{MAX_CONDITION:g}; the parameters cannot be told apart by this run")
 
@@ -163,9 +165,10 @@ def identify(t, u, v, r, F, T, window_s: float = DEFAULT_WINDOW_S) -> Identifica
     dof = max(1, 3 * W - int(live.sum()))
     s2 = float(wres @ wres) / dof
     se = np.full(6, np.inf)
-    if np.isfinite(condition):
+    if np.isfinite(cond_live):
         cov_s = np.linalg.inv(As.T @ As) * s2
         se[live] = np.sqrt(np.diag(cov_s)) / scale
+    theta = np.where(live, theta, np.nan)   # a parameter the run did not excite has no estimate
     est = {p: float(x) for p, x in zip(PARAM_NAMES, theta)}
     for p, x in zip(PARAM_NAMES, theta):
         if np.isfinite(se[PARAM_NAMES.index(p)]) and x <= 0:
@@ -175,7 +178,7 @@ def identify(t, u, v, r, F, T, window_s: float = DEFAULT_WINDOW_S) -> Identifica
         std_error={p: float(s) for p, s in zip(PARAM_NAMES, se)},
         interval95={p: (float(x - Z95 * s), float(x + Z95 * s)) for p, x, s in zip(PARAM_NAMES, theta, se)},
         residual_rms=rms_final, n_samples=n, n_windows=W, condition=condition, problems=problems)
-    loose = [p for p in PARAM_NAMES if live[PARAM_NAMES.index(p)] and np.isfinite(condition)
+    loose = [p for p in PARAM_NAMES if live[PARAM_NAMES.index(p)]
              and out.relative_half_interval(p) > MAX_RELATIVE_HALF_INTERVAL]
     if loose:
         problems.append(f"poorly determined: {', '.join(loose)} (95 % half-interval above "

@@ -6,6 +6,7 @@ body velocities u, v through the water, r, and the applied F and T: everything t
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -26,14 +27,20 @@ def identify_trace(path: Path, boat: int, t_from: float | None = None, t_to: flo
     """Identify boat ``boat`` of trace ``path`` over t_from <= t <= t_to; ValueError names what is wrong."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"{path}: no such trace file")
+        raise ValueError(f"{path}: no such trace file" + (" (a folder)" if path.is_dir() else ""))
     try:
-        header, table = read_trace(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)   # loadtxt's "no data": answered below
+            header, table = read_trace(path)
     except ValueError as exc:
         raise ValueError(f"{path}: not a trace.csv ({exc})") from None
     col = {name: k for k, name in enumerate(header)}
     if "t" not in col:
         raise ValueError(f"{path}: not a trace.csv (no t column)")
+    if table.size == 0:
+        raise ValueError(f"{path}: too few rows: the trace holds none")
+    if table.shape[1] != len(header):
+        raise ValueError(f"{path}: not a trace.csv ({table.shape[1]} values a row for {len(header)} columns)")
     ids = sorted({int(n.split("_", 1)[1]) for n in header if n.startswith("u_") and n[2:].lstrip("-").isdigit()})
     names = [f"{f}_{boat}" for f in ("u", "v", "r", "F", "T")]
     if any(n not in col for n in names):
@@ -64,6 +71,9 @@ def table_lines(res: Identification) -> list[str]:
     for p in PARAM_NAMES:
         lo, hi = res.interval95[p]
         rel = res.relative_half_interval(p)
+        if not np.isfinite(res.estimate[p]):
+            lines.append(f"{p:<10} {'not excited':>11}")
+            continue
         lines.append(f"{p:<10} {res.estimate[p]:>11.5g} {f'[{lo:.5g}, {hi:.5g}]':>25} {f'±{rel:.1%}':>9}")
     s, w, y = res.residual_rms
     lines.append(f"{res.n_samples} samples in {res.n_windows} windows; condition number {res.condition:.3g}; "
@@ -73,7 +83,8 @@ def table_lines(res: Identification) -> list[str]:
 
 
 def vessel_yaml(res: Identification) -> str:
-    """A fleet file's ``vessel:`` block of the estimates."""
-    block = {p: float(f"{res.estimate[p]:.6g}") for p in PARAM_NAMES}
+    """A fleet file's ``vessel:`` block of the estimates (a parameter not excited is left out, so the fleet
+    file's default stands), the problems as comments above it."""
+    block = {p: float(f"{res.estimate[p]:.6g}") for p in PARAM_NAMES if np.isfinite(res.estimate[p])}
     notes = "".join(f"# problem: {p}\n" for p in res.problems)
     return notes + yaml.safe_dump({"vessel": block}, sort_keys=False, default_flow_style=None)
