@@ -44,8 +44,8 @@ def simulate(vessel: VesselParams, F, T, every_s: float, duration: float = DURAT
     """(t, states (K, 6), F (K,), T (K,)) of one hull of the core plant under F(t), T(t) evaluated at every
     RK4 stage, sampled every every_s."""
     plant = Plant([vessel], [None], [0.0, 0.0, 0.0, u0, 0.0, 0.0])
-    sub = int(round(every_s / INNER_DT))
-    n = int(round(duration / every_s))
+    sub = round(every_s / INNER_DT)
+    n = round(duration / every_s)
     t, states = [], []
     for k in range(n + 1):
         t0 = k * every_s
@@ -175,7 +175,7 @@ def trace(tmp_path_factory):
 def test_cli_round_trip_through_a_trace(trace, tmp_path):
     out = tmp_path / "vessel.yaml"
     p = subprocess.run([sys.executable, "-m", "usvctl", "identify", str(trace), "--boat", "7", "--from", "5",
-                        "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=remaining())
+                        "--out", str(out)], check=False, cwd=ROOT, capture_output=True, text=True, timeout=remaining())
     assert p.returncode == 0, p.stdout + p.stderr
     assert "95 % interval" in p.stdout and "no problem found" in p.stdout
     vessel = VesselParams(**yaml.safe_load(out.read_text())["vessel"])
@@ -198,9 +198,23 @@ def test_cli_reports_a_poorly_excited_boat_with_status_1(trace, capsys):
     (["{trace}", "--boat", "7", "--from", "10", "--to", "40"], "too few rows: 301 in [10, 40] s"),
     (["{trace}", "--boat", "7", "--from", "50", "--to", "20"], "bad window: --from 50 s must be before --to 20 s"),
     (["{trace}", "--boat", "7", "--from", "500", "--to", "600"], "holds no row of the trace"),
+    (["{header_only}", "--boat", "7"], "too few rows: the trace holds none"),
 ])
 def test_cli_errors_exit_2_naming_the_problem(trace, tmp_path, capsys, argv, message):
-    argv = [a.replace("{trace}", str(trace)) if a != "missing.csv" else str(tmp_path / a) for a in argv]
+    header_only = tmp_path / "header.csv"
+    header_only.write_text(trace.read_text().splitlines()[0] + "\n")
+    argv = [a.replace("{trace}", str(trace)).replace("{header_only}", str(header_only)) if a != "missing.csv"
+            else str(tmp_path / a) for a in argv]
     assert cli.main(["identify", *argv]) == 2
     err = capsys.readouterr().err
     assert message in err, err
+
+
+def test_cli_help_says_what_it_assumes(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["identify", "--help"])
+    assert exit_.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for phrase in ("seed Eq. 1", "integrated over 4 s windows", "through the water", "common factor",
+                   "white residuals"):
+        assert phrase in text, phrase

@@ -83,17 +83,17 @@ def _cumtrapz(t: np.ndarray, f: np.ndarray) -> np.ndarray:
 def window_bounds(t: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (a, b) of disjoint windows of about window_s (a sample belongs to one window only)."""
     h = float(np.median(np.diff(t)))
-    L = max(1, int(round(window_s / h)))
+    L = max(1, round(window_s / h))
     a = np.arange(0, len(t) - L, L + 1)
     return a, a + L
 
 
 def regressor(t, u, v, r, F, T, window_s: float = DEFAULT_WINDOW_S) -> tuple[np.ndarray, np.ndarray, int]:
     """(A (3 W, 6), b (3 W,), W): the integrated Eq. 1 of W windows, rows surge, sway, yaw per window."""
-    I = lambda f: _cumtrapz(t, f)  # noqa: E731
+    I = lambda f: _cumtrapz(t, f)
     Iu, Iv, Ir, Ivr, Iur, Iuv, IF, IT = map(I, (u, v, r, v * r, u * r, u * v, F, T))
     a, b = window_bounds(t, window_s)
-    d = lambda x: x[b] - x[a]  # noqa: E731
+    d = lambda x: x[b] - x[a]
     W = len(a)
     zero = np.zeros(W)
     surge = np.stack([d(u), -d(Ivr), zero, d(Iu), zero, zero], axis=1)

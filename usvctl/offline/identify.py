@@ -18,7 +18,7 @@ from usvctl.offline.trace import read_trace
 
 def min_rows(window_s: float, dt: float) -> int:
     """Rows that make enough windows for MIN_DOF residual degrees of freedom (3 equations per window)."""
-    per_window = max(1, int(round(window_s / dt))) + 1
+    per_window = max(1, round(window_s / dt)) + 1
     return ((MIN_DOF + len(PARAM_NAMES) + 2) // 3) * per_window + 1
 
 
