@@ -18,8 +18,8 @@ homogeneous in (m, d, F, T)): one anchor, a known mass or a known thrust curve, 
 
 F and T are integrated by the same rule, as samples of continuous signals: a zero-order hold's step
 between two samples costs h/2 times the step in the window holding it (``usvctl sim``'s traces show it as a
-larger surge residual). The windows are disjoint (they share no sample), so white measurement noise gives independent windows.
-The equations are weighted by the inverse of their residual standard deviation (a first unweighted solve
+larger surge residual). The windows are disjoint (they share no sample), so white measurement noise gives
+independent windows. The equations are weighted by the inverse of their residual standard deviation (a first unweighted solve
 gives it), since the three differ in units and noise. The standard errors and 95 % intervals come from
 the residual variance and (A^T W A)^-1: they assume white, independent residuals and are optimistic
 otherwise (unmodelled dynamics, thruster lag, a current, coloured noise).
@@ -45,7 +45,9 @@ DEFAULT_WINDOW_S = 4.0
 # The 6 columns of the regressor are scaled to unit norm before its condition number is taken, so the number
 # measures excitation and not units. A relative error e of the data (trapezoid error ~1e-4, sensor noise
 # ~1e-3 of the integrals in a well-driven 10 Hz trace) reaches the estimate multiplied by up to cond: above
-# 1e3 the worst-determined direction of theta can be off by order one.
+# 1e3 the worst-determined direction of theta can be off by order one. Sensor noise lifts the small singular
+# values of a poorly excited run (a steady turn: ~3e4 noise-free, ~600 with the tests' noise), so the
+# interval check below is the one that catches it then.
 MAX_CONDITION = 1e3
 # A parameter whose 95 % half-interval exceeds half its estimate is not determined by the run.
 MAX_RELATIVE_HALF_INTERVAL = 0.5
