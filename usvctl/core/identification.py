@@ -20,9 +20,9 @@ F and T are integrated by the same rule, as samples of continuous signals: a zer
 between two samples costs h/2 times the step in the window holding it (``usvctl sim``'s traces show it as a
 larger surge residual). The windows are disjoint (they share no sample), so white measurement noise gives
 independent windows. The equations are weighted by the inverse of their residual standard deviation (a
-first unweighted solve gives it), since the three differ in units and noise. The standard errors and 95 % intervals come from
-the residual variance and (A^T W A)^-1: they assume white, independent residuals and are optimistic
-otherwise (unmodelled dynamics, thruster lag, a current, coloured noise).
+first unweighted solve gives it), since the three differ in units and noise. The standard errors and
+95 % intervals come from the residual variance and (A^T W A)^-1: they assume white, independent residuals
+and are optimistic otherwise (unmodelled dynamics, thruster lag, wind, coloured noise).
 """
 
 from __future__ import annotations
