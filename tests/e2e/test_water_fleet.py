@@ -46,9 +46,7 @@ def test_seed6_holds_in_current_wind_model_error_and_lag(tmp_path):
     d.setdefault("sim", {})["warmup_s"] = 30.0
     path = tmp_path / "water.yaml"
     path.write_text(yaml.safe_dump(d, sort_keys=False))
-    # real time (x1): five estimating daemons need half the CPU of x2, where on a CI host loaded by another job
-    # one daemon ran half its ticks and three boats diverged; the claim is about the water, not the host
-    p = fleet_up(path, tmp_path / "run", "--speedup", "1", "--no-figures")
+    p = fleet_up(path, tmp_path / "run", "--speedup", "2", "--no-figures")
     assert p.returncode == 0, p.stdout + p.stderr[-3000:]
     doc = json.loads((tmp_path / "run" / "metrics.json").read_text())
     for bid, m in doc["boats"].items():

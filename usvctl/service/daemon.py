@@ -55,26 +55,30 @@ REFUSED_RETRY_S = 5.0          # a refused autopilot's parameters are read again
 
 
 class TickClock:
-    """One control tick per period of the autopilot's clock: ``due(now)`` is true for the first sample of
-    each new period [k T, (k + 1) T).
+    """One control tick per period T of the autopilot's clock, on the telemetry's own samples: ``due(now)`` is true
+    for a sample at least T - EARLY after the last tick, and the ticks keep a grid of T so that they never run
+    faster than one per period on average.
 
-    Telemetry stamps are whole milliseconds and often fall exactly on a period boundary (a 20 Hz stream
-    of a 50 Hz autopilot comes at 0, 60, 100, 160, 200 ms); fleet time is epoch + boot time in floating
-    point, so such a sample can land a hair below the boundary. Half a millisecond of slack puts it in
-    the period it belongs to; without it about one tick in five was skipped."""
+    Telemetry does not come on a grid of T: a 20 Hz stream of a 50 Hz autopilot comes every 40 or 60 ms, and its
+    phase is where the stream was last requested (ArduPilot and the SITL restart a stream's schedule at
+    SET_MESSAGE_INTERVAL). Buckets [k T, (k + 1) T) would hold two samples of such a stream in one period and none
+    in the next for one phase in five (40, 100, 140, 200 ms: a 10 Hz controller). Here ``allowed``, the earliest
+    time of the next tick, moves on by T at each tick, or to now + T - EARLY if the tick came later than that
+    (no credit for a gap). So ticks are at least T - EARLY apart, the k-th tick after the first comes no earlier
+    than k T - EARLY after it, and a stream at the rate whose samples are late by less than EARLY ticks on every
+    sample. EARLY = T / 4 holds the 20 ms jitter of a 20 Hz stream on a 50 Hz loop."""
 
-    SLACK_S = 0.5e-3
+    EARLY = 0.25   # of a period
 
     def __init__(self, period: float):
         self.period = period
-        self.last = -math.inf
+        self.allowed = -math.inf
 
     def due(self, now: float) -> bool:
-        k = math.floor((now + self.SLACK_S) / self.period)
-        if k > self.last:
-            self.last = k
-            return True
-        return False
+        if now < self.allowed:
+            return False
+        self.allowed = max(self.allowed + self.period, now + (1.0 - self.EARLY) * self.period)
+        return True
 
 
 class BoatDaemon:
