@@ -64,7 +64,8 @@ CORE = ["laws", "model", "mixer", "frames", "formation", "state_codec", "ardupil
 
 # The fast tests that exercise the core (no processes, no sockets). Missing files are skipped.
 TESTS = [
-    "tests/test_config_errors.py", "tests/test_failsafe_laws.py", "tests/test_frames.py", "tests/test_guards.py",
+    "tests/test_config_errors.py", "tests/test_failsafe_laws.py", "tests/test_formation.py", "tests/test_frames.py",
+    "tests/test_guards.py",
     "tests/test_io_symbolic.py", "tests/test_mavlink_conversion.py", "tests/test_mixer.py",
     "tests/test_sim_faults.py", "tests/test_tick_clock.py", "tests/test_trajectory.py",
     "tests/links/test_links_codec.py", "tests/links/test_ardupilot_rc.py", "tests/links/test_autopilot_settings.py",
