@@ -165,6 +165,36 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                              "mode, only all_well clears them, all together)"),
     "usvctl.core.controller.xǁFailsafeǁall_well__mutmut_4": ("self.fallback is None", "in the reachable states it only "
                                                              "rewrites NONE, '', None, None over the same values"),
+    "usvctl.core.controller.xǁFailsafeǁall_well__mutmut_5": ("self.theta_hold is None", "true only where the first "
+                                                             "two terms are false, i.e. mode NONE and nothing held: it "
+                                                             "rewrites the same values"),
+    "usvctl.core.controller.xǁFailsafeǁfall_back__mutmut_39": ("'XX, XX'.join", "fall_back is entered with exactly one "
+                                                               "unusable neighbour (an l-l boat left with one of two): "
+                                                               "a one-item join has no separator"),
+    "usvctl.core.controller.xǁFailsafeǁusable__mutmut_8": ('"XXlostXX"', "the default status is only compared with "
+                                                           "FRESH: any other text acts as lost"),
+    "usvctl.core.controller.xǁFailsafeǁusable__mutmut_9": ('"LOST"', "as mutant 8"),
+    # laws, l-psi
+    "usvctl.core.laws.x_lpsi__mutmut_86": ("_finite(F, )", "F and T combine the same w1, w2 with cos and sin of one "
+                                           "angle: a non-finite w makes both non-finite (inf, or inf * 0 = NaN)"),
+    # formation
+    "usvctl.core.formation.x_smoothstep5__mutmut_1": ("tau < 0.0", "the quintic is (0, 0, 0) at tau = 0 exactly"),
+    "usvctl.core.formation.x_smoothstep5__mutmut_6": ("tau > 1.0", "the quintic is (1, 0, 0) at tau = 1 exactly"),
+    "usvctl.core.formation.xǁFormationǁtransition_path_length__mutmut_2": ("longest = None", "overwritten by the "
+                                                                           "max below before any use"),
+    "usvctl.core.formation.xǁFormationǁtransition_path_length__mutmut_3": ("longest = 1.0", "as mutant 2"),
+    "usvctl.core.formation.xǁFormationǁtransition_path_length__mutmut_21": ("k / samples, 1.0, 0.0)", "only the "
+                                                                            "places are used: s' and s'' scale rates"),
+    "usvctl.core.formation.xǁFormationǁtransition_path_length__mutmut_22": ("k / samples, 0.0, 1.0)", "as mutant 21"),
+    "usvctl.core.formation.xǁFormationǁtransition_path_length__mutmut_41": ("default=None", "max's default is used "
+                                                                            "only with no follower, and a formation "
+                                                                            "without followers has no shape to change"),
+    "usvctl.core.formation.xǁFormationǁtransition_path_length__mutmut_43": ("max(lengths.values(), )", "as mutant 41"),
+    "usvctl.core.formation.xǁFormationǁtransition_path_length__mutmut_44": ("default=1.0", "as mutant 41"),
+    "usvctl.core.formation.xǁFormationǁdesired__mutmut_11": ("cur.over < 0.0", "with over 0 the next test, t >= at + "
+                                                             "over, is true whenever the change is active (t >= at)"),
+    "usvctl.core.formation.xǁFormationǁ_moving_places__mutmut_128": ('pair = ""', "the pair is read only for l-psi "
+                                                                     "boats (_blend_slots); this is the l-l branch"),
 }
 
 KILLED, SURVIVED, NO_TESTS, TIMEOUT, SUSPICIOUS, NOT_CHECKED = (

@@ -726,3 +726,121 @@ def test_decode_error_messages_name_the_payload_fault():
         decode(b"", 0)
     with pytest.raises(UnsupportedVersion, match=r"^schema version 7, expected 1$"):
         decode(bytes([7, 0]) + bytes(53), 0)
+
+
+# ---- survivors of the run with core.formation and core.ardupilot_rc (benchmarks/mutation_score.py) ---------------
+from usvctl.core import state_codec  # noqa: E402
+from usvctl.core.ardupilot_rc import AutopilotSettings  # noqa: E402
+from usvctl.core.controller import virtual_vehicle  # noqa: E402
+from usvctl.core.trajectory import HalfSine  # noqa: E402
+
+
+def _state(**changes) -> state_codec.NeighbourState:
+    base = dict(boat=3, epoch=1, seq=7, stamp=10.0, x=1.0, y=2.0, theta=0.3, vx=1.0, vy=0.1, omega=0.05)
+    return state_codec.NeighbourState(**{**base, **changes})
+
+
+@pytest.mark.parametrize("field, top, message", [
+    ("boat", 0xFF, "boat id 256 out of range 0..255"),
+    ("epoch", 0xFFFF, "formation epoch 65536 out of range 0..65535"),
+    ("seq", 0xFFFFFFFF, "seq 4294967296 out of range 0..2^32-1"),
+])
+def test_encode_takes_each_integer_field_up_to_its_top_and_names_the_one_beyond(field, top, message):
+    assert len(state_codec.encode(_state(**{field: top}), 1)) == 55
+    with pytest.raises(ValueError) as err:
+        state_codec.encode(_state(**{field: top + 1}), 1)
+    assert str(err.value) == message
+
+
+def test_encode_takes_the_fleet_tag_up_to_65535_and_names_it_beyond():
+    assert len(state_codec.encode(_state(), 0xFFFF)) == 55
+    with pytest.raises(ValueError, match="^fleet tag 65536 out of range 0..65535$"):
+        state_codec.encode(_state(), 0x10000)
+
+
+def test_encode_says_a_value_beyond_f32_does_not_fit():
+    with pytest.raises(ValueError, match="^state does not fit the schema: "):
+        state_codec.encode(_state(x=1e39), 1)          # finite, but beyond f32's 3.4e38
+
+
+def test_lpsi_io_takes_the_current_into_the_point_s_velocity():
+    """p' = R(theta) [u, v + d r] + c: a current c along the line from the neighbour to p adds |c| to l'."""
+    own = Own(0.0, 5.0, 0.0, 1.0, 0.0, 0.0)                  # p ahead of the boat; neighbour at the origin
+    nb = Neighbour(0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    p = VesselParams()
+    still = laws.lpsi_io(own, nb, p, 1.0)
+    north = laws.lpsi_io(own, nb, p, 1.0, Drift(0.0, 0.4, 0.0, 0.0, 0.0))
+    l, psi = still[0], still[1]
+    e = (math.cos(psi), math.sin(psi))       # psi of the neighbour's heading 0: the direction from it to p
+    assert north[2] - still[2] == pytest.approx(0.4 * e[1], abs=1e-12)
+    assert abs(e[1]) > 0.9 and l > 5.0
+
+
+def test_a_virtual_vehicle_publishes_its_heading_acceleration():
+    """On a half-sine the heading turns and its rate changes: alpha = theta'' must reach the followers (Eq. 2)."""
+    path = HalfSine((0.0, 0.0), 0.0, 3.0, 40.0, 1.0)
+    for t in (5.0, 12.0, 30.0):
+        _, nb = virtual_vehicle(path, t)
+        th, om, al = path.at(t).heading()
+        assert nb.alpha == al and nb.omega == om and nb.theta == th
+        assert abs(al) > 1e-4
+
+
+def test_problems_name_an_unknown_frame_class_and_an_other_servo_function():
+    s = AutopilotSettings.from_params({"FRAME_CLASS": 7, "SERVO1_FUNCTION": 99}, "skid")
+    got = s.problems("skid", 50.0)
+    assert got[0] == "FRAME_CLASS is 7 (unknown), the daemon drives a Boat (2)"
+    assert got[1] == "SERVO1_FUNCTION is 99 (other), a skid boat needs 73 (ThrottleLeft)"
+
+
+def test_a_slew_rate_below_one_percent_a_second_is_refused_and_a_zero_dead_zone_is_fine():
+    """0 is "no limit"; 0.5 %/s is a (very slow) limit; RCn_DZ 0 is a valid calibration (no dead zone)."""
+    assert [p.split(" is ")[0] for p in AutopilotSettings.from_params({"MOT_SLEWRATE": 0.5}, "skid")
+            .problems("skid", 50.0)] == ["MOT_SLEWRATE"]
+    assert AutopilotSettings.from_params({"MOT_SLEWRATE": 0.0, "RC1_DZ": 0, "RC3_DZ": 0}, "skid"
+                                         ).problems("skid", 50.0) == []
+
+
+def test_all_well_clears_a_neutral_failsafe_that_holds_no_fallback_and_no_heading():
+    """NEUTRAL (a non-finite law output) sets neither a fallback nor a heading to hold: all_well must still
+    clear it when the neighbours are usable again."""
+    fs = Failsafe((1, 2))
+    fs.mode, fs.reason = NEUTRAL, "law output not finite: neutral thrust"
+    fs.all_well()
+    assert (fs.mode, fs.reason, fs.fallback, fs.theta_hold) == (NONE, "", None, None)
+
+
+def test_lpsi_between_l_min_and_one_metre_flies_the_regular_law_with_its_outputs():
+    """At l = 0.5 m (above L_MIN = 0.2 m, below 1 m) psi is defined: the regular law, finite forces, and the
+    outputs it reports are lpsi_io's (l, psi)."""
+    own = Own(0.5 - 1.0, 0.0, 0.0, 1.0, 0.0, 0.0)          # d = 1: p at (0.5, 0), 0.5 m ahead of the neighbour
+    nb = Neighbour(0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    p = VesselParams()
+    l, psi = laws.lpsi_io(own, nb, p, 1.0)[:2]
+    res = laws.lpsi(own, nb, Desired(0.6), Desired(0.1), p, 1.0, (0.5, 0.5))
+    assert l == pytest.approx(0.5) and res.guard is None
+    assert math.isfinite(res.F) and math.isfinite(res.T) and (res.F, res.T) != (0.0, 0.0)
+    assert res.outputs == (l, psi)
+
+
+def test_lpsi_at_exactly_l_min_flies_the_regular_law():
+    """The guard is for l < l_min: at l = l_min exactly (0.25 m: -0.75 + 1.0 is exact in binary) the regular law."""
+    own = Own(-0.75, 0.0, 0.0, 1.0, 0.0, 0.0)
+    nb = Neighbour(0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    p = VesselParams()
+    assert laws.lpsi_io(own, nb, p, 1.0)[0] == 0.25
+    assert laws.lpsi(own, nb, Desired(0.6), Desired(0.1), p, 1.0, (0.5, 0.5), l_min=0.25).guard is None
+    assert laws.lpsi(own, nb, Desired(0.6), Desired(0.1), p, 1.0, (0.5, 0.5), l_min=0.2501).guard == "lpsi_short_range"
+
+
+def test_a_reset_shaper_shapes_as_a_new_one():
+    """reset() (neutral, a new session) forgets the carried rounding residual: the next overrides are a new
+    shaper's, not those of one still carrying the residual of the commands before."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    used, new = OutputShaper("skid"), OutputShaper("skid")
+    for k in range(7):
+        used.override(0.3 + 0.011 * k, -0.2 + 0.007 * k)
+    assert used.residual != (0.0, 0.0)          # the rounding left something to carry
+    used.reset()
+    commands = [(0.123, -0.456), (0.5, 0.25), (-0.333, 0.777)]
+    assert [used.override(*c) for c in commands] == [new.override(*c) for c in commands]
