@@ -570,16 +570,8 @@ def test_five_blend_starts_and_ends_on_the_static_values(profile, a, b):
 @pytest.mark.parametrize("a, b", CHANGES)
 def test_five_blend_rates_match_finite_differences_in_t(profile, a, b):
     over, at = 3.0, 10.0
-    f = five([ShapeChange(0.0, a), ShapeChange(at, b, over, profile)])
-    h = 1e-4
-    for boat in (2, 3, 4, 5):
-        for tau in (0.1, 0.3, 0.5, 0.62, 0.85):
-            t = at + tau * over
-            lo, mid, hi = f.desired(boat, t - h), f.desired(boat, t), f.desired(boat, t + h)
-            for k in range(2):
-                # as in the three-boat test: O(h^2) truncation with third derivatives below ~100: < 2e-7
-                assert (hi[k].value - lo[k].value) / (2 * h) == pytest.approx(mid[k].rate, abs=1e-6), (boat, k, tau)
-                assert (hi[k].rate - lo[k].rate) / (2 * h) == pytest.approx(mid[k].accel, abs=1e-6), (boat, k, tau)
+    _assert_rates_match_finite_differences(five([ShapeChange(0.0, a), ShapeChange(at, b, over, profile)]),
+                                           (2, 3, 4, 5), at, over)
 
 
 def test_five_path_length_of_the_x_slide():
@@ -594,15 +586,20 @@ def test_five_path_length_of_the_x_slide():
 @pytest.mark.parametrize("a, b", CHANGES)
 def test_blend_rates_match_finite_differences_in_t(profile, a, b):
     over, at = 3.0, 10.0
-    f = three(schedule=[ShapeChange(0.0, a), ShapeChange(at, b, over, profile)])
+    _assert_rates_match_finite_differences(three(schedule=[ShapeChange(0.0, a), ShapeChange(at, b, over, profile)]),
+                                           (2, 3), at, over)
+
+
+def _assert_rates_match_finite_differences(f, boats, at: float, over: float) -> None:
+    """Each desired value's rate and acceleration against central differences in t during the change. Error
+    h^2 / 6 |x'''|: third derivatives here are below ~100 (s''' <= 60 over over^3, times geometry factors of
+    order 10 m), so < 2e-7; rounding 1e-16 * 10 / h ~ 1e-11."""
     h = 1e-4
-    for boat in (2, 3):
+    for boat in boats:
         for tau in (0.1, 0.3, 0.5, 0.62, 0.85):
             t = at + tau * over
             lo, mid, hi = f.desired(boat, t - h), f.desired(boat, t), f.desired(boat, t + h)
             for k in range(2):
-                # central differences, error h^2 / 6 |x'''|: third derivatives here are below ~100 (s''' <= 60
-                # over over^3, times geometry factors of order 10 m), so < 2e-7; rounding 1e-16 * 10 / h ~ 1e-11
                 assert (hi[k].value - lo[k].value) / (2 * h) == pytest.approx(mid[k].rate, abs=1e-6), (boat, k, tau)
                 assert (hi[k].rate - lo[k].rate) / (2 * h) == pytest.approx(mid[k].accel, abs=1e-6), (boat, k, tau)
 

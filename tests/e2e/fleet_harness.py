@@ -338,6 +338,7 @@ class TcpRelay:
             threading.Thread(target=self._pump, args=(down, up), daemon=True).start()
 
     def _pump(self, src: socket.socket, dst: socket.socket) -> None:
+        passing = self.filter(src)
         while True:
             try:
                 data = src.recv(65536)
@@ -345,12 +346,18 @@ class TcpRelay:
                 data = b""
             if not data:
                 break
+            out = passing(data) if passing is not None else data
             try:
-                with self.lock:   # so that inject() lands between two chunks
-                    dst.sendall(data)
+                if out:
+                    with self.lock:   # so that inject() lands between two chunks
+                        dst.sendall(out)
             except OSError:
                 break
         _shut(src, dst)
+
+    def filter(self, src: socket.socket):
+        """What passes of the bytes read from ``src``: None (everything), or a function of each chunk."""
+        return None
 
     def connections(self) -> int:
         with self.lock:

@@ -30,7 +30,7 @@ import yaml
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from fleet_harness import MAV, LocalFleet, TcpRelay, _shut, wait_for  # noqa: E402
+from fleet_harness import MAV, LocalFleet, TcpRelay, wait_for  # noqa: E402
 
 CAL = {"RC1_TRIM": 1530, "RC1_DZ": 50, "RC3_MIN": 1100, "RC3_TRIM": 1480, "MOT_THST_ASYM": 1.6,
        "MOT_THST_EXPO": 0.4, "MOT_THR_MIN": 5, "MOT_SLEWRATE": 400}
@@ -60,29 +60,15 @@ class ParamDroppingRelay(TcpRelay):
     """fleet_harness's relay, with every PARAM_VALUE on the way from the SITL to the daemon dropped (whole frames
     parsed by pymavlink, the others passed on byte for byte)."""
 
-    def _pump(self, src, dst) -> None:
+    def filter(self, src):
         with self.lock:
             from_sitl = any(src is up for _, up in self.pairs)
         if not from_sitl:
-            return super()._pump(src, dst)
+            return None
         parser = mavlink.MAVLink(None)
         parser.robust_parsing = True
-        while True:
-            try:
-                data = src.recv(65536)
-            except OSError:
-                data = b""
-            if not data:
-                break
-            out = b"".join(bytes(m.get_msgbuf()) for m in parser.parse_buffer(data) or []
-                           if m.get_type() not in ("PARAM_VALUE", "BAD_DATA"))
-            try:
-                if out:
-                    with self.lock:
-                        dst.sendall(out)
-            except OSError:
-                break
-        _shut(src, dst)
+        return lambda data: b"".join(bytes(m.get_msgbuf()) for m in parser.parse_buffer(data) or []
+                                     if m.get_type() not in ("PARAM_VALUE", "BAD_DATA"))
 
 
 @pytest.mark.timeout(900)
