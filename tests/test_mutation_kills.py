@@ -844,3 +844,24 @@ def test_a_reset_shaper_shapes_as_a_new_one():
     used.reset()
     commands = [(0.123, -0.456), (0.5, 0.25), (-0.333, 0.777)]
     assert [used.override(*c) for c in commands] == [new.override(*c) for c in commands]
+
+
+def test_unscaled_throttle_defaults_to_the_identity():
+    """MOT_THR_MIN 0 and no thrust curve by default: the inverse of an identity."""
+    from usvctl.core.ardupilot_rc import unscaled_throttle
+    assert unscaled_throttle(50.0) == 50.0 and unscaled_throttle(-12.5) == -12.5
+
+
+def test_skid_outputs_takes_a_thrust_asymmetry_over_the_settings():
+    """thrust_asymmetry replaces the settings' MOT_THST_ASYM (1 by default): a pure turn (ch1 1800) is mixed
+    symmetrically with 1, and with 2 the reverse side is the one that saturates (AP_MotorsUGV's skid mix)."""
+    from usvctl.core.ardupilot_rc import skid_outputs
+    assert skid_outputs(1800, 1500, thrust_asymmetry=1.0) == skid_outputs(1800, 1500) == (0.574, -0.574)
+    left, right = skid_outputs(1800, 1500, thrust_asymmetry=2.0)
+    assert right == -1.0 and 0.0 < left < 0.574
+
+
+def test_rc_control_error_uses_the_narrower_side_of_the_dead_zone():
+    """span = min(max - (trim + dz), (trim - dz) - min): 1000-2000, trim 1600, dz 30: min(370, 570) = 370 us."""
+    from usvctl.core.ardupilot_rc import RcChannel
+    assert RcChannel(1000, 2000, 1600, 30).control_error(100) == pytest.approx(1.0 + 0.5 * 100 / 370, rel=1e-12)
