@@ -865,3 +865,13 @@ def test_rc_control_error_uses_the_narrower_side_of_the_dead_zone():
     """span = min(max - (trim + dz), (trim - dz) - min): 1000-2000, trim 1600, dz 30: min(370, 570) = 370 us."""
     from usvctl.core.ardupilot_rc import RcChannel
     assert RcChannel(1000, 2000, 1600, 30).control_error(100) == pytest.approx(1.0 + 0.5 * 100 / 370, rel=1e-12)
+
+
+def test_on_a_fine_calibration_the_time_an_override_was_in_force_changes_nothing():
+    """ArduPilot's defaults round finely (OutputShaper.fine): the shaper's mean is exact per tick, so ``held`` (the
+    daemon's periods the previous override was in force) is ignored; a shaper that used it would shape otherwise."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    timed, plain = OutputShaper("skid"), OutputShaper("skid")
+    assert timed.fine
+    commands, held = [(0.123, -0.456), (0.5, 0.25), (-0.333, 0.777)], [1.0, 1.4, 0.7]
+    assert [timed.override(*c, h) for c, h in zip(commands, held)] == [plain.override(*c) for c in commands]
