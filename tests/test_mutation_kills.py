@@ -875,3 +875,45 @@ def test_on_a_fine_calibration_the_time_an_override_was_in_force_changes_nothing
     assert timed.fine
     commands, held = [(0.123, -0.456), (0.5, 0.25), (-0.333, 0.777)], [1.0, 1.4, 0.7]
     assert [timed.override(*c, h) for c, h in zip(commands, held)] == [plain.override(*c) for c in commands]
+
+
+def test_a_servo_range_of_one_microsecond_on_a_side_misses_by_a_whole_command():
+    """command_error = 1 us over the shorter side: 1000-1501 with trim 1500 has 1 us above the trim: 1.0."""
+    from usvctl.core.ardupilot_rc import ServoChannel
+    assert ServoChannel(1000, 1501, 1500).command_error() == 1.0
+
+
+def test_rounding_bound_adds_the_jump_of_a_one_percent_throttle_minimum():
+    """MOT_THR_MIN 1 (no thrust curve): the RC part shrinks by 99/100 (curve_step) and the jump 2 y0 = 2 x 0.01
+    is added; the servo's 1 us in 500 stays: bound(1) = 0.99 (bound(0) - 0.002) + 0.02 + 0.002."""
+    s0 = AutopilotSettings.default("skid")
+    s1 = AutopilotSettings.from_params({"MOT_THR_MIN": 1}, "skid")
+    assert s1.rounding_bound("skid") == pytest.approx(0.99 * (s0.rounding_bound("skid") - 0.002) + 0.022, rel=1e-12)
+
+
+def test_rounding_bound_of_a_rudder_boat_on_the_defaults():
+    """max(throttle: dt + servo3, steering: ds + servo1) with dt = (1 + 0.5 x 100 / 470) / 100 (control_error on
+    the 470 us beyond the dead zone), ds = (1 + 0.5 x 4500 / 470) / 4500 and 1 / 500 for a servo: the throttle's."""
+    dt, ds = (1 + 0.5 * 100 / 470) / 100, (1 + 0.5 * 4500 / 470) / 4500
+    assert AutopilotSettings.default("rudder").rounding_bound("rudder") == pytest.approx(max(dt, ds) + 0.002,
+                                                                                         rel=1e-12)
+
+
+def test_the_steepest_slope_of_the_default_linear_thruster_is_one():
+    """_steepest: 1 for a linear curve (2 for k n|n|) times max(1, reverse / forward) = max(1, 200 / 400)."""
+    from usvctl.core.ardupilot_rc import _steepest
+    from usvctl.core.mixer import DEFAULT_ACTUATORS
+    assert _steepest(mixer_from_config(DEFAULT_ACTUATORS).thruster) == 1.0
+
+
+def test_an_override_held_exactly_one_period_shapes_as_an_untimed_one():
+    """On a coarse calibration (MOT_THR_MIN 5, MOT_THST_EXPO 0.4) the shaper weighs the previous override by the
+    periods it was in force; one period is the untimed case."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    from usvctl.core.mixer import DEFAULT_ACTUATORS
+    coarse = AutopilotSettings.from_params({"MOT_THR_MIN": 5, "MOT_THST_EXPO": 0.4, "MOT_SLEWRATE": 0}, "skid")
+    thruster = mixer_from_config(DEFAULT_ACTUATORS).thruster
+    timed, plain = OutputShaper("skid", coarse, (thruster, thruster)), OutputShaper("skid", coarse, (thruster, thruster))
+    assert not timed.fine
+    commands = [(0.123, -0.456), (0.5, 0.25), (-0.333, 0.777), (0.2, 0.2)]
+    assert [timed.override(*c, 1.0) for c in commands] == [plain.override(*c) for c in commands]
