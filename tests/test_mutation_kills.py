@@ -917,3 +917,18 @@ def test_an_override_held_exactly_one_period_shapes_as_an_untimed_one():
     assert not timed.fine
     commands = [(0.123, -0.456), (0.5, 0.25), (-0.333, 0.777), (0.2, 0.2)]
     assert [timed.override(*c, 1.0) for c in commands] == [plain.override(*c) for c in commands]
+
+
+def test_track_leader_with_an_estimate_gives_the_drift_to_the_tracking_law():
+    """The "track" branch passes the estimate's drift (current and force) to track_point: the same exact law
+    with that drift, which differs from the law without it."""
+    sc = _fleet2("track")
+    b = sc.boat(1)
+    c = BoatController(b, sc.formation)
+    own = Own(0.5, -0.3, 0.1, 0.9, 0.2, 0.05)
+    drift = Drift(0.3, -0.2, 15.0, -8.0, 2.0)
+    out = c.step(2.5, Estimate(own, drift), {})
+    q = b.trajectory.at(2.5)
+    ref = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam, drift)
+    plain = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam)
+    assert (out.F_law, out.T_law) == (ref.F, ref.T) and (ref.F, ref.T) != (plain.F, plain.T)
