@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 
 from sitl.mav import mavlink as m
-from usvctl.core.ardupilot_params import RUDDER_FUNCTIONS, SKID_FUNCTIONS, rover_params  # noqa: F401
+from usvctl.core.ardupilot_params import rover_params
 
 INT8, INT16, REAL32 = m.MAV_PARAM_TYPE_INT8, m.MAV_PARAM_TYPE_INT16, m.MAV_PARAM_TYPE_REAL32
 PTYPES = {"INT8": INT8, "INT16": INT16, "REAL32": REAL32}
@@ -62,30 +62,29 @@ class Params:
         return len(self.defs)
 
     def set(self, name: str, value: float) -> str:
-        """'ok', 'unknown' or 'refused'."""
-        i = self.index.get(name)
-        if i is None:
-            return "unknown"
-        d = self.defs[i]
-        if d.read_only or not math.isfinite(value) or not (d.lo <= value <= d.hi):
-            return "refused"
-        if d.ptype != REAL32:
-            value = float(round(value))
-        self.values[name] = float(value)
-        self.version += 1
-        return "ok"
+        """A PARAM_SET: 'ok', 'unknown' or 'refused' (read-only, non-finite or out of range)."""
+        return self._store(name, value, read_only_too=False)
 
     def configure(self, name: str, value: float) -> None:
         """A start value (the fleet file's ``autopilot:``): any parameter of the table, read-only ones included,
         within its range; ValueError otherwise (the schema has already said so, naming the file's field)."""
+        status = self._store(name, value, read_only_too=True)
+        if status == "unknown":
+            raise ValueError(f"{name}: no such parameter")
+        if status == "refused":
+            d = self.defs[self.index[name]]
+            raise ValueError(f"{name}: {value} is outside {d.lo:g}..{d.hi:g}")
+
+    def _store(self, name: str, value: float, read_only_too: bool) -> str:
         i = self.index.get(name)
         if i is None:
-            raise ValueError(f"{name}: no such parameter")
+            return "unknown"
         d = self.defs[i]
-        if not math.isfinite(value) or not (d.lo <= value <= d.hi):
-            raise ValueError(f"{name}: {value} is outside {d.lo:g}..{d.hi:g}")
+        if (d.read_only and not read_only_too) or not math.isfinite(value) or not (d.lo <= value <= d.hi):
+            return "refused"
         self.values[name] = float(value) if d.ptype == REAL32 else float(round(value))
         self.version += 1
+        return "ok"
 
     def value_msg(self, mav: m.MAVLink, name: str) -> m.MAVLink_message:
         d = self.defs[self.index[name]]
