@@ -389,6 +389,7 @@ class OutputShaper:
         self.limit = max(SHAPING_LIMIT, self.settings.rounding_bound(frame))
         self.fine = self.limit <= SHAPING_LIMIT
         self.curves = (None, None) if self.fine or curves is None else tuple(curves)
+        self._lims = tuple(2.0 * self.limit * _steepest(c) for c in self.curves)   # residual bounds, thrust space
         self.residual = (0.0, 0.0)
         self.output = (0.0, 0.0)     # what the ESCs get from the last override, after every rounding
         self._miss = (0.0, 0.0)      # target - got of the last override (coarse: in thrust space)
@@ -399,7 +400,7 @@ class OutputShaper:
         ``held``: how long the previous override was in force, in periods (None: one; ignored when ``fine``)."""
         if self.fine:
             return self._override(c0, c1)
-        lims = [2.0 * self.limit * _steepest(c) for c in self.curves]
+        lims = self._lims
         if held is not None and held != 1.0:
             h = max(0.0, min(2.0, held))
             self.residual = tuple(_clamp(m * h + r * (1.0 - h), lim)
@@ -420,9 +421,7 @@ class OutputShaper:
         t0 = max(-1.0, min(1.0, c0 + self.residual[0]))
         t1 = max(-1.0, min(1.0, c1 + self.residual[1]))
         ch1, ch3, got = self._chain(t0, t1)
-        lim = self.limit
-        clamp = lambda r: max(-lim, min(lim, r))  # noqa: E731
-        self.residual = (clamp(t0 - got[0]), clamp(t1 - got[1]))
+        self.residual = (_clamp(t0 - got[0], self.limit), _clamp(t1 - got[1], self.limit))
         self.output = got
         return ch1, ch3
 
