@@ -134,6 +134,11 @@ SITL = _obj({
 AUTOPILOT = _obj({p.name: {"type": "integer" if p.integer else "number", "minimum": p.lo, "maximum": p.hi}
                   for p in rover_params("skid")})
 
+# The safety layer (usvctl.core.safety): hull size, the separation it keeps, and its braking budget.
+SAFETY = _obj({"enabled": _bool, "hull_radius": _range(0.05, 100), "min_separation": _range(0.1, 1000),
+               "brake_accel": _range(0.01, 10), "gamma": _range(0.01, 100), "lost_growth_mps": _range(0, 10),
+               "horizon_s": _range(0.5, 120)})
+
 ORIGIN = _obj({"lat": _range(-90, 90), "lon": _range(-180, 180), "alt": _range(-1e4, 1e5)}, ("lat", "lon"))
 
 BOAT = _obj({
@@ -151,6 +156,7 @@ BOAT = _obj({
     "zenoh": BOAT_ZENOH,
     "truth": TRUTH,
     "autopilot": AUTOPILOT,
+    "reattach": {"type": "array", "items": {"type": "integer"}, "minItems": 1},
 }, ("id", "law"))
 
 SHAPE_VALUES = _obj({"l": {"oneOf": [_pos, _pair_pos]}, "psi_deg": _num})
@@ -181,6 +187,7 @@ SCENARIO = _obj({
     "start": _nonneg,
     "zenoh": ZENOH,
     "daemon": DAEMON,
+    "safety": SAFETY,
     "faults": {"type": "array", "items": _obj({"boat": {"type": "integer"}, "at": _nonneg,
                                                "kind": {"enum": ["silent", "killed"]}, "duration": _pos},
                                               ("boat", "at", "kind"))},
@@ -194,7 +201,7 @@ SITL_FLEET = {
     "type": "object",
     "properties": {
         "origin": ORIGIN, "vessel": VESSEL, "actuators": ACTUATORS, "sitl": SITL, "environment": ENVIRONMENT,
-        "autopilot": AUTOPILOT,
+        "autopilot": AUTOPILOT, "safety": SAFETY,
         "boats": {"type": "array", "minItems": 1, "items": {
             "type": "object", "required": ["id"],
             "properties": {
