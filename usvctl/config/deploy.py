@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 from usvctl.config import ConfigError, Scenario
 from usvctl.config.bus import BusConfig
+from usvctl.core.mixer import mixer_from_config
+from usvctl.core.safety import SafetyFilter
 
 DEFAULT_FLEET = "fleet"
 
@@ -33,6 +35,7 @@ class DaemonPolicy:
     neighbour_timeout_s: float = 1.0   # a neighbour stale for longer: fallback
     heartbeat_timeout_s: float = 2.0   # no autopilot heartbeat for longer: link lost
     command: str = "rc_override"
+    reattach: bool = True              # a lost neighbour: fly to its neighbours at the slot (else frozen fallback)
 
 
 def fleet_name(sc: Scenario) -> str:
@@ -56,6 +59,20 @@ def freshness_thresholds(sc: Scenario) -> tuple[float, float]:
     """(stale_after_s, lost_after_s) of the fleet's ``zenoh:`` section (BusConfig's defaults otherwise)."""
     z = sc.raw.get("zenoh") or {}
     return (float(z.get("stale_after_s", BusConfig.stale_after_s)), float(z.get("lost_after_s", BusConfig.lost_after_s)))
+
+
+def safety_filter(sc: Scenario, boat_id: int) -> SafetyFilter | None:
+    """The safety layer of a real boat (``safety:``; None when disabled or for a virtual vehicle): its own
+    model and mixer, the other members' models, the bus's stale threshold, and the boats that give way to
+    it (those after it in the formation's order)."""
+    b = sc.boat(boat_id)
+    if not sc.safety.enabled or b.law == "virtual":
+        return None
+    members = {m.id: m.vessel for m in sc.boats if m.law != "virtual"}
+    order = sc.formation.order
+    later = frozenset(order[order.index(boat_id) + 1:])
+    return SafetyFilter(sc.safety, b.vessel, b.d, mixer_from_config(b.actuators), members,
+                        freshness_thresholds(sc)[0], later)
 
 
 def boat_raw(sc: Scenario, boat_id: int) -> dict:

@@ -19,6 +19,7 @@ from usvctl.core.formation import LAWS_ROOT, Formation, FormationError, Member, 
 from usvctl.core.environment import Environment
 from usvctl.core.mixer import DEFAULT_ACTUATORS
 from usvctl.core.model import VesselParams
+from usvctl.core.safety import SafetyConfig
 from usvctl.core.trajectory import Trajectory, from_config as trajectory_from_config
 
 DEFAULT_D = 1.0
@@ -49,6 +50,7 @@ class BoatConfig:
     initial: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     truth_vessel: VesselParams | None = None   # the real hull (the file's truth:, else the model)
     truth_actuators: dict | None = None
+    reattach: tuple[int, ...] = ()             # who stands in for a lost neighbour (default: its neighbours)
 
     @property
     def lag_s(self) -> float:
@@ -112,6 +114,7 @@ class Scenario:
     environment: Environment = field(default_factory=Environment)
     compensation: Compensation = field(default_factory=Compensation)
     warmup_s: float = 0.0
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def boat(self, boat_id: int) -> BoatConfig:
         return next(b for b in self.boats if b.id == boat_id)
@@ -288,8 +291,16 @@ def _resolve(data: dict, source: str) -> Scenario:
         truth = {**data.get("truth", {}), **b.get("truth", {})}   # the fleet's, then the boat's own
         truth_vessel = VesselParams(**{**vessel.__dict__, **truth.get("vessel", {})})
         truth_actuators = None if actuators is None else (truth.get("actuators") or actuators)
+        reattach = tuple(b.get("reattach", ()))
+        rank = formation.order.index(m.id)
+        for j in reattach:   # a stand-in must fly before this boat in the order: no cycle can form
+            if j not in members or formation.order.index(j) >= rank or m.law not in ("lpsi", "ll"):
+                why = (f"unknown boat {j}" if j not in members else f"{m.law} boat {m.id} has no neighbours to stand in for"
+                       if m.law not in ("lpsi", "ll") else f"boat {j} follows boat {m.id} (directly or not): a cycle")
+                raise fail(f"boats[{k}].reattach", why)
         boats.append(BoatConfig(m.id, m.law, m.neighbours, m.d, lam, vessel, actuators, m.side,
-                                trajectories.get(m.id), truth_vessel=truth_vessel, truth_actuators=truth_actuators))
+                                trajectories.get(m.id), truth_vessel=truth_vessel, truth_actuators=truth_actuators,
+                                reattach=reattach))
         b.update({"lambda": list(lam), "vessel": vessel.__dict__.copy()})
         if actuators is not None:
             b["actuators"] = actuators
@@ -314,6 +325,7 @@ def _resolve(data: dict, source: str) -> Scenario:
         origin=(origin["lat"], origin["lon"], origin.get("alt", 0.0)) if origin else DEFAULT_ORIGIN,
         check_limits=data.get("check", {}), faults=faults, environment=Environment.from_config(data.get("environment")),
         compensation=Compensation.from_config(data.get("compensation")), warmup_s=float(sim.get("warmup_s", 0.0)),
+        safety=SafetyConfig.from_config(data.get("safety")),
     )
 
 

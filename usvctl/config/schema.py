@@ -108,7 +108,7 @@ BOAT_ZENOH = _obj({"listen": _endpoints, "connect": _endpoints, "tls": TLS, "aut
 # ---- the daemon's policy (usvctl.config.deploy) ---------------------------------------------------------
 DAEMON = _obj({"rate_hz": _range(1, 50), "take_manual": _bool, "arm": _bool, "disarm_on_exit": _bool,
                "neighbour_timeout_s": _pos, "command": {"enum": ["rc_override", "manual_control"]},
-               "heartbeat_timeout_s": _pos})
+               "heartbeat_timeout_s": _pos, "reattach": _bool})
 
 # ---- the water and the sensors (usvctl.core.environment), the same in sim, check and the SITL ----------
 ENVIRONMENT = _obj({
@@ -137,7 +137,7 @@ AUTOPILOT = _obj({p.name: {"type": "integer" if p.integer else "number", "minimu
 # The safety layer (usvctl.core.safety): hull size, the separation it keeps, and its braking budget.
 SAFETY = _obj({"enabled": _bool, "hull_radius": _range(0.05, 100), "min_separation": _range(0.1, 1000),
                "brake_accel": _range(0.01, 10), "gamma": _range(0.01, 100), "lost_growth_mps": _range(0, 10),
-               "horizon_s": _range(0.5, 120)})
+               "max_uncertainty_m": _range(0, 100)})
 
 ORIGIN = _obj({"lat": _range(-90, 90), "lon": _range(-180, 180), "alt": _range(-1e4, 1e5)}, ("lat", "lon"))
 

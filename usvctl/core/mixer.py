@@ -125,6 +125,12 @@ class TwinThrusters:
         tl, tr = self.thruster.thrust(left), self.thruster.thrust(right)
         return tl + tr, 0.5 * self.separation * (tr - tl)
 
+    def halfplanes(self, u: float = 0.0) -> tuple[tuple[float, float, float], ...]:
+        """The feasible (F, T) set as rows (a, b, e) of a F + b T <= e: the parallelogram of the module
+        docstring, 2 lo <= F -/+ D <= 2 hi with D = 2 T / b (``u`` is not needed: fixed thrusters)."""
+        lo, hi, k = -self.thruster.max_reverse, self.thruster.max_forward, 2.0 / self.separation
+        return ((-1.0, k, -2.0 * lo), (-1.0, -k, -2.0 * lo), (1.0, k, 2.0 * hi), (1.0, -k, 2.0 * hi))
+
     def to_commands(self, F: float, T: float) -> MixResult:
         """Commands (left, right) for (F, T), with the saturation policy of ``priority``."""
         if not (math.isfinite(F) and math.isfinite(T)):
@@ -173,6 +179,14 @@ class PropellerRudder:
         """(F, T) of throttle and rudder commands at surge speed u [m/s] through the water."""
         t = self.propeller.thrust(throttle)
         return t, self.rudder_gain * self._q(t, u) * _clip(rudder, -1.0, 1.0)
+
+    def halfplanes(self, u: float) -> tuple[tuple[float, float, float], ...]:
+        """A convex inner part of the feasible (F, T) set at surge speed u, as rows (a, b, e) of
+        a F + b T <= e: the propeller's range and |T| <= k_r max(u, 0)^2 (the slipstream only adds yaw
+        authority, and the true set, bounded by a convex function of F, is not convex)."""
+        t_max = self.rudder_gain * max(u, 0.0) ** 2 if math.isfinite(u) else 0.0
+        return ((1.0, 0.0, self.propeller.max_forward), (-1.0, 0.0, self.propeller.max_reverse),
+                (0.0, 1.0, t_max), (0.0, -1.0, t_max))
 
     def to_commands(self, F: float, T: float, u: float) -> MixResult:
         """Commands (throttle, rudder) for (F, T) at surge speed u, with the policy of ``priority``."""

@@ -1,0 +1,192 @@
+"""The safety layer's mathematics (usvctl.core.safety), without a simulation.
+
+- The barrier's constraint (C) is the time derivative of (B): along any motion of p and of the obstacle,
+  dh/dt + gamma h = n . z - beta (checked against central differences, error O(dt^2)).
+- The filter is minimally invasive: a law output that satisfies every (C) passes unchanged, bit for bit;
+  otherwise the result satisfies every (C) and the actuators' set and is the nearest such point in the
+  acceleration of p (checked against a dense grid over the actuators' set).
+- A quiet member drifts as the docstring says: constant acceleration while fresh, then its last velocity
+  held for the autopilot's override time, then Eq. 1's surge drag with the current (against an RK4-free
+  closed form integrated numerically here), its uncertainty growing to the cap.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from usvctl.core.laws import Drift, Own, point_kinematics
+from usvctl.core.mixer import DEFAULT_ACTUATORS, PropellerRudder, ThrustCurve, mixer_from_config
+from usvctl.core.model import VesselParams
+from usvctl.core.safety import (AUTOPILOT_HOLD_S, Obstacle, SafetyConfig, SafetyFilter, barrier, quiet_obstacle)
+
+P = VesselParams()
+D = 1.0
+CFG = SafetyConfig()
+TWIN = mixer_from_config(DEFAULT_ACTUATORS)
+
+
+def _h(p, v, ob, t, radius, cfg=CFG):
+    """h of (B) for p moving with constant acceleration from (p, v) and the obstacle with its own, at t."""
+    (px, py), (vx, vy), (ax, ay) = p, v, (0.3, -0.2)
+    q = Obstacle(ob.x + ob.vx * t + 0.5 * ob.ax * t * t, ob.y + ob.vy * t + 0.5 * ob.ay * t * t,
+                 ob.vx + ob.ax * t, ob.vy + ob.ay * t, ob.ax, ob.ay)
+    return barrier(px + vx * t + 0.5 * ax * t * t, py + vy * t + 0.5 * ay * t * t, vx + ax * t, vy + ay * t,
+                   q, radius, cfg)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_constraint_is_the_derivative_of_the_barrier(seed):
+    rng = random.Random(seed)
+    radius = 3.0
+    h0 = -1.0
+    while h0 <= 0.1:   # (C) is only claimed where h > 0: draw until the state is inside with room
+        ob = Obstacle(rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-1, 1), rng.uniform(-1, 1),
+                      rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))
+        ang = rng.uniform(0, 2 * math.pi)
+        rho = rng.uniform(radius + 0.5, radius + 8)
+        p = (ob.x + rho * math.cos(ang), ob.y + rho * math.sin(ang))
+        v = (rng.uniform(-2, 2), rng.uniform(-2, 2))
+        nx, ny, beta, r0, rdot, h0 = _h(p, v, ob, 0.0, radius)
+    z = (0.3, -0.2)       # p's acceleration in _h
+    dt = 1e-5
+    dh = (_h(p, v, ob, dt, radius)[5] - _h(p, v, ob, -dt, radius)[5]) / (2 * dt)
+    # central difference error ~ h''' dt^2 / 6; h''' is O(1 / room^3) here, room >= 0.7 m: 1e-7 is ample
+    assert dh + CFG.gamma * h0 == pytest.approx(nx * z[0] + ny * z[1] - beta, abs=1e-6)
+    assert r0 == pytest.approx(rho, abs=1e-12) and math.hypot(nx, ny) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_the_barrier_is_the_braking_distance():
+    """h = 0 exactly when braking at a_b from the closing speed stops p at the radius: v^2 = 2 a_b gap."""
+    a_b, gap, radius = CFG.brake_accel, 2.0, 3.0
+    v = math.sqrt(2 * a_b * gap)
+    ob = Obstacle(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    *_, rho, rdot, h = barrier(radius + gap, 0.0, -v, 0.0, ob, radius, CFG)
+    assert rdot == pytest.approx(-v) and h == pytest.approx(0.0, abs=1e-12)
+    *_, h_faster = barrier(radius + gap, 0.0, -1.01 * v, 0.0, ob, radius, CFG)
+    assert h_faster < 0
+
+
+def _own(rng):
+    return Own(rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-math.pi, math.pi), rng.uniform(0.2, 2.0),
+               rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3))
+
+
+def _z(own, F, T, drift=Drift()):
+    """p's world acceleration for (F, T) (laws Eq. A)."""
+    k = point_kinematics(own, P, D, drift)
+    c, s = k.c, k.s
+    return (k.bx + c * F / P.m11 - s * D / P.m33 * T, k.by + s * F / P.m11 + c * D / P.m33 * T)
+
+
+def _inside_twin(F, T, tol=1e-6):
+    lo, hi = -TWIN.thruster.max_reverse, TWIN.thruster.max_forward
+    Dd = 2 * T / TWIN.separation
+    return F - abs(Dd) >= 2 * lo - tol and F + abs(Dd) <= 2 * hi + tol   # the mixer's parallelogram
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_filter_passes_a_safe_output_unchanged_and_projects_an_unsafe_one(seed):
+    rng = random.Random(1000 + seed)
+    own = _own(rng)
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    k = point_kinematics(own, P, D)
+    obstacles = {}
+    for j in range(rng.randint(1, 3)):
+        ang = rng.uniform(0, 2 * math.pi)
+        rho = rng.uniform(flt.radius + 0.3, flt.radius + 4)
+        obstacles[j + 2] = Obstacle(k.px - rho * math.cos(ang), k.py - rho * math.sin(ang),
+                                    rng.uniform(-1, 1), rng.uniform(-1, 1), 0.0, 0.0)
+    F, T = rng.uniform(-300, 700), rng.uniform(-250, 250)
+    out = flt.filter(own, F, T, obstacles)
+    rows = [barrier(k.px, k.py, k.pvx, k.pvy, ob, flt.radius, CFG)[:3] for ob in obstacles.values()]
+    z_law = _z(own, F, T)
+    if all(nx * z_law[0] + ny * z_law[1] >= beta for nx, ny, beta in rows):
+        assert (out.F, out.T, out.active) == (F, T, ())     # the very same floats
+        return
+    assert out.active
+    z = _z(own, out.F, out.T)
+    if out.infeasible:
+        assert _inside_twin(out.F, out.T)
+        return
+    scale = [1.0 + abs(beta) for *_, beta in rows]
+    assert all(nx * z[0] + ny * z[1] >= beta - 1e-7 * s for (nx, ny, beta), s in zip(rows, scale))
+    assert _inside_twin(out.F, out.T)
+    # optimality: no feasible (F, T) of a fine grid over the actuators' set is nearer in z (to the grid's
+    # spacing: a cell of 1.5 N x 1 N m moves z by at most |M| x cell ~ 0.02 m/s^2)
+    Fg, Tg = np.meshgrid(np.linspace(-400, 800, 801), np.linspace(-300, 300, 601))
+    kk = point_kinematics(own, P, D)
+    zx = kk.bx + kk.c * Fg / P.m11 - kk.s * D / P.m33 * Tg
+    zy = kk.by + kk.s * Fg / P.m11 + kk.c * D / P.m33 * Tg
+    ok = (Fg - np.abs(2 * Tg) >= -400) & (Fg + np.abs(2 * Tg) <= 800)
+    for nx, ny, beta in rows:
+        ok &= nx * zx + ny * zy >= beta
+    if ok.any():
+        best = np.min(np.hypot(zx - z_law[0], zy - z_law[1])[ok])
+        assert math.dist(z, z_law) <= best + 1e-9
+        assert math.dist(z, z_law) >= best - 0.03
+
+
+def test_boxed_in_the_filter_keeps_the_actuators_and_reports_it():
+    """Hulls dead ahead and dead astern, both closing: no acceleration satisfies both barriers."""
+    own = Own(0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    k = point_kinematics(own, P, D)
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    ahead = Obstacle(k.px + flt.radius + 0.2, k.py, -1.5, 0.0, 0.0, 0.0)
+    astern = Obstacle(k.px - flt.radius - 0.2, k.py, 2.5, 0.0, 0.0, 0.0)
+    out = flt.filter(own, 200.0, 0.0, {2: ahead, 3: astern})
+    assert out.infeasible and {c.boat for c in out.active} == {2, 3}
+    assert _inside_twin(out.F, out.T)
+    assert "boxed in" in out.reason(CFG.min_separation)
+
+
+def test_a_rudder_boat_stays_inside_what_its_rudder_can_make():
+    rudder = PropellerRudder(ThrustCurve(400.0, 200.0), rudder_gain=60.0, wash_gain=0.0)
+    own = Own(0.0, 0.0, 0.0, 1.2, 0.0, 0.0)
+    k = point_kinematics(own, P, D)
+    flt = SafetyFilter(CFG, P, D, rudder)
+    ob = Obstacle(k.px + flt.radius + 2.0, k.py + 0.5, 0.0, 0.0, 0.0, 0.0)
+    out = flt.filter(own, 300.0, 0.0, {2: ob})
+    assert out.active and not out.infeasible
+    mix = rudder.to_commands(out.F, out.T, own.u)
+    # what the rudder makes of it is what the filter asked (to rounding on the edge of its set)
+    assert (mix.F, mix.T) == pytest.approx((out.F, out.T), rel=1e-9, abs=1e-9)
+
+
+def test_a_quiet_member_holds_then_drifts_on_its_surge_drag():
+    last = Obstacle(10.0, 5.0, 1.0, 0.2, 0.1, 0.0)
+    cur = (0.1, -0.05)
+    fresh = quiet_obstacle(last, 0.3, 0.5, P, cur, CFG)
+    assert fresh == pytest.approx(Obstacle(10.0 + 0.3 + 0.5 * 0.1 * 0.09, 5.0 + 0.06, 1.0 + 0.03, 0.2, 0.1, 0.0, 0.0))
+    age = AUTOPILOT_HOLD_S + 4.0
+    lost = quiet_obstacle(last, age, 0.5, P, cur, CFG)
+    # numerically: x' = c + w, w' = -(d11 / m11) w after the hold (Euler, 1e-5 s steps: error ~ 1e-5 m)
+    x, y = 10.0 + 1.0 * AUTOPILOT_HOLD_S, 5.0 + 0.2 * AUTOPILOT_HOLD_S
+    wx, wy = 1.0 - cur[0], 0.2 - cur[1]
+    h = 1e-5
+    for _ in range(int(round(4.0 / h))):
+        x, y = x + h * (cur[0] + wx), y + h * (cur[1] + wy)
+        wx, wy = wx - h * P.d11 / P.m11 * wx, wy - h * P.d11 / P.m11 * wy
+    assert (lost.x, lost.y) == pytest.approx((x, y), abs=1e-4)
+    assert (lost.vx, lost.vy) == pytest.approx((cur[0] + wx, cur[1] + wy), abs=1e-4)
+    assert lost.sigma == pytest.approx(CFG.lost_growth_mps * (age - 0.5))
+    assert quiet_obstacle(last, 1e4, 0.5, P, cur, CFG).sigma == CFG.max_uncertainty_m
+
+
+def test_a_boat_that_gives_way_is_no_obstacle_while_fresh_but_is_once_quiet():
+    flt = SafetyFilter(CFG, P, D, TWIN, stands_on=frozenset({4}))
+    s = Obstacle(3.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert set(flt.obstacles({4: (s, 0.1), 2: (s, 0.1)}, (0.0, 0.0))) == {2}
+    assert set(flt.obstacles({4: (s, 0.6), 2: (s, 0.1)}, (0.0, 0.0))) == {2, 4}
+    nan = Obstacle(math.nan, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert flt.obstacles({2: (nan, 0.0), 3: (None, 0.0)}, (0.0, 0.0)) == {}
+
+
+def test_config_defaults_follow_the_hull():
+    assert SafetyConfig.from_config({"hull_radius": 1.0}).min_separation == pytest.approx(2.5)
+    assert SafetyConfig.from_config({"hull_radius": 1.0, "min_separation": 4}).min_separation == 4.0
+    assert SafetyConfig.from_config(None) == SafetyConfig()
+    assert SafetyConfig().contact_distance == pytest.approx(1.5)
