@@ -20,6 +20,16 @@ Failsafes (``Failsafe``, the ``failsafe`` field of a boat's status):
 - ``neutral``: the law's output was not finite: neutral thrust for this tick;
 - back to ``none`` as soon as every neighbour is usable again (a stale one is used, extrapolated, until
   the timeout).
+
+Re-attachment (``reattach=True``, the daemons' default, ``daemon: {reattach: ...}``) replaces
+``fallback_lpsi``: a boat whose neighbour is unusable flies to the lost boat's own neighbours instead (or the
+boat's ``reattach:`` list), with desired values from the places the shape gives the boats
+(``Formation.desired_between``), so its slot stays where the shape puts it relative to the boats that are
+left; an l-l boat keeps l-l with the replacement whose geometry is best conditioned, or l-psi to the
+neighbour it kept when none is. The switch blends from the outputs the boat had to the new desired values
+with the quintic smoothstep of a shape change, over ``AUTO_OVER_FACTOR`` times the largest change divided
+by the leader's speed (at least ``AUTO_OVER_MIN``): mode ``reattached``. When the lost boat is back the
+boat rejoins its own neighbours through the same blend (mode ``rejoining``), then ``none``.
 """
 
 from __future__ import annotations
@@ -29,16 +39,19 @@ from dataclasses import dataclass
 from typing import Mapping, NamedTuple
 
 from usvctl.core import laws
-from usvctl.core.formation import LAWS_ROOT, Formation, ShapeChange
+from usvctl.core.formation import (AUTO_OVER_FACTOR, AUTO_OVER_MIN, LAWS_ROOT, SIN_MIN_GEOMETRY, Formation,
+                                   ShapeChange, effective_speed, smoothstep5)
 from usvctl.core.frames import body_velocity, offset_point, wrap_pi
 from usvctl.core.laws import NO_DRIFT, Desired, Drift, LawResult, Neighbour, Own
 from usvctl.core.mixer import PropellerRudder, mixer_from_config
 from usvctl.core.model import world_accelerations
-from usvctl.core.neighbours import FRESH
+from usvctl.core.neighbours import FRESH, LOST
+from usvctl.core.safety import SafetyFilter, SafetyResult
 
 STOPPED_SPEED = 0.2          # m/s: in hold_heading below this, neutral
 DEFAULT_NEIGHBOUR_TIMEOUT_S = 1.0
 NONE, FALLBACK_LPSI, HOLD_HEADING, NEUTRAL = "none", "fallback_lpsi", "hold_heading", "neutral"
+REATTACHED, REJOINING = "reattached", "rejoining"
 
 
 class Measurement(NamedTuple):
@@ -82,6 +95,7 @@ class ControlOutput(NamedTuple):
     reason: str                             # why, in words ("" when none)
     published: Neighbour                    # own state and commanded accelerations (world frame)
     drift: Drift = NO_DRIFT                 # the water the laws compensated (the estimate's), for the record
+    safety: SafetyResult | None = None      # what the safety layer did (None: no layer, or nothing around)
 
 
 @dataclass
@@ -148,6 +162,42 @@ class Failsafe:
         return self.theta_hold
 
 
+@dataclass(frozen=True)
+class Attachment:
+    """What a follower flies while re-attached or rejoining: its law, to which neighbours (l-l: on which
+    side), and the blend from the outputs it had at schedule time ``since`` over ``over`` seconds."""
+
+    law: str
+    neighbours: tuple[int, ...]
+    side: str | None
+    since: float
+    start: tuple[float, float]
+    over: float
+
+    def blend(self, t: float, want: tuple[Desired, Desired]) -> tuple[Desired, Desired]:
+        """The desired values at t: y0 + s (Y - y0) with the smoothstep s of the shape changes, and its
+        first and second derivatives (Y's own rates carried through); Y once the blend is over."""
+        tau = (t - self.since) / self.over
+        if tau >= 1.0:
+            return want
+        s, ds, dds = smoothstep5(tau)
+        ds, dds = ds / self.over, dds / self.over ** 2
+        out = []
+        for k, (y0, y) in enumerate(zip(self.start, want)):
+            gap = wrap_pi(y.value - y0) if (self.law == "lpsi" and k == 1) else y.value - y0
+            out.append(Desired(y0 + s * gap, ds * gap + s * y.rate, dds * gap + 2.0 * ds * y.rate + s * y.accel))
+        return out[0], out[1]
+
+
+def measured_outputs(own: Own, d: float, law: str, nbs: tuple) -> tuple[float, float]:
+    """The two outputs of ``law`` to neighbour states ``nbs`` now: l-psi (l, psi), l-l (l1, l2)."""
+    px, py = offset_point(own.x, own.y, own.theta, d)
+    if law == "lpsi":
+        nb = nbs[0]
+        return math.hypot(px - nb.x, py - nb.y), wrap_pi(math.atan2(py - nb.y, px - nb.x) - nb.theta)
+    return tuple(math.hypot(px - nb.x, py - nb.y) for nb in nbs)
+
+
 def virtual_vehicle(trajectory, t: float) -> tuple[tuple, Neighbour]:
     """State [x, y, theta, u, v, r] and neighbour data of a virtual vehicle on its path at schedule time t,
     heading tangent to the path (seed Eq. 15)."""
@@ -166,7 +216,8 @@ class BoatController:
     of the schedule's t = 0."""
 
     def __init__(self, boat, formation: Formation, start: float = 0.0,
-                 neighbour_timeout_s: float = DEFAULT_NEIGHBOUR_TIMEOUT_S):
+                 neighbour_timeout_s: float = DEFAULT_NEIGHBOUR_TIMEOUT_S, safety: SafetyFilter | None = None,
+                 reattach: bool = False):
         self.boat = boat
         self.formation = formation
         self.start = start
@@ -174,12 +225,17 @@ class BoatController:
         self.mixer = None if self.virtual else mixer_from_config(boat.actuators)
         self._rudder = isinstance(self.mixer, PropellerRudder)
         self.failsafe = Failsafe(tuple(boat.neighbours), neighbour_timeout_s)
+        self.safety = None if self.virtual else safety
+        self.reattach = reattach and boat.law in ("lpsi", "ll")
+        self.attachment: Attachment | None = None
         self.epoch = 0
 
     # ---- one tick ------------------------------------------------------------------------------------
-    def step(self, now: float, own: Measurement | Estimate | None, views: Mapping) -> ControlOutput:
+    def step(self, now: float, own: Measurement | Estimate | None, views: Mapping,
+             others: Mapping | None = None) -> ControlOutput:
         """What the boat does at fleet time ``now``: ``own`` is the boat's estimate (compensated laws), or a
-        plain measurement (the seed's laws: no current, no disturbance); ignored for a virtual vehicle."""
+        plain measurement (the seed's laws: no current, no disturbance); ignored for a virtual vehicle.
+        ``others``: {id: (newest state, age in s)} of every other hull of the fleet, for the safety layer."""
         b = self.boat
         t = now - self.start
         if self.virtual:
@@ -197,13 +253,18 @@ class BoatController:
         if res.guard == "non_finite" or not (math.isfinite(res.F) and math.isfinite(res.T)):
             # the laws turn a non-finite input or result into neutral thrust and say so (guard non_finite)
             self.failsafe.mode, self.failsafe.reason = NEUTRAL, "law output not finite: neutral thrust"
-        mix = self.mixer.to_commands(res.F, res.T, body.u) if self._rudder else self.mixer.to_commands(res.F, res.T)
+        F, T, safe = res.F, res.T, None
+        if self.safety is not None and others:
+            safe = self.safety.filter(body, F, T, self.safety.obstacles(others, (drift.cx, drift.cy)), drift)
+            F, T = safe.F, safe.T
+        mix = self.mixer.to_commands(F, T, body.u) if self._rudder else self.mixer.to_commands(F, T)
         if not math.isfinite(th + vx + vy + r):   # a diverged boat: NaN to its followers (they go neutral)
             return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
-                                 self.failsafe.mode, self.failsafe.reason, _NAN9, drift)
+                                 self.failsafe.mode, self.failsafe.reason, _NAN9, drift, safe)
         ax, ay, alpha = world_accelerations(b.vessel, th, body.u, body.v, r, mix.F + drift.X, mix.T + drift.N, drift.Y)
         return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
-                             self.failsafe.mode, self.failsafe.reason, Neighbour(x, y, vx, vy, ax, ay, th, r, alpha), drift)
+                             self.failsafe.mode, self.failsafe.reason, Neighbour(x, y, vx, vy, ax, ay, th, r, alpha), drift,
+                             safe)
 
     def _law(self, t: float, now: float, own: Own, views: Mapping, drift: Drift) -> tuple[LawResult, tuple]:
         b, fs = self.boat, self.failsafe
@@ -213,6 +274,8 @@ class BoatController:
             res = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam, drift)
             return res, (q.x, q.y)
         usable = fs.usable(now, views)
+        if self.reattach:
+            return self._attached(t, now, own, usable, views, drift)
         if len(usable) == len(b.neighbours):
             fs.all_well()
             want = self.formation.desired(b.id, t)
@@ -230,6 +293,101 @@ class BoatController:
         if abs(own.u) < STOPPED_SPEED:
             return LawResult(0.0, 0.0, (own.theta, own.u), (0.0, 0.0), (0.0, 0.0), "stopped"), (theta_hold, 0.0)
         return laws.hold_heading(own, b.vessel, theta_hold, b.lam[1], drift), (theta_hold, 0.0)
+
+    # ---- re-attachment -------------------------------------------------------------------------------
+    def _attached(self, t: float, now: float, own: Own, usable: dict, views: Mapping, drift: Drift
+                  ) -> tuple[LawResult, tuple]:
+        """The law of a re-attaching follower (module docstring)."""
+        b, fs = self.boat, self.failsafe
+        pick = self._attachment_for(t, usable, views)
+        if pick is None:
+            self.attachment = None
+            theta_hold = fs.hold(own)
+            if abs(own.u) < STOPPED_SPEED:
+                return LawResult(0.0, 0.0, (own.theta, own.u), (0.0, 0.0), (0.0, 0.0), "stopped"), (theta_hold, 0.0)
+            return laws.hold_heading(own, b.vessel, theta_hold, b.lam[1], drift), (theta_hold, 0.0)
+        law, nbs, side = pick
+        states = tuple(usable[j] if j in usable else views[j][0] for j in nbs)
+        original = nbs == tuple(b.neighbours)
+        want = self.formation.desired(b.id, t) if original else self.formation.desired_between(b.id, law, nbs, t)
+        a = self.attachment
+        flying = (a.law, a.neighbours) if a is not None else ((b.law, tuple(b.neighbours)) if fs.mode != HOLD_HEADING
+                                                                else None)
+        if flying != (law, nbs):   # a new set of neighbours (or back from holding the heading): blend to it
+            y0 = measured_outputs(own, b.d, law, states)
+            if law == "ll":
+                gap = max(abs(want[0].value - y0[0]), abs(want[1].value - y0[1]))
+            else:
+                gap = max(abs(want[0].value - y0[0]), want[0].value * abs(wrap_pi(want[1].value - y0[1])))
+            leader = next(m for m in self.formation.order if self.formation.members[m].law in LAWS_ROOT)
+            speed = effective_speed(self.formation.trajectories[leader].at(t), self.formation.drift)
+            a = self.attachment = Attachment(law, nbs, side, t, y0, max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * gap / speed))
+        if a is not None and original and t >= a.since + a.over:
+            a = self.attachment = None
+        if a is None:
+            fs.all_well()
+        else:
+            fs.theta_hold = None
+            want = a.blend(t, want)
+            lost = [j for j in b.neighbours if j not in nbs]
+            fs.mode = REJOINING if original else REATTACHED
+            fs.reason = (f"rejoining {', '.join(map(str, nbs))}" if original else
+                         f"neighbour {', '.join(map(str, lost))} unusable: {'l-psi' if law == 'lpsi' else 'l-l'} to "
+                         f"{', '.join(map(str, nbs))} at its slot")
+        desired = (want[0].value, want[1].value)
+        if law == "lpsi":
+            return laws.lpsi(own, states[0], want[0], want[1], b.vessel, b.d, b.lam, drift=drift), desired
+        return laws.ll(own, states[0], states[1], want[0], want[1], b.vessel, b.d, b.lam, drift=drift), desired
+
+    def _attachment_for(self, t: float, usable: dict, views: Mapping) -> tuple[str, tuple[int, ...], str | None] | None:
+        """(law, neighbours, side) to fly with the neighbours that are usable: the boat's own when all are,
+        else replacements for the lost ones (``_replacements``); None: nobody to fly to (hold heading)."""
+        b, f = self.boat, self.formation
+        own = tuple(b.neighbours)
+        if len(usable) == len(own):
+            return b.law, own, b.side
+
+        def alive(j: int) -> bool:
+            return j in usable or (j in views and views[j][0] is not None and views[j][1] != LOST)
+
+        kept = [j for j in own if j in usable]
+        spare = [k for j in own if j not in usable for k in self._replacements(j, alive) if k not in kept]
+        spare = list(dict.fromkeys(spare))
+        if b.law == "lpsi":
+            return ("lpsi", (spare[0],), None) if spare else None
+        places = f.slots(f.active(t)[1].shape)   # the geometry is judged on the shape flown now (or flown to)
+        me = (places[b.id][0] + b.d, places[b.id][1])
+        pairs = []
+        for k, m in ([(kept[0], s) for s in spare] if kept else
+                     [(spare[i], spare[j]) for i in range(len(spare)) for j in range(i + 1, len(spare))]):
+            pair = (m, k) if kept and own.index(kept[0]) == 1 else (k, m)
+            (ax, ay), (bx, by) = places[pair[0]], places[pair[1]]
+            ua, ub = (ax - me[0], ay - me[1]), (bx - me[0], by - me[1])
+            sin = abs(ua[0] * ub[1] - ua[1] * ub[0]) / (math.hypot(*ua) * math.hypot(*ub))
+            if sin >= SIN_MIN_GEOMETRY:
+                pairs.append((sin, pair, laws.ll_side(me[0], me[1], ax, ay, bx, by)))
+        if pairs:
+            _, pair, side = max(pairs)
+            return "ll", pair, side
+        if kept:
+            return "lpsi", (kept[0],), None
+        return ("lpsi", (spare[0],), None) if spare else None
+
+    def _replacements(self, lost: int, alive) -> list[int]:
+        """Who stands in for a lost neighbour: the boat's ``reattach`` list, else the lost boat's own
+        neighbours, and theirs in turn when they are lost too (all come before this boat in the
+        formation's order, so no cycle can form)."""
+        listed = tuple(getattr(self.boat, "reattach", ()) or ())
+        if listed:
+            return [k for k in listed if alive(k)]
+        out, todo = [], list(self.formation.members[lost].neighbours)
+        while todo:
+            k = todo.pop(0)
+            if alive(k):
+                out.append(k)
+            else:
+                todo.extend(self.formation.members[k].neighbours)
+        return out
 
     # ---- formation commands --------------------------------------------------------------------------
     def command(self, cmd: dict) -> ShapeChange:

@@ -171,6 +171,10 @@ class Formation:
             com[i] = (px - m.d, py)
         return com
 
+    def slots(self, shape: str) -> dict[int, tuple[float, float]]:
+        """``slot_places`` of a shape, computed once."""
+        return self._slots[shape]
+
     def transition_path_length(self, a: str, b: str, samples: int = 64) -> float:
         """Longest path, in the formation frame, that any boat's place travels in a slot change a -> b."""
         longest = 0.0
@@ -217,6 +221,22 @@ class Formation:
         if cur.profile == "values":
             return self._blend_values(m, prev.shape, cur.shape, s, ds, dds)
         return self._blend_slots(m, prev.shape, cur.shape, s, ds, dds)
+
+    def desired_between(self, boat: int, law: str, neighbours: tuple[int, ...], t: float) -> tuple[Desired, Desired]:
+        """Desired values of ``boat`` flying ``law`` to other ``neighbours`` than its own, from the places
+        the shape (or the transition) gives the boats at t: l-psi (distance and bearing of p from the
+        neighbour's centre, the formation frame's headings being 0), l-l (the two distances). This is how
+        a boat re-attaches to the formation when a neighbour is lost (``usvctl.core.controller``)."""
+        prev, cur = self.active(t)
+        if prev is None or cur.profile == "step" or cur.over <= 0.0 or t >= cur.at + cur.over:
+            places = self._moving_places(cur.shape, cur.shape, 0.0, 0.0, 0.0)
+        else:
+            s, ds, dds = smoothstep5((t - cur.at) / cur.over)
+            places = self._moving_places(prev.shape, cur.shape, s, ds / cur.over, dds / cur.over ** 2)
+        p = places[boat][0]
+        if law == "lpsi":
+            return _distance_and_angle(p, places[neighbours[0]][1])
+        return _distance_and_angle(p, places[neighbours[0]][1])[0], _distance_and_angle(p, places[neighbours[1]][1])[0]
 
     def _static(self, m: Member, shape: str) -> tuple[Desired, Desired]:
         v = self.shapes[shape][m.id]
