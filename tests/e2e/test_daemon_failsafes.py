@@ -102,17 +102,17 @@ def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
     t_dead = sim_time_after(f.sitl_port(3))   # after every override boat 3's daemon sent had been applied
     fleet_dead = f.epoch + t_dead              # and after the fleet time of its last tick (its last state)
 
-    # dependents 5 (-> 4) and 6 (-> 5) fall back to l-psi
+    # dependents 5 (-> 3, 4) and 6 (-> 3, 5) re-attach to boat 3's neighbours (daemon.reattach, the default)
     def fell_back(b):
-        return next((d for d in _statuses_after(f, b, fleet_kill) if d["failsafe"] == "fallback_lpsi"), None)
+        return next((d for d in _statuses_after(f, b, fleet_kill) if d["failsafe"] == "reattached"), None)
 
     first = {}
     for b in (5, 6):
-        first[b] = wait_for(lambda: f.assert_alive(("boat3",)) or fell_back(b), f"boat {b} failsafe fallback_lpsi",
+        first[b] = wait_for(lambda: f.assert_alive(("boat3",)) or fell_back(b), f"boat {b} failsafe reattached",
                             0.1)
         assert first[b]["neighbours"]["3"]["status"] != "fresh", first[b]
-        others = [j for j in first[b]["neighbours"] if j != "3"]
-        assert [first[b]["neighbours"][j]["status"] for j in others] == ["fresh"], first[b]
+        others = [j for j in first[b]["neighbours"] if j != "3"]   # the one kept and the stand-in
+        assert len(others) == 2 and {first[b]["neighbours"][j]["status"] for j in others} == {"fresh"}, first[b]
         # On time: the last status still flying on boat 3 reports `ticks` n, so tick n - 1 (the state with seq
         # n - 1, stamped with the tick's fleet time) still used it; by the mechanism that tick is at most
         # `bound` after boat 3's last state, itself before fleet_dead. The tick's own time is compared, not the
@@ -155,7 +155,7 @@ def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
     assert trim_at > lapse_prev and trim_prev < lapse_at + dt + slew + dt, (lapse, trim, slew)
     assert all(_at_trim(s) for s in after if s[0] >= trim_at), after
 
-    # nothing else crashed; 2 and 4 never left "none"; 5 and 6 keep flying in fallback (three more statuses
+    # nothing else crashed; 2 and 4 never left "none"; 5 and 6 keep flying re-attached (three more statuses
     # each, and ticks after the lapse)
     def three_more(b, since):
         return len(_statuses_after(f, b, since)) >= 3
@@ -167,7 +167,7 @@ def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
         assert {d["failsafe"] for d in docs} == {"none"}, [d["failsafe"] for d in docs]
     for b in (5, 6):
         docs = _statuses_after(f, b, first[b]["time"] - 1e-6)
-        assert {d["failsafe"] for d in docs} == {"fallback_lpsi"}, [d["failsafe"] for d in docs]
+        assert {d["failsafe"] for d in docs} == {"reattached"}, [d["failsafe"] for d in docs]
         assert docs[-1]["ticks"] > first[b]["ticks"], docs[-1]
 
 

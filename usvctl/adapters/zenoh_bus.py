@@ -388,6 +388,7 @@ class Bus(FleetLink):
         self.poll()
         return self.table.alive(boat)
 
-    def neighbour_report(self, now: float) -> dict[str, dict]:
+    def neighbour_report(self, now: float, ids: Iterable[int] | None = None) -> dict[str, dict]:
+        """The table's report (``NeighbourTable.report``) of ``ids`` (default: every boat heard)."""
         self.poll()
-        return self.table.report(now)
+        return self.table.report(now, ids)

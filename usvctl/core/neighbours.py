@@ -165,11 +165,11 @@ class NeighbourTable:
     def alive(self, boat: int) -> bool:
         return self._tracks[boat].alive
 
-    def report(self, now: float) -> dict[str, dict]:
+    def report(self, now: float, ids: Iterable[int] | None = None) -> dict[str, dict]:
         """Per neighbour (JSON-ready, for the status document): status, age (s), token, seq, epoch, and
-        where the acceleration comes from ("sent" | "estimated")."""
+        where the acceleration comes from ("sent" | "estimated"); of ``ids`` only when given."""
         out = {}
-        for n in self.ids:
+        for n in (self.ids if ids is None else [i for i in ids if i in self._tracks]):
             t = self._tracks[n]
             status, age = self._classify(t, now) if math.isfinite(now) else (LOST, None)
             s = t.state

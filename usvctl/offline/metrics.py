@@ -14,7 +14,8 @@ dynamics, heading and sway (seed Sec. 3.2, 3.4), which are only locally stable. 
   fleet that ends in a turn of changing curvature is judged against where its headings should be;
 - ``not_converged``: output errors over the last 2 s (RMS) beyond the scenario tolerance;
 - ``saturated``: the actuators saturated more than ``max_saturated_fraction`` of the time;
-- ``close_quarters``: its centre came within ``min_separation`` (default 2 m) of another boat's;
+- ``close_quarters``: its centre came within ``min_separation`` (the ``check`` section's, else the
+  ``safety`` section's: 2 m by default) of another hull's centre (a virtual vehicle is no hull);
 - ``mirror_side``: an l-l boat ended on the other mirror solution than its configured ``side`` (the
   law holds both distances on either side; only the start decides which one it reaches).
 """
@@ -35,7 +36,6 @@ TURN_OVER = math.pi / 2  # rad beyond the starting heading difference
 SETTLE_RANGE = 0.05      # rad over the last 10 % of the run
 DEFAULT_MAX_R = 3.0      # rad/s
 DEFAULT_MAX_SATURATED = 0.2
-DEFAULT_MIN_SEPARATION = 2.0  # m between centres of mass
 CONVERGENCE_WINDOW_S = 2.0    # "converged" is judged on the RMS error over the run's last seconds
 
 
@@ -125,7 +125,8 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
         if not (e[0] <= tol[0] and e[1] <= tol[1]):
             found.append((float(t[-1]), "not_converged", f"errors over the last {CONVERGENCE_WINDOW_S:g} s (RMS) "
                                                          f"{e[0]:.3g}, {e[1]:.3g} beyond tolerance {tol[0]:g}, {tol[1]:g}"))
-    if b.law == "ll":
+    modes = result.boats[boat_id].modes
+    if b.law == "ll" and (not modes or modes[-1] == "none"):   # a re-attached boat flies to other neighbours
         a, c = result.column(b.neighbours[0]), result.column(b.neighbours[1])
         xa, xc = result.states[-1, a], result.states[-1, c]
         px, py = offset_point(x[-1, 0], x[-1, 1], x[-1, 2], b.d)
@@ -139,8 +140,8 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
         i = int(np.argmax(result.boats[boat_id].saturated))
         found.append((float(t[i]), "saturated", f"actuators saturated {100 * sat:.0f} % of the time "
                                                 f"(limit {100 * max_sat:.0f} %)"))
-    min_sep = limits.get("min_separation", DEFAULT_MIN_SEPARATION)
-    others = [j for j in range(len(result.ids)) if j != k]
+    min_sep = limits.get("min_separation", result.scenario.safety.min_separation)
+    others = [j for j in _hulls(result) if j != k]
     if others:
         gaps = np.hypot(*(result.states[:, others, :2] - x[:, None, :2]).transpose(2, 0, 1))
         close = np.nanmin(gaps, axis=1) < min_sep
@@ -150,6 +151,50 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
             found.append((float(t[i]), "close_quarters", f"{gaps[i].min():.2f} m from boat {result.ids[j]} "
                                                          f"(< {min_sep:g} m)"))
     return sorted(found)
+
+
+def _hulls(result: SimResult) -> list[int]:
+    """Columns of the real boats (a virtual vehicle is no hull)."""
+    return [result.column(b.id) for b in result.scenario.boats if b.law != "virtual"]
+
+
+def separations(result: SimResult) -> dict:
+    """The fleet's closest approach and its hull contacts (centres closer than 2 ``safety.hull_radius``).
+
+    A contact is an event from the instant a pair comes closer than contact distance to the instant it is
+    again beyond it: {t_start, t_end (None: still in contact at the end), pair, min_m}. ``min_m`` is the
+    smallest distance between any two centres over the run (a diverged hull, NaN, is left out)."""
+    cols = _hulls(result)
+    out = {"min_m": None, "pair": None, "t": None, "contact_m": result.scenario.safety.contact_distance,
+           "contacts": []}
+    if len(cols) < 2 or not len(result.t):
+        return out
+    xy = result.states[:, cols, :2]
+    i, j = np.triu_indices(len(cols), 1)
+    gaps = np.hypot(xy[:, i, 0] - xy[:, j, 0], xy[:, i, 1] - xy[:, j, 1])     # (K, pairs)
+    if np.isfinite(gaps).any():
+        k, q = np.unravel_index(np.nanargmin(gaps), gaps.shape)
+        out.update(min_m=float(gaps[k, q]), pair=[result.ids[cols[i[q]]], result.ids[cols[j[q]]]], t=float(result.t[k]))
+    touching = np.nan_to_num(gaps, nan=np.inf) < out["contact_m"]
+    t = result.t
+    for q in np.flatnonzero(touching.any(axis=0)):
+        edges = np.diff(np.concatenate(([0], touching[:, q].astype(np.int8), [0])))
+        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+            out["contacts"].append({"t_start": float(t[a]), "t_end": float(t[b]) if b < len(t) else None,
+                                    "pair": [result.ids[cols[i[q]]], result.ids[cols[j[q]]]],
+                                    "min_m": float(gaps[a:b, q].min())})
+    out["contacts"].sort(key=lambda c: c["t_start"])
+    return out
+
+
+def _safety_share(t: np.ndarray, active: list) -> dict:
+    """How long this boat's safety layer changed its law's output, from when, and against whom."""
+    hit = np.array([bool(a) for a in active])
+    if not hit.any():
+        return {"active_fraction": 0.0, "active_s": 0.0, "first_t": None, "against": []}
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return {"active_fraction": float(np.mean(hit)), "active_s": float(hit.sum() * dt),
+            "first_t": float(t[np.argmax(hit)]), "against": sorted({j for a in active for j in a})}
 
 
 def _longest_run(mask: np.ndarray) -> tuple[int, int]:
@@ -196,8 +241,10 @@ def compute(result: SimResult) -> dict:
                 saturated_fraction=float(np.mean(tr.saturated)),
                 guards={g: int(sum(1 for x in tr.guards if x == g)) for g in set(tr.guards) if g},
                 failsafe={m: _first_and_share(result.t, tr.modes, m) for m in sorted(set(tr.modes)) if m != "none"},
+                safety=_safety_share(result.t, tr.safety),
                 diverged=any(p[1] in ("non_finite", "turned_over", "astern", "spinning", "sway") for p in problems),
                 problems=[{"t": p[0], "kind": p[1], "why": p[2]} for p in problems],
             )
         boats[str(b.id)] = entry
-    return {"scenario": sc.name, "duration_s": float(result.t[-1]) if len(result.t) else 0.0, "boats": boats}
+    return {"scenario": sc.name, "duration_s": float(result.t[-1]) if len(result.t) else 0.0, "boats": boats,
+            "separation": separations(result)}

@@ -31,7 +31,7 @@ import numpy as np
 
 from usvctl.config import Scenario
 from usvctl.config.scenario import states_earlier
-from usvctl.config.deploy import daemon_policy, freshness_thresholds
+from usvctl.config.deploy import daemon_policy, freshness_thresholds, safety_filter
 from usvctl.core.controller import BoatController, ControlOutput, Estimate, Measurement
 from usvctl.core.estimator import FleetEstimator
 from usvctl.core.mixer import mixer_from_config
@@ -57,9 +57,11 @@ class BoatTrace:
     saturated: list = field(default_factory=list)
     modes: list = field(default_factory=list)
     current: list = field(default_factory=list)   # the current the boat's laws compensated (its estimate)
+    safety: list = field(default_factory=list)    # ids of the hulls whose barrier changed the law's output
 
     def add(self, out: ControlOutput | None) -> None:
         if out is None or out.result is None:    # a virtual vehicle, or a boat whose daemon is dead
+            self.safety.append(())
             self.current.append(_NAN2)
             self.outputs.append(_NAN2)
             self.desired.append(_NAN2)
@@ -68,6 +70,7 @@ class BoatTrace:
             self.saturated.append(False)
             self.modes.append("none" if out is not None else "killed")
             return
+        self.safety.append(tuple(c.boat for c in out.safety.active) if out.safety is not None else ())
         self.current.append((out.drift.cx, out.drift.cy))
         self.outputs.append(out.result.outputs)
         self.desired.append(out.desired)
@@ -127,9 +130,12 @@ class _Fleet:
         self.ids = [b.id for b in sc.boats]
         index = {i: k for k, i in enumerate(self.ids)}
         self.order = [index[i] for i in sc.formation.order]
-        self.timeout = daemon_policy(sc).neighbour_timeout_s
-        self.ctrls = [BoatController(b, sc.formation, 0.0, self.timeout) for b in sc.boats]
+        policy = daemon_policy(sc)
+        self.timeout, self.reattach = policy.neighbour_timeout_s, policy.reattach
+        self.ctrls = [self._controller(b) for b in sc.boats]
         self.real = [k for k, b in enumerate(sc.boats) if b.law != "virtual"]
+        self.hulls = {sc.boats[k].id for k in self.real}
+        self.heard: dict[int, tuple] = {}   # without a bus: each hull's newest published state and its time
         env = sc.environment
         reals = [sc.boats[k] for k in self.real]
         start = states_earlier(sc, sc.warmup_s) if sc.warmup_s > 0 else {b.id: b.initial for b in reals}
@@ -172,6 +178,22 @@ class _Fleet:
         owns = {k: Estimate(ahead.own(r), ahead.drift(r)) for r, k in enumerate(self.real)}
         return now, owns, received
 
+    def _controller(self, b) -> BoatController:
+        return BoatController(b, self.sc.formation, 0.0, self.timeout, safety_filter(self.sc, b.id), self.reattach)
+
+    def _others(self, me: int, t: float) -> dict:
+        """Every other hull as this boat hears it: {id: (newest state, age)} from the bus (a quiet or dead
+        one at its last state), or without a bus the states published this tick or the last."""
+        if self.bus is not None:
+            table = self.bus.table
+            out = {}
+            for j in self.hulls:
+                last = table.last_state(j) if j != me else None
+                if last is not None:
+                    out[j] = (last, t - last.stamp)
+            return out
+        return {j: (nb, t - when) for j, (nb, when) in self.heard.items() if j != me}
+
     # ---- faults
     def _silent(self, boat: int, t: float) -> bool:
         return any(f.boat == boat and f.at <= t < f.at + f.duration for f in self.faults)
@@ -184,7 +206,7 @@ class _Fleet:
             self.bus.table.on_alive(boat, False)
         elif not dead and boat in self.dead_since:   # the daemon restarts: a new controller, a new token
             del self.dead_since[boat]
-            self.ctrls[k] = BoatController(self.sc.boats[k], self.sc.formation, 0.0, self.timeout)
+            self.ctrls[k] = self._controller(self.sc.boats[k])
             self.bus.table.on_alive(boat, True)
         return dead
 
@@ -208,8 +230,11 @@ class _Fleet:
                 if received is not None and not received[self.real.index(k)]:
                     continue
                 own = owns[k] if owns is not None else Measurement.of_state(self.states[k], self.plant.current)
-                views = bus.views(t, b.neighbours) if bus is not None else {j: (seen[j], "fresh") for j in b.neighbours}
-                out = ctrl.step(t, own, views)
+                # the whole fleet (a re-attaching boat may need any of them); a boat later in the order is unheard
+                views = bus.table.views(t) if bus is not None else {j: (nb, "fresh") for j, nb in seen.items()}
+                out = ctrl.step(t, own, views, self._others(b.id, t) if ctrl.safety is not None else None)
+                if bus is None:
+                    self.heard[b.id] = (out.published, t)
             self.outs[k] = out
             seen[b.id] = out.published
             if bus is not None and not self._silent(b.id, t):

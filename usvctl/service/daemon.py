@@ -92,7 +92,11 @@ class BoatDaemon:
         self.url = deploy.mavlink_url(scenario, boat_id, mavlink)
         self.bus_cfg = deploy.bus_config(scenario, boat_id)
         self.origin = scenario.origin
-        self.controller = BoatController(self.boat, scenario.formation, self.start, self.policy.neighbour_timeout_s)
+        self.controller = BoatController(self.boat, scenario.formation, self.start, self.policy.neighbour_timeout_s,
+                                         deploy.safety_filter(scenario, boat_id), self.policy.reattach)
+        # every member is heard (the safety layer keeps clear of every hull; a re-attaching boat may fly to any)
+        self.members = tuple(b.id for b in scenario.boats if b.id != boat_id)
+        self.hulls = tuple(b.id for b in scenario.boats if b.id != boat_id and b.law != "virtual")
         self.period = 1.0 / self.policy.rate_hz
         self.frame = "skid" if isinstance(self.controller.mixer, TwinThrusters) else "rudder"
         self.settings = AutopilotSettings.default(self.frame)   # until the autopilot's are read (each session)
@@ -120,7 +124,7 @@ class BoatDaemon:
     def run(self) -> int:
         """Run until SIGTERM / SIGINT (or ``stop`` is set); returns the exit status."""
         stop_on_signals(self.stop)
-        with Bus(self.bus_cfg, self.boat.id, self.boat.neighbours) as bus:
+        with Bus(self.bus_cfg, self.boat.id, self.members) as bus:
             self.bus = bus
             bus.serve_formation(self.controller.formation_doc)
             try:
@@ -291,7 +295,11 @@ class BoatDaemon:
             at = now + self.comp.latency_s
             ahead = est.forecast(at) if at > now else est
             own = Estimate(ahead.own(0), ahead.drift(0))
-        out = self.controller.step(at, own, self.bus.table.views(at))
+        table = self.bus.table
+        others = None
+        if self.controller.safety is not None:
+            others = {j: (s, at - s.stamp) for j in self.hulls if (s := table.last_state(j)) is not None}
+        out = self.controller.step(at, own, table.views(at), others)
         held = (now - self._sent_at) / self.period if math.isfinite(self._sent_at) else None
         self._sent_at = now     # the override goes out now and is in force until the next tick's
         self._send(*out.commands, held=held)
@@ -308,6 +316,8 @@ class BoatDaemon:
         if out.mode != (self.last.mode if self.last else "none"):
             log.warning("boat %d: failsafe %s: %s", self.boat.id, out.mode, out.reason or "all neighbours usable")
             self.failsafe_since = at
+        if self._avoiding(out) != self._avoiding(self.last):
+            log.warning("boat %d: safety %s", self.boat.id, self._safety_doc(out)["reason"] or "clear")
         self.last, self.ticks, self.tick_time = out, self.ticks + 1, at
 
     def _send(self, c0: float, c1: float, neutral: bool = False, held: float | None = None) -> None:
@@ -372,10 +382,28 @@ class BoatDaemon:
                "guard": out.result.guard if out else None, "saturated": out.saturated if out else False,
                "F": out.F if out else 0.0, "T": out.T if out else 0.0, "ticks": self.ticks, "time": now,
                "tick_time": self.tick_time, "failsafe_since": self.failsafe_since, "unpublishable": self.unpublishable,
-               "neighbours": self.bus.neighbour_report(now) if math.isfinite(now) else {},
+               "neighbours": self.bus.neighbour_report(now, self._flown_to()) if math.isfinite(now) else {},
                "autopilot": dict(self.link.counters) if self.link else {}, "bus": self.bus.counters,
-               "water": self._water()}
+               "water": self._water(), "safety": self._safety_doc(out)}
         self.bus.publish_status(doc)
+
+    def _flown_to(self) -> list[int]:
+        """The boat's own neighbours, and those it flies to while re-attached (the status reports them)."""
+        a = self.controller.attachment
+        return list(dict.fromkeys(tuple(self.boat.neighbours) + (a.neighbours if a is not None else ())))
+
+    @staticmethod
+    def _avoiding(out: ControlOutput | None) -> tuple[int, ...]:
+        return tuple(c.boat for c in out.safety.active) if out is not None and out.safety is not None else ()
+
+    def _safety_doc(self, out: ControlOutput | None) -> dict:
+        """What the safety layer did on the last tick: which hulls constrained the law, and why."""
+        safe = out.safety if out is not None else None
+        if safe is None or not safe.active:
+            return {"active": [], "infeasible": False, "reason": ""}
+        return {"active": [{"boat": c.boat, "distance_m": c.distance, "closing_mps": -c.closing, "h": c.h}
+                           for c in safe.active],
+                "infeasible": safe.infeasible, "reason": safe.reason(self.sc.safety.min_separation)}
 
     def _water(self) -> dict | None:
         """The estimator's current [m/s, east, north] and force [N, world] (None without compensation)."""
@@ -388,7 +416,7 @@ class BoatDaemon:
         out = self.last
         errs = ", ".join("nan" if not math.isfinite(e) else f"{e:+.3f}"
                          for e in (out.result.errors if out else (math.nan, math.nan)))
-        nbs = " ".join(f"{j}:{v['status']}" for j, v in self.bus.neighbour_report(now).items())
+        nbs = " ".join(f"{j}:{v['status']}" for j, v in self.bus.neighbour_report(now, self._flown_to()).items())
         F, T = (out.F, out.T) if out else (0.0, 0.0)
         water = self._water()
         w = "" if water is None else (" current=[{:+.2f},{:+.2f}] force=[{:+.0f},{:+.0f}]N".format(
