@@ -7,6 +7,9 @@
    RC_CHANNELS_OVERRIDE against the GLOBAL_POSITION_INT that triggered it (both ends on loopback, so the
    figure includes two TCP hops and pymavlink's parsing on each side); target p99 < 2 ms;
 2. CPU share and RSS of that daemon at 50 Hz from /proc over the same run; targets < 5 % of a core, < 100 MB;
+   with --members N the fleet file has N boats and this script publishes the other N - 2 members' states
+   (20 Hz, with liveliness tokens) on Zenoh straight to the daemon, which hears them all and runs the safety
+   layer against every hull (issue 11's target: still p99 < 2 ms and < 5 % with 30 members);
 3. with --fleet-sizes, the largest fleet `usvctl fleet up` holds in real time with every follower
    converged: a grid of l-psi and l-l followers behind a virtual leader, every boat within two links of
    it (target >= 30 boats; `grid` says why not a ladder or a chain).
@@ -103,15 +106,65 @@ def proc_cpu_rss(pid: int) -> tuple[float, float]:
     return cpu, rss
 
 
-def latency_and_load(seconds: float, rate: float, compensation: str) -> None:
-    zports = free_ports(2)
+class FakeMembers:
+    """Boats 3..n of the grid fleet on the bus, flying their slots East at 1 m/s: a thread publishing their
+    states at 20 Hz on one Zenoh session connected to the daemon under test, with their tokens."""
+
+    def __init__(self, doc: dict, endpoint: str, start: float):
+        import threading
+
+        import zenoh
+
+        from usvctl.core.bus_messages import alive_key, state_key
+        from usvctl.core.state_codec import NeighbourState, encode, fleet_tag
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", '"peer"')
+        cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        cfg.insert_json5("listen/endpoints", "[]")
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        self.session = zenoh.open(cfg)
+        fleet, tag = doc["fleet"], fleet_tag(doc["fleet"])
+        _, shape = grid(len(doc["boats"]))
+        places = {1: (0.0, 0.0)}
+        for b in doc["boats"][1:]:
+            v = shape[b["id"]]
+            if "psi_deg" in v:
+                places[b["id"]] = (v["l"] * math.cos(math.radians(v["psi_deg"])) - 1.0,
+                                   v["l"] * math.sin(math.radians(v["psi_deg"])))
+        ids = [b["id"] for b in doc["boats"][2:]]
+        self.tokens = [self.session.liveliness().declare_token(alive_key(fleet, j)) for j in ids]
+        pubs = {j: self.session.declare_publisher(state_key(fleet, j)) for j in ids}
+        self.stop = threading.Event()
+
+        def run():
+            seq = 0
+            while not self.stop.wait(0.05):
+                t = time.time()
+                seq += 1
+                for j, pub in pubs.items():
+                    x, y = places.get(j, (-5.0 * (1 + j // 6), 5.0 * (j % 6)))
+                    pub.put(encode(NeighbourState(j, 0, seq, t, x + (t - start), y, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
+                                                  0.0, True), tag))
+
+        self.thread = threading.Thread(target=run, daemon=True)
+        self.thread.start()
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(2)
+        self.session.close()
+
+
+def latency_and_load(seconds: float, rate: float, compensation: str, members: int = 2) -> None:
+    zports = free_ports(max(2, members))
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(1)
     mav_port = srv.getsockname()[1]
     start = math.floor(time.time())
-    doc = fleet_doc(2, zports, mav_port, rate, compensation)
+    doc = fleet_doc(max(2, members), zports, mav_port, rate, compensation)
     doc["start"] = float(start)
+    fakes = None
     with tempfile.TemporaryDirectory() as tmp:
         fleet = Path(tmp) / "fleet.yaml"
         fleet.write_text(yaml.safe_dump(doc))
@@ -119,6 +172,8 @@ def latency_and_load(seconds: float, rate: float, compensation: str) -> None:
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         daemon = subprocess.Popen([sys.executable, "-m", "usvctl", "run", "--fleet", str(fleet), "--boat", "2"],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        if members > 2:
+            fakes = FakeMembers(doc, f"tcp/127.0.0.1:{zports[1]}", start)
         try:
             conn, _ = srv.accept()
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -170,6 +225,8 @@ def latency_and_load(seconds: float, rate: float, compensation: str) -> None:
                         cpu0, w0 = c, time.monotonic()
             cpu1, w1 = proc_cpu_rss(daemon.pid)[0], time.monotonic()
         finally:
+            if fakes is not None:
+                fakes.close()
             for p in (daemon, leader):
                 p.terminate()
             for p in (daemon, leader):
@@ -178,12 +235,12 @@ def latency_and_load(seconds: float, rate: float, compensation: str) -> None:
     n = len(lat_samples)
     if n:
         p50, p99 = lat_samples[n // 2] * 1e3, lat_samples[min(n - 1, int(0.99 * n))] * 1e3
-        print(f"compensation {compensation}: telemetry -> command ({n} ticks at {rate:g} Hz): p50 {p50:.2f} ms, p99 {p99:.2f} ms, "
+        print(f"{members} members, compensation {compensation}: telemetry -> command ({n} ticks at {rate:g} Hz): p50 {p50:.2f} ms, p99 {p99:.2f} ms, "
               f"max {lat_samples[-1] * 1e3:.2f} ms (target p99 < 2 ms)")
     else:
         print("no override received: the daemon did not run (see its log by running it by hand)")
     if cpu0 is not None:
-        print(f"compensation {compensation}: daemon at {rate:g} Hz: CPU {100 * (cpu1 - cpu0) / (w1 - w0):.1f} % of a core, RSS max {rss_max:.0f} MB "
+        print(f"{members} members, compensation {compensation}: daemon at {rate:g} Hz: CPU {100 * (cpu1 - cpu0) / (w1 - w0):.1f} % of a core, RSS max {rss_max:.0f} MB "
               "(targets < 5 %, < 100 MB)")
 
 
@@ -228,10 +285,14 @@ def main() -> None:
     ap.add_argument("--compensation", nargs="+", choices=("on", "off"), default=["on", "off"],
                     help="the latency / load run with the estimator and compensated laws (on, the default of a "
                          "fleet file), the seed's plain laws (off), or both in turn (the default)")
+    ap.add_argument("--members", type=int, nargs="+", default=[2],
+                    help="fleet sizes of the latency / load run (2: the daemon and its leader; 30: 28 more "
+                         "members published by this script)")
     args = ap.parse_args()
     if not args.skip_latency:
-        for comp in args.compensation:
-            latency_and_load(args.seconds, args.rate, comp)
+        for members in args.members:
+            for comp in args.compensation:
+                latency_and_load(args.seconds, args.rate, comp, members)
     if args.fleet_sizes:
         largest_fleet(args.fleet_sizes, args.fleet_seconds, args.fleet_repeats)
 
