@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     env.add_argument("--latency", type=float, metavar="S", help="telemetry latency [s]")
     env.add_argument("--loss", type=float, metavar="P", help="probability of losing an outgoing frame")
     env.add_argument("--thruster-tau", type=float, metavar="S", help="first-order thruster lag [s]")
+    env.add_argument("--hull-radius", type=float, metavar="M", help="hull contact when two boats' centres are "
+                     "closer than 2 M (default: the file's safety.hull_radius, else 0.75); counted, announced "
+                     "by STATUSTEXT from both boats, logged, and written to <trace>.contacts.csv with --trace")
     rec = p.add_argument_group("recording")
     rec.add_argument("--tlog", metavar="DIR", help="write DIR/vessel<sysid>.tlog per boat")
     rec.add_argument("--trace", metavar="CSV", help="write the truth trace (usvctl sim format)")
@@ -118,6 +121,7 @@ def configure(args: argparse.Namespace) -> tuple:
     _check_range(args.latency, 0.0, 10.0, "--latency")
     _check_range(args.loss, 0.0, 1.0, "--loss")
     _check_range(args.thruster_tau, 0.0, 10.0, "--thruster-tau")
+    _check_range(args.hull_radius, 0.05, 100.0, "--hull-radius")
     _check_range(args.duration, 0.0, 1e9, "--duration")
     _check_range(args.status_interval, 0.0, 1e6, "--status-interval")
     if args.trace_every < 1:
@@ -165,7 +169,7 @@ def configure(args: argparse.Namespace) -> tuple:
                    lockstep=args.lockstep,
                    control_port=args.control_port, speedup=args.speedup, epoch_s=args.epoch, tlog_dir=args.tlog,
                    trace_path=args.trace, trace_every=trace_every, status_interval=args.status_interval,
-                   duration=args.duration)
+                   duration=args.duration, hull_radius=args.hull_radius)
     return fleet, opts
 
 

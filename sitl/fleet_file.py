@@ -16,6 +16,8 @@ Keys read (all others are ignored, so scenario files of ``usvctl`` can be given 
         autopilot: {...}               # optional per-boat parameters, over the fleet's (name by name)
     environment: {...}                 # the water and the sensors: usvctl.core.environment
     sitl: {rate_hz, sysids}            # see sitl.environment
+    safety: {hull_radius: 0.75}        # m; two centres closer than 2 hull_radius are a hull contact
+                                       # (sitl.contacts); the other safety keys are the daemons'
 
 A usvctl scenario or fleet file (one with ``name`` and ``duration``) is resolved by ``usvctl.config``
 instead: its ``defaults``, per-boat ``vessel`` / ``actuators`` and ``initial`` (absolute or
@@ -37,6 +39,7 @@ from usvctl.config import DEFAULT_ORIGIN, schema
 from usvctl.core.environment import Environment
 from usvctl.core.model import VesselParams
 
+from sitl.contacts import DEFAULT_HULL_RADIUS_M
 from sitl.environment import SimSettings
 
 CMAC_HOME = DEFAULT_ORIGIN   # ArduPilot SITL's home, the origin of a file that names none
@@ -72,6 +75,7 @@ class FleetSpec:
     boats: list[BoatSpec]
     settings: SimSettings = field(default_factory=SimSettings)
     source: str = "<flags>"
+    hull_radius: float = DEFAULT_HULL_RADIUS_M   # safety.hull_radius: hull contacts (sitl.contacts)
 
 
 def _mixer(raw, where: str, fail):
@@ -100,6 +104,11 @@ def _validated(data: dict, which: dict, fail) -> dict:
     except schema.SchemaViolation as err:
         raise fail(err.field or "(top)", err.message) from None
     return data
+
+
+def _hull_radius(safety: dict | None) -> float:
+    """``safety.hull_radius`` of a validated file, or the default."""
+    return float((safety or {}).get("hull_radius", DEFAULT_HULL_RADIUS_M))
 
 
 def _assign_sysids(boats: list[BoatSpec], settings: SimSettings, fail) -> None:
@@ -151,7 +160,7 @@ def fleet_from_dict(data, source: str = "<fleet>") -> FleetSpec:
         raise fail("boats", "no boat to simulate (only virtual ones)")
     settings = _settings(data.get("sitl"), data.get("environment"))
     _assign_sysids(boats, settings, fail)
-    return FleetSpec(origin, boats, settings, source)
+    return FleetSpec(origin, boats, settings, source, _hull_radius(data.get("safety")))
 
 
 def _from_scenario(data: dict, source: str, fail) -> FleetSpec:
@@ -176,7 +185,7 @@ def _from_scenario(data: dict, source: str, fail) -> FleetSpec:
         raise fail("boats", "no boat to simulate (only virtual ones)")
     settings = _settings(sc.raw.get("sitl"), sc.raw.get("environment"))
     _assign_sysids(boats, settings, fail)
-    return FleetSpec(sc.origin, boats, settings, source)
+    return FleetSpec(sc.origin, boats, settings, source, _hull_radius(sc.raw.get("safety")))
 
 
 def load_fleet(path: str) -> FleetSpec:

@@ -1,10 +1,12 @@
 """The simulator's main loop: boats (autopilot + streams + encoder) around one vectorised fleet.
 
 One tick of dt (1 / rate_hz, integer microseconds, so simulated time is exact):
-  1. every autopilot updates at the current time (RC input, mode, mix -> servo PWM);
-  2. the fleet physics steps dt with the actuator commands of those PWMs (``usvctl.core.plant``);
-  3. time advances; sensor noise is drawn; every boat builds the messages now due;
-  4. outgoing frames go through loss / latency and are delivered (sockets, tlog); a trace row.
+  1. hull contacts of the state at the current time (``sitl.contacts``): counted, logged, a STATUSTEXT from
+     both boats, a row of the contacts CSV as each one ends;
+  2. every autopilot updates at the current time (RC input, mode, mix -> servo PWM);
+  3. the fleet physics steps dt with the actuator commands of those PWMs (``usvctl.core.plant``);
+  4. time advances; sensor noise is drawn; every boat builds the messages now due;
+  5. outgoing frames go through loss / latency and are delivered (sockets, tlog); a trace row.
 Input is applied between ticks: in real time as it arrives, in lockstep at step boundaries.
 """
 
@@ -28,13 +30,14 @@ from usvctl.service.signals import stop_on_signals
 
 from sitl import commands, telemetry
 from sitl.autopilot import Autopilot
+from sitl.contacts import Contact, ContactDetector, ContactLog, contacts_path
 from sitl.counters import Counters
 from sitl.environment import LinkFaults
 from sitl.fleet_file import BoatSpec, FleetSpec
 from sitl.geo import Geodetic
 from sitl.link import Links
 from sitl.lockstep import ControlServer, parse, stats_reply
-from sitl.mav import new_encoder
+from sitl.mav import mavlink, new_encoder
 from sitl.params import Params, param_table
 from sitl.record import Tlog, tlog_paths
 
@@ -56,6 +59,7 @@ class Options:
     trace_every: int = 1
     status_interval: float = 5.0
     duration: float | None = None  # real-time mode: stop after this much simulated time
+    hull_radius: float | None = None  # hull contacts at 2 hull_radius (None: the fleet file's safety.hull_radius)
 
 
 class Boat:
@@ -122,6 +126,10 @@ class Simulator:
         self.links: Links | None = None
         self.control: ControlServer | None = None
         self.trace: TraceWriter | None = None
+        self.contacts = ContactDetector([b.id for b in fleet.boats],
+                                        opts.hull_radius if opts.hull_radius is not None else fleet.hull_radius)
+        self.contact_log: ContactLog | None = None
+        self._k_of_id = {b.spec.id: b.k for b in self.boats}
         self._stop_event = threading.Event()
         self._last_status = time.monotonic()
 
@@ -137,6 +145,7 @@ class Simulator:
         if self.opts.trace_path:
             self.trace = TraceWriter(self.opts.trace_path, [b.spec.id for b in self.boats])
             self.trace.row(0.0, self.plant.state, self.plant.F, self.plant.T)
+            self.contact_log = ContactLog(contacts_path(self.opts.trace_path))
 
     def open_sockets(self) -> None:
         self.links = Links(self.ports(), self.opts.outs, self.counters, lockstep=self.opts.lockstep,
@@ -163,6 +172,9 @@ class Simulator:
                 b.tlog.close()
         if self.trace is not None:
             self.trace.close()
+        if self.contact_log is not None:
+            self.contact_log.close(list(self.contacts.open.values()))
+            self.contact_log = None
         if self.control is not None:
             self.control.close()
         if self.links is not None:
@@ -206,6 +218,7 @@ class Simulator:
     def tick(self) -> None:
         now = self.t_us
         n = len(self.boats)
+        self.check_contacts()      # the state at `now` (the trace's previous row): announced in this tick's flush
         target = np.empty((n, 2))
         for k, b in enumerate(self.boats):
             b.ap.update(now, self.dt)
@@ -231,6 +244,29 @@ class Simulator:
         self.flush()
         if self.trace is not None and self.tick_count % self.opts.trace_every == 0:
             self.trace.row(self.t_us / 1e6, self.plant.state, self.plant.F, self.plant.T)
+
+    def check_contacts(self) -> None:
+        """Hull contacts at the current time: counted, logged, announced by both boats, recorded."""
+        started, ended = self.contacts.update(self.t_us / 1e6, self.plant.state)
+        for c in started:
+            self.counters["contacts"] += 1
+            self._announce(c, mavlink.MAV_SEVERITY_WARNING, "Hull contact with boat {other}: {d:.2f} m",
+                           f"contact boats {c.a}-{c.b} began at {c.min_distance_m:.3f} m")
+        for c in ended:
+            if self.contact_log is not None:
+                self.contact_log.write(c)
+            self._announce(c, mavlink.MAV_SEVERITY_INFO, "Hull contact with boat {other} over, min {d:.2f} m",
+                           f"contact boats {c.a}-{c.b} ended: closest {c.min_distance_m:.3f} m at "
+                           f"t={c.min_at_s:.2f}s, began t={c.start_s:.2f}s")
+        if self.counters["contacts"]:
+            self.counters["contacts_now"] = len(self.contacts.open)
+
+    def _announce(self, c: Contact, severity: int, text: str, log: str) -> None:
+        print(f"usv-sitl t={self.t_us / 1e6:.2f}s {log} (2 x hull radius {self.contacts.touch_m:g} m)",
+              file=sys.stderr, flush=True)
+        for me, other in ((c.a, c.b), (c.b, c.a)):
+            msg = text.format(other=other, d=c.min_distance_m).encode()[:50]
+            self.boats[self._k_of_id[me]].send(self.boats[self._k_of_id[me]].mav.statustext_encode(severity, msg))
 
     def status(self, force: bool = False) -> None:
         now = time.monotonic()
