@@ -63,10 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
     env.add_argument("--thruster-tau", type=float, metavar="S", help="first-order thruster lag [s]")
     env.add_argument("--hull-radius", type=float, metavar="M", help="hull contact when two boats' centres are "
                      "closer than 2 M (default: the file's safety.hull_radius, else 0.75); counted, announced "
-                     "by STATUSTEXT from both boats, logged, and written to <trace>.contacts.csv with --trace")
+                     "by STATUSTEXT from both boats, logged, and written to the contacts CSV (--contacts)")
     rec = p.add_argument_group("recording")
     rec.add_argument("--tlog", metavar="DIR", help="write DIR/vessel<sysid>.tlog per boat")
     rec.add_argument("--trace", metavar="CSV", help="write the truth trace (usvctl sim format)")
+    rec.add_argument("--contacts", metavar="CSV", help="write the hull contacts (start_s, boat_a, boat_b, "
+                     "min_distance_m, min_at_s, end_s) here; default with --trace: <trace>.contacts.csv")
     rec.add_argument("--trace-every", type=int, default=1, metavar="K", help="one trace row every K ticks")
     rec.add_argument("--trace-hz", type=float, metavar="HZ", help="trace rows per simulated second instead "
                      "(rounded to whole ticks of the physics rate)")
@@ -169,7 +171,7 @@ def configure(args: argparse.Namespace) -> tuple:
                    lockstep=args.lockstep,
                    control_port=args.control_port, speedup=args.speedup, epoch_s=args.epoch, tlog_dir=args.tlog,
                    trace_path=args.trace, trace_every=trace_every, status_interval=args.status_interval,
-                   duration=args.duration, hull_radius=args.hull_radius)
+                   duration=args.duration, hull_radius=args.hull_radius, contacts_path=args.contacts)
     return fleet, opts
 
 

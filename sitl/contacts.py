@@ -8,9 +8,10 @@ one event, not one per tick. A contact holds its start time, the pair (smaller i
 distance reached while in contact and when, and its end time (None while it lasts, also at the end of a
 run that stops with the boats still touching).
 
-``contacts_path`` names the CSV a run with ``--trace`` writes next to its trace (trace.csv is not changed:
-other tools read its columns); ``ContactLog`` writes it, one row per contact as it ends, and the ones still
-open when the simulator stops.
+``ContactLog`` writes the contacts CSV (``--contacts``, or by default with ``--trace`` the file
+``contacts_path`` names next to the trace; trace.csv is not changed: other tools read its columns): columns
+``COLUMNS``, times in SITL seconds, one row per contact as it ends, then the ones still open when the
+simulator stops (``end_s`` empty).
 """
 
 from __future__ import annotations

@@ -60,6 +60,7 @@ class Options:
     status_interval: float = 5.0
     duration: float | None = None  # real-time mode: stop after this much simulated time
     hull_radius: float | None = None  # hull contacts at 2 hull_radius (None: the fleet file's safety.hull_radius)
+    contacts_path: str | None = None  # the contacts CSV (None: <trace>.contacts.csv if there is a trace)
 
 
 class Boat:
@@ -145,7 +146,9 @@ class Simulator:
         if self.opts.trace_path:
             self.trace = TraceWriter(self.opts.trace_path, [b.spec.id for b in self.boats])
             self.trace.row(0.0, self.plant.state, self.plant.F, self.plant.T)
-            self.contact_log = ContactLog(contacts_path(self.opts.trace_path))
+        path = self.opts.contacts_path or (contacts_path(self.opts.trace_path) if self.opts.trace_path else None)
+        if path:
+            self.contact_log = ContactLog(path)
 
     def open_sockets(self) -> None:
         self.links = Links(self.ports(), self.opts.outs, self.counters, lockstep=self.opts.lockstep,
