@@ -4,8 +4,16 @@ One ``usv-sitl`` for the fleet's real boats, one ``usvctl run`` daemon per boat,
 virtual leaders, Zenoh peers on 127.0.0.1 (multicast scouting off, explicit endpoints), all on the SITL's
 clock. It rewrites the fleet's endpoints onto free loopback ports (so that it never collides with a
 SITL or fleet already running), runs the schedule for the fleet's duration, shows progress, stops every
-process (SIGTERM, then SIGKILL after a grace period; also on Ctrl-C or when one of them dies), and
-judges the run from the SITL's trace: the same trace.csv, metrics.json and figures as ``usvctl sim``.
+process (SIGTERM, then SIGKILL after a grace period; also on Ctrl-C), and judges the run from the SITL's
+trace: the same trace.csv, metrics.json and figures as ``usvctl sim``.
+
+A daemon that dies is a boat whose companion computer died: the fleet flies on (as on the water), fleet up
+says so on stderr (boat, fleet time, exit status or signal) and in the run's ``fleet.json``
+(``usvctl.service.fleet_record``), and the run is judged as any other. The SITL (the water) or the virtual
+leader dying ends the run, and so does a daemon that exits before the schedule's t = 0 (it could not start:
+a refused fleet file, a port): everything is stopped, with an error, status 1. ``faults`` (``--fault``,
+``usvctl.service.faults``) kill or freeze chosen daemons at chosen fleet times; frozen ones are thawed
+(SIGCONT) when the fleet is stopped, so that they too leave through SIGTERM.
 
 CPU: on the water every daemon has a computer of its own and the physics never waits. Here they share
 the machine, so the daemons run at nice DAEMON_NICE: the SITL (the water and the autopilots) and the
@@ -35,6 +43,8 @@ import yaml
 
 from usvctl.config import Scenario, load_scenario
 from usvctl.config.scenario import start_earlier
+from usvctl.service.faults import SIGNALS, Fault, FaultPlan, check_faults
+from usvctl.service.fleet_record import FleetRecord, exit_text, read_contacts
 from usvctl.service.signals import stop_on_signals
 
 GRACE_S = 5.0
@@ -91,16 +101,19 @@ class RealTimeWatch:
         return {b: (t1[1] - t0[1]) / ((t1[0] - t0[0]) * self.rate_hz)
                 for b, (t0, t1) in spans.items() if t1[0] - t0[0] >= 5.0}
 
-    def summary(self, daemons: list[int]) -> dict:
+    def summary(self, daemons: list[int], excused: set[int] = frozenset()) -> dict:
+        """``excused``: daemons killed, frozen or dead during the run, reported but not held to the tick ratio."""
         ratios = self.tick_ratios()
-        worst = min(ratios.values()) if ratios else None
-        held = (self.ref is not None and self.max_lag_s <= REALTIME_SLACK_S and set(ratios) >= set(daemons)
-                and (worst is None or worst >= TICK_RATIO_HELD))
+        judged = {b: r for b, r in ratios.items() if b not in excused}
+        worst = min(judged.values()) if judged else None
+        held = (self.ref is not None and self.max_lag_s <= REALTIME_SLACK_S
+                and set(ratios) | set(excused) >= set(daemons) and (worst is None or worst >= TICK_RATIO_HELD))
         return {"speedup": self.speedup, "sitl_max_lag_s": round(self.max_lag_s, 3),
                 "sitl_max_lead_s": round(self.max_lead_s, 3), "sitl_slack_s": REALTIME_SLACK_S,
                 "daemon_tick_ratio": {str(b): round(r, 4) for b, r in sorted(ratios.items())},
                 "daemon_tick_ratio_min": None if worst is None else round(worst, 4),
-                "daemon_tick_ratio_held": TICK_RATIO_HELD, "held": bool(held)}
+                "daemon_tick_ratio_held": TICK_RATIO_HELD, "held": bool(held),
+                **({"daemons_excused": sorted(excused)} if excused else {})}
 
 
 def free_ports(n: int) -> list[int]:
@@ -176,12 +189,21 @@ class Processes:
     def died(self) -> list[tuple[str, int]]:
         return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
 
+    def signal(self, name: str, sig: int) -> bool:
+        """Send ``sig`` to process ``name``'s group; False if it has already exited."""
+        p = self.procs[name]
+        if p.poll() is not None:
+            return False
+        _signal_group(p, sig)
+        return True
+
     def stop(self, names: list[str] | None = None) -> None:
-        """SIGTERM, wait up to GRACE_S, then SIGKILL: no process is left behind."""
+        """SIGTERM (and SIGCONT, for a frozen one), wait up to GRACE_S, then SIGKILL: no process is left behind."""
         chosen = [(n, p) for n, p in self.procs.items() if names is None or n in names]
         for _, p in chosen:
             if p.poll() is None:
                 _signal_group(p, signal.SIGTERM)
+                _signal_group(p, signal.SIGCONT)   # a stopped process handles its SIGTERM once continued
         deadline = time.monotonic() + GRACE_S
         for _, p in chosen:
             try:
@@ -199,12 +221,14 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
 
 
 def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figures: bool = True,
-             progress: bool = True, boat_argv=None, extra: dict | None = None) -> int:
-    """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise.
+             progress: bool = True, boat_argv=None, extra: dict | None = None, faults: list[Fault] = ()) -> int:
+    """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise (also when the
+    SITL or the leader died: the run is not judged).
 
     ``boat_argv(fleet_file, boat_id)`` is the command line of the process that flies a boat (default
-    ``usvctl run``; a benchmark flies another controller through the same SITL, leader and judgement), and
-    ``extra`` goes into metrics.json beside the run's figures."""
+    ``usvctl run``; a benchmark flies another controller through the same SITL, leader and judgement),
+    ``extra`` goes into metrics.json beside the run's figures, and ``faults`` are applied on fleet time
+    (ValueError if one names no daemon of the fleet or falls after the run)."""
     from usvctl.offline import report
     from usvctl.offline.evaluate import evaluate_trace
     from usvctl.config.deploy import daemon_policy
@@ -214,6 +238,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
 
     sc = load_scenario(path)
     duration = duration or sc.duration
+    check_faults(list(faults), {b.id: b.law for b in sc.boats}, duration)
     out.mkdir(parents=True, exist_ok=True)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
@@ -226,8 +251,13 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     fleet_file.write_text("# written by usvctl fleet up: endpoints on free loopback ports\n"
                           + yaml.safe_dump(doc, sort_keys=False))
     procs = Processes(logs)
+    record = FleetRecord(out / "fleet.json", {"fleet": doc["fleet"], "epoch": epoch, "start": start,
+                                              "warmup_s": warmup, "duration_s": duration, "speedup": speedup})
+    record.planned([f.as_dict() for f in faults])
+    plan = FaultPlan(list(faults))
     py = sys.executable
     sitl_trace = out / "sitl-trace.csv"
+    contacts_csv = out / "contacts.csv"
     end_sim = warmup + duration
     monitor = ground = None
     status = 1
@@ -239,31 +269,50 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
                              "--epoch", str(epoch), "--speedup", str(speedup), "--trace", str(sitl_trace),
                              "--out", f"127.0.0.1:{clock_port}", "--out", f"127.0.0.1:{monitor_port}",
                              "--out-boats", "0",    # one boat's telemetry is a clock; all of them cost CPU
-                             "--trace-hz", str(TRACE_HZ)])
+                             "--trace-hz", str(TRACE_HZ), "--contacts", str(contacts_csv)])
+        record.started("sitl", procs.procs["sitl"].pid, "sitl")
         monitor = AutopilotLink(f"udpin:127.0.0.1:{monitor_port}")
         if any(b.law == "virtual" for b in sc.boats):
             procs.start("leader", [py, "-m", "usvctl", "leader", "--fleet", str(fleet_file), "--clock",
                                    f"mavlink:udpin:127.0.0.1:{clock_port}"])
+            record.started("leader", procs.procs["leader"].pid, "leader")
         daemons = []
+        boat_of = {}
         for b in sc.boats:
             if b.law != "virtual":
                 name = f"boat{b.id}"
                 argv = (boat_argv(fleet_file, b.id) if boat_argv is not None else
                         [py, "-m", "usvctl", "run", "--fleet", str(fleet_file), "--boat", str(b.id)])
                 procs.start(name, argv, nice=DAEMON_NICE)
+                record.started(name, procs.procs[name].pid, "daemon", b.id)
                 daemons.append(name)
+                boat_of[name] = b.id
         ground = FleetLink(ground_config(load_scenario(fleet_file)))  # asks the boats what they flew
         bar = _bar(duration, progress)
         watch = RealTimeWatch(speedup, warmup, start, daemon_policy(sc).rate_hz)
         ground.watch_statuses()
         sim_t = 0.0
         estimates: dict[str, list] = {}    # each daemon's water estimate from its 1 Hz status (schedule time)
+        dead: set[str] = set()             # daemons that died (the fleet flies on)
         while sim_t < end_sim:
-            dead = procs.died()
-            if dead:
-                name, rc = dead[0]
-                print(f"usvctl fleet up: {name} exited with status {rc} (see {logs / (name + '.log')})", file=sys.stderr)
-                return 1
+            for name, rc in procs.died():
+                if name in dead:
+                    continue
+                dead.add(name)
+                record.died(name, sim_t - warmup, rc)
+                starting = sim_t < warmup and not any(f.boat == boat_of.get(name) for f in faults)
+                if name not in boat_of or starting:    # the water, the leader, a daemon that could not start
+                    reason = (f"{name} {exit_text(rc)} at t = {sim_t - warmup:.2f} s"
+                              + (" (before the schedule began: it could not start)" if name in boat_of else ""))
+                    print(f"usvctl fleet up: error: {reason}; stopping the fleet (see {logs / (name + '.log')})",
+                          file=sys.stderr)
+                    record.finish("aborted", reason)
+                    return 1
+                print(f"usvctl fleet up: boat {boat_of[name]}'s daemon {exit_text(rc)} at t = {sim_t - warmup:.2f} s "
+                      f"(fleet time {start + sim_t - warmup:.2f}); the fleet flies on (see {logs / (name + '.log')})",
+                      file=sys.stderr)
+            for action, k, fault in plan.due(sim_t - warmup):
+                _apply_fault(procs, record, k, action, fault, sim_t - warmup)
             monitor.wait_readable(0.2)
             monitor.poll()
             for boat, doc in ground.statuses():
@@ -280,10 +329,14 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         _take_flown_schedule(flown, ground.query_formation(timeout=2.0), start)
         procs.stop(daemons + ["leader"])   # daemons first: they go neutral and release their overrides
         procs.stop(["sitl"])
+        for name, p in procs.procs.items():
+            record.stopped(name, p.returncode)
+        contacts = read_contacts(contacts_csv, -warmup)
         ground.close()
         ground = None
         result = evaluate_trace(flown, sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration)
-        realtime = watch.summary([b.id for b in sc.boats if b.law != "virtual"])
+        excused = {f.boat for f in faults} | {boat_of[n] for n in dead}
+        realtime = watch.summary([b.id for b in sc.boats if b.law != "virtual"], excused)
         doc_metrics = report.write_run(result, out, figures=figures, extra={
             **(extra or {}), "realtime": realtime,
             "estimates": {"columns": ["t", "current_east", "current_north", "force_east", "force_north"],
@@ -296,15 +349,25 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
                 errs = ", ".join(f"{e:+.3g}" for e in m["final_errors"])
                 print(f"  boat {bid:>3} {m['law']:<5} final errors [{errs}]  "
                       f"{'DIVERGED' if m['diverged'] else 'ok'}")
+        for name in sorted(dead, key=lambda n: boat_of[n]):
+            p = record.doc["processes"][name]
+            print(f"  boat {boat_of[name]:>3} daemon {exit_text(procs.procs[name].returncode)} at t = {p['died_at']:.2f} s")
+        touching = ", ".join(f"boats {c['boats'][0]}-{c['boats'][1]} at t = {c['start']:.1f} s (closest "
+                             f"{c['min_distance_m']:.2f} m)" for c in contacts[:5])
+        print(f"  hull contacts: {len(contacts) or 'none'}{': ' + touching if contacts else ''}"
+              f"{' ...' if len(contacts) > 5 else ''} (fleet.json)")
         worst = realtime["daemon_tick_ratio_min"]
         print(f"  real time {'held' if realtime['held'] else 'NOT held (the machine is overloaded)'}: the SITL's "
               f"clock fell at most {realtime['sitl_max_lag_s']:.2f} s behind the wall clock (slack "
               f"{REALTIME_SLACK_S:g} s); the slowest daemon ran "
               f"{'?' if worst is None else f'{100 * worst:.1f}'} % of its ticks (>= {100 * TICK_RATIO_HELD:g} %)")
         status = 1 if bad else 0
+        record.doc["judgement"] = {"status": status, "not_converged_or_diverged": sorted(map(int, bad))}
+        record.finish("judged", contacts=contacts)
     except KeyboardInterrupt:
         interrupted = True
         print("usvctl fleet up: interrupted; stopping the fleet", file=sys.stderr)
+        record.finish("interrupted")
         status = 130
     finally:
         signal.signal(signal.SIGTERM, previous[0])
@@ -314,7 +377,20 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         if ground is not None:
             ground.close()
         procs.stop()
+        for name, p in procs.procs.items():
+            record.stopped(name, p.returncode)
+        record.write()
     return 130 if interrupted else status
+
+
+def _apply_fault(procs: Processes, record: FleetRecord, index: int, action: str, fault: Fault, t: float) -> None:
+    """Signal the boat's daemon for one action of a fault (kill, freeze, thaw); say it and record it."""
+    name, sig = f"boat{fault.boat}", SIGNALS[action]
+    applied = procs.signal(name, sig)
+    note = "" if applied else "the daemon had already exited"
+    print(f"usvctl fleet up: fault {fault.text}: {sig.name} to boat {fault.boat}'s daemon at t = {t:.2f} s"
+          + ("" if applied else f" not sent: {note}"), file=sys.stderr)
+    record.fault(t, index, action, sig.name, applied, note)
 
 
 def _take_flown_schedule(sc: Scenario, answers: dict, start: float) -> None:
