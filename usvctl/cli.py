@@ -142,15 +142,39 @@ def _parser() -> argparse.ArgumentParser:
                                           "`usvctl leader` for the virtual leaders as local processes (Zenoh peers "
                                           "and MAVLink on free 127.0.0.1 ports), fly the fleet's schedule, stop "
                                           "everything (also on Ctrl-C), and write trace.csv, metrics.json and "
-                                          "figures judged from the SITL's trace. Exit status 1 if a follower did "
-                                          "not converge or diverged.")
+                                          "figures judged from the SITL's trace, and fleet.json (what happened to "
+                                          "the processes: deaths, faults, the SITL's hull contacts). A daemon that "
+                                          "dies is reported (stderr, fleet.json) and the fleet flies on; the SITL or "
+                                          "the leader dying stops the run. Exit status 1 if a follower did not "
+                                          "converge or diverged, or the run was stopped.",
+                              formatter_class=argparse.RawDescriptionHelpFormatter, epilog=FAULT_EPILOG)
     up.add_argument("fleet", type=Path, nargs="?", default=Path(__file__).resolve().parent.parent / "config" /
                     "fleets" / "seed-6.yaml", help="fleet or scenario YAML (default: config/fleets/seed-6.yaml)")
     up.add_argument("--out", type=Path, default=Path("runs/fleet"), help="output folder (default runs/fleet)")
     up.add_argument("--duration", type=_positive, help="override the fleet's duration [s of simulated time]")
     up.add_argument("--speedup", type=_positive, default=1.0, help="SITL real-time factor (default 1)")
     up.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    up.add_argument("--fault", action="append", default=[], type=_fault, metavar="BOAT:kill@T|BOAT:freeze@T[+D]",
+                    help="inject a fault into boat BOAT's daemon at T s of the run's schedule (simulated seconds "
+                         "from t = 0, the same at any --speedup): kill = SIGKILL (a crash); freeze = SIGSTOP, "
+                         "then SIGCONT after D s if given, else frozen to the end; repeatable (see below)")
+    up.set_defaults(parser=up)
     return ap
+
+
+FAULT_EPILOG = """faults (--fault, repeatable):
+  3:kill@20        SIGKILL to boat 3's daemon at t = 20 s: its autopilot holds the last override for
+                   RC_OVERRIDE_TIME, then goes neutral; its Zenoh token goes at once
+  4:freeze@30+5    SIGSTOP to boat 4's daemon at t = 30 s, SIGCONT at t = 35 s (a hung computer: its
+                   token stays until the lease ends, its states stop)
+  4:freeze@30      frozen from t = 30 s to the end (continued and stopped with the fleet)
+  Each fault is printed when applied and recorded in <out>/fleet.json with every daemon death (boat, fleet
+  time, exit status or signal). BOAT must be a boat with a daemon (not a virtual leader), T >= 0 and within
+  the run.
+
+example:
+  usvctl fleet up config/fleets/seed-6.yaml --out runs/kill3 --speedup 2 --fault 3:kill@40
+"""
 
 
 def _log_flag(p: argparse.ArgumentParser) -> None:
@@ -161,6 +185,15 @@ def _service_flags(p: argparse.ArgumentParser) -> None:
     """--start and --log-level of the services that fly a fleet file's schedule."""
     p.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
     _log_flag(p)
+
+
+def _fault(text: str):
+    """``--fault``: BOAT:kill@T or BOAT:freeze@T[+D] (checked against the fleet in cmd_fleet)."""
+    from usvctl.service.faults import parse_fault
+    try:
+        return parse_fault(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _over(text: str):
@@ -331,9 +364,17 @@ def cmd_identify(args) -> int:
 
 
 def cmd_fleet(args) -> int:
+    from usvctl.service.faults import check_faults
     from usvctl.service.fleet_up import fleet_up
 
-    return fleet_up(args.fleet, args.out, args.duration, args.speedup, figures=not args.no_figures)
+    if args.fault:
+        sc = load_scenario(args.fleet)
+        try:
+            check_faults(args.fault, {b.id: b.law for b in sc.boats}, args.duration or sc.duration)
+        except ValueError as exc:
+            args.parser.error(f"argument --fault: {exc}")    # exit status 2, with the usage
+    return fleet_up(args.fleet, args.out, args.duration, args.speedup, figures=not args.no_figures,
+                    faults=args.fault)
 
 
 def main(argv: list[str] | None = None) -> int:
