@@ -18,7 +18,7 @@ from sitl.contacts import HYSTERESIS, ContactDetector, contacts_path
 from sitl.fleet_file import FleetError, fleet_from_dict
 from sitl.mav import mavlink as m
 from sitl.sim import Options, Simulator
-from sitl_helpers import Gcs, Sitl, free_base_port, run_sitl
+from sitl_helpers import REPO, Gcs, Sitl, free_base_port, run_sitl
 from waiting import wait_for
 
 R = 0.75
@@ -97,6 +97,10 @@ def test_default_hull_radius_and_its_checks():
     assert fleet_from_dict(head_on(0.0, hull_radius=1.5)).hull_radius == 1.5
     with pytest.raises(FleetError, match="safety.hull_radius"):
         fleet_from_dict(head_on(0.0, hull_radius=-1.0))
+    # a usvctl fleet file (the scenario path of sitl.fleet_file) gives its safety section too
+    seed6 = yaml.safe_load((REPO / "config" / "fleets" / "seed-6.yaml").read_text())
+    assert fleet_from_dict(seed6).hull_radius == R
+    assert fleet_from_dict({**seed6, "safety": {"hull_radius": 1.1}}).hull_radius == 1.1
     p = run_sitl("--vessels", "2", "--hull-radius", "0")
     assert p.returncode == 2 and "--hull-radius" in p.stderr, p.stderr
 
@@ -145,10 +149,11 @@ def test_pairwise_distances_match_a_loop():
 
 
 def test_statustext_reaches_a_ground_station_over_tcp(tmp_path):
-    """usv-sitl as a process, lockstep: a pymavlink client on boat 5 gets the WARNING; the status line counts it."""
+    """usv-sitl as a process, lockstep: a pymavlink client on boat 5 gets the WARNING, the counters count it, and
+``--contacts`` gets the contact still in progress at exit."""
     fleet = tmp_path / "head-on.yaml"
     fleet.write_text(yaml.safe_dump(head_on(0.0)))
-    with Sitl("--fleet", str(fleet), n_vessels=3) as sim:
+    with Sitl("--fleet", str(fleet), "--contacts", str(tmp_path / "c.csv"), n_vessels=3) as sim:
         gcs = Gcs(sim.ports[1], target=2)
         try:
             wait_for(lambda: sim.stats().get("clients_now", 0) >= 1, "the SITL to accept the client")
@@ -164,3 +169,6 @@ def test_statustext_reaches_a_ground_station_over_tcp(tmp_path):
             assert sim.stats()["contacts"] == 1
         finally:
             gcs.close()
+    # quit while the hulls still touch: the contact is written at exit, open (no end)
+    rows = list(csv.DictReader((tmp_path / "c.csv").open()))
+    assert [(r["boat_a"], r["boat_b"], r["end_s"]) for r in rows] == [("2", "5", "")], rows
