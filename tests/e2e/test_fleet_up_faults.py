@@ -35,18 +35,18 @@ def applied_at(stderr: str, spec: str, sig: str) -> float:
 
 
 def test_a_killed_daemon_is_reported_and_the_fleet_flies_on_to_its_judgement(tmp_path):
+    """Issue 11's case: seed-6, boat 3's daemon killed (SIGKILL) at t = 40 s, during the shape change."""
     out = tmp_path / "kill3"
-    p = fleet_up(str(FLEET), "--out", str(out), "--duration", "40", "--speedup", "2", "--no-figures",
-                 "--fault", "3:kill@20")
+    p = fleet_up(str(FLEET), "--out", str(out), "--speedup", "2", "--no-figures", "--fault", "3:kill@40")
     doc = json.loads((out / "fleet.json").read_text())
     # judged as any run: exit status 0 or 1 by the followers' convergence, the summary printed
     assert doc["outcome"] == "judged", (doc, p.stderr)
     assert p.returncode == doc["judgement"]["status"] in (0, 1), p.stdout + p.stderr
     assert "final errors" in p.stdout and "hull contacts:" in p.stdout, p.stdout
-    assert re.search(r"boat +3 daemon killed by SIGKILL at t = 2\d\.\d\d s", p.stdout), p.stdout
+    assert re.search(r"boat +3 daemon killed by SIGKILL at t = 4\d\.\d\d s", p.stdout), p.stdout
     # the fault is applied at its fleet time (the launcher's clock is the SITL's telemetry: one loop later at most)
-    t_kill = applied_at(p.stderr, "3:kill@20", "SIGKILL")
-    assert 20.0 <= t_kill < 22.0, t_kill
+    t_kill = applied_at(p.stderr, "3:kill@40", "SIGKILL")
+    assert 40.0 <= t_kill < 42.0, t_kill
     m = re.search(r"boat 3's daemon killed by SIGKILL at t = ([0-9.]+) s \(fleet time ([0-9.]+)\); the fleet "
                   r"flies on", p.stderr)
     assert m, p.stderr
@@ -62,12 +62,23 @@ def test_a_killed_daemon_is_reported_and_the_fleet_flies_on_to_its_judgement(tmp
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["boats"]) == {"1", "2", "3", "4", "5", "6"}
     assert metrics["realtime"]["daemons_excused"] == [3]
-    # boats 2 and 4 do not depend on boat 3 (l-psi to 1 and to 2): they fly on and converge
-    assert not {2, 4} & set(doc["judgement"]["not_converged_or_diverged"]), doc["judgement"]
+    # every boat but the dead one is judged, and all converge: 2 and 4 do not depend on boat 3 (l-psi to 1 and
+    # to 2); 5 and 6 re-attach to boat 3's neighbours and converge there (errors of the law they fly, from
+    # the replay of their controllers on the trace, within the fleet's tolerance); nobody diverges
+    assert p.returncode == 0 and doc["judgement"]["not_converged_or_diverged"] == [], (doc["judgement"], p.stdout)
+    for b in ("5", "6"):
+        e = metrics["boats"][b]
+        assert "reattached" in e["failsafe"] and not e["diverged"], e
+        assert max(abs(v) for v in e["final_errors"]) < 0.05, e["final_errors"]
+    assert not any(metrics["boats"][b]["diverged"] for b in ("2", "4", "5", "6"))
+    # no two hulls closer than 1.5 m (the SITL's contacts at 2 x 0.75 m, and the trace's closest approach; the
+    # safety layer keeps 2 m, less the hold's centimetre)
+    assert doc["contacts"] == [] and metrics["separation"]["contacts"] == [], doc["contacts"]
+    assert metrics["separation"]["min_m"] >= 1.5, metrics["separation"]
     # the water saw it: without its daemon boat 3's autopilot went neutral and the boat stopped; boat 2 did not
     header, table = read_trace(out / "trace.csv")
     col = {n: k for k, n in enumerate(header)}
-    last = table[:, 0] >= 38.0
+    last = table[:, 0] >= 58.0    # 3 s of held override, then neutral: 15 s of surge drag leave u ~ 0.005 m/s
     assert np.all(np.abs(table[last, col["u_3"]]) < 0.2), table[last, col["u_3"]]
     assert np.all(table[last, col["u_2"]] > 0.5), table[last, col["u_2"]]
     assert isinstance(doc["contacts"], list)

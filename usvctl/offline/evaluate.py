@@ -4,6 +4,13 @@ The trace holds the real boats' states and forces on the simulator's clock; the 
 back on their paths, and each follower's outputs (l, psi or l1, l2 of its point p, seed Eq. 9, 30) and
 errors against the formation's desired values are computed from the positions, so that ``metrics``,
 ``figures`` and ``usvctl check``'s verdicts apply unchanged.
+
+Boats lost during the run (``lost``: {boat: schedule time its daemon died}, as ``fleet up`` records them):
+from the first death on, every follower is judged by replaying its ``BoatController`` (with re-attachment,
+as the daemons fly) on the recorded positions, the dead boats lost from their deaths: its outputs, errors
+and failsafe modes are those of the law it then flew, to the neighbours it re-attached to, not to the
+dead boat it no longer follows. The replay starts its blends at the trace's instants, not at the daemon's
+ticks, so errors within a blend differ a little from the daemon's; once blended they are the same.
 """
 
 from __future__ import annotations
@@ -16,13 +23,15 @@ import numpy as np
 from usvctl.config import Scenario
 from usvctl.core.frames import offset_point, wrap_pi
 from usvctl.offline.trace import TRACE_FIELDS, read_trace
-from usvctl.core.controller import virtual_vehicle
+from usvctl.core.controller import BoatController, Measurement, virtual_vehicle
+from usvctl.core.laws import Neighbour
 from usvctl.offline.sim import BoatTrace, SimResult
 
 _NAN2 = (math.nan, math.nan)
 
 
-def result_from_trace(sc: Scenario, header: list[str], table: np.ndarray, t_offset: float = 0.0) -> SimResult:
+def result_from_trace(sc: Scenario, header: list[str], table: np.ndarray, t_offset: float = 0.0,
+                      lost: dict[int, float] | None = None) -> SimResult:
     """A SimResult from a trace whose time column plus t_offset is the scenario's schedule time."""
     col = {name: k for k, name in enumerate(header)}
     t = table[:, col["t"]] + t_offset
@@ -61,7 +70,36 @@ def result_from_trace(sc: Scenario, header: list[str], table: np.ndarray, t_offs
             tr.saturated.append(False)
             tr.modes.append("none")
             tr.current.append(_NAN2)
+    if lost:
+        _replay_after_losses(sc, t, states, traces, index, lost)
     return SimResult(sc, t, states, F, T, F.copy(), T.copy(), traces, ids)
+
+
+def _replay_after_losses(sc: Scenario, t: np.ndarray, states: np.ndarray, traces: dict, index: dict,
+                         lost: dict[int, float]) -> None:
+    """Outputs, errors and modes of every follower from the first death on, by its own controller replayed
+    on the recorded states (module docstring); a dead boat's own record is marked ``killed``."""
+    first = min(lost.values())
+    ctrls = {b.id: BoatController(b, sc.formation, 0.0, reattach=True) for b in sc.boats if b.law in ("lpsi", "ll")}
+    for i, ti in enumerate(t):
+        if ti < first:
+            continue
+        views = {}
+        for b in sc.boats:
+            x, y, th, u, v, r = states[i, index[b.id]]
+            c, s = math.cos(th), math.sin(th)
+            dead = b.id in lost and ti >= lost[b.id]
+            views[b.id] = (None, "lost") if dead else (Neighbour(x, y, u * c - v * s, u * s + v * c, 0.0, 0.0, th, r, 0.0),
+                                                       "fresh")
+        for bid, ctrl in ctrls.items():
+            tr = traces[bid]
+            if bid in lost and ti >= lost[bid]:
+                tr.modes[i] = "killed"
+                tr.errors[i] = tr.outputs[i] = tr.desired[i] = _NAN2
+                continue
+            out = ctrl.step(float(ti), Measurement.of_state(states[i, index[bid]]), views)
+            tr.outputs[i], tr.desired[i], tr.errors[i] = out.result.outputs, out.desired, out.result.errors
+            tr.modes[i] = out.mode
 
 
 def _outputs(sc: Scenario, b, row: np.ndarray, index: dict, t: float):
@@ -85,9 +123,10 @@ def _outputs(sc: Scenario, b, row: np.ndarray, index: dict, t: float):
 
 
 def evaluate_trace(sc: Scenario, trace: Path, t_offset: float = 0.0, t_start: float = -math.inf,
-                   t_end: float = math.inf) -> SimResult:
-    """The result of a trace file between schedule times t_start and t_end (the maneuver's span)."""
+                   t_end: float = math.inf, lost: dict[int, float] | None = None) -> SimResult:
+    """The result of a trace file between schedule times t_start and t_end (the maneuver's span); ``lost``:
+    boats whose daemons died, with the schedule time of each death."""
     header, table = read_trace(trace)
     t = table[:, header.index("t")] + t_offset
     table = table[(t >= t_start - 1e-9) & (t <= t_end + 1e-9)]
-    return result_from_trace(sc, header, table, t_offset)
+    return result_from_trace(sc, header, table, t_offset, lost)

@@ -120,7 +120,8 @@ def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
         found.append((float(t[i]), "sway", f"|v| = {abs(x[i, 4]):.2f} m/s > {limits['max_sway']} m/s"))
     if b.law in ("lpsi", "ll"):
         errors = np.asarray(result.boats[boat_id].errors)
-        e = np.sqrt(np.nanmean(errors[t >= t[-1] - CONVERGENCE_WINDOW_S] ** 2, axis=0))
+        last = errors[t >= t[-1] - CONVERGENCE_WINDOW_S]
+        e = np.sqrt(np.nanmean(last ** 2, axis=0)) if np.isfinite(last).any() else np.full(2, math.nan)
         tol = _tolerances(result, b.law)
         if not (e[0] <= tol[0] and e[1] <= tol[1]):
             found.append((float(t[-1]), "not_converged", f"errors over the last {CONVERGENCE_WINDOW_S:g} s (RMS) "

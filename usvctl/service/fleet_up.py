@@ -334,21 +334,23 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         contacts = read_contacts(contacts_csv, -warmup)
         ground.close()
         ground = None
-        result = evaluate_trace(flown, sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration)
+        lost = {boat_of[n]: record.doc["processes"][n]["died_at"] for n in dead if n in boat_of}
+        result = evaluate_trace(flown, sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration, lost=lost)
         excused = {f.boat for f in faults} | {boat_of[n] for n in dead}
         realtime = watch.summary([b.id for b in sc.boats if b.law != "virtual"], excused)
         doc_metrics = report.write_run(result, out, figures=figures, extra={
             **(extra or {}), "realtime": realtime,
             "estimates": {"columns": ["t", "current_east", "current_north", "force_east", "force_north"],
                           "boats": estimates}})
-        bad = [bid for bid, m in doc_metrics["boats"].items()
-               if m.get("diverged") or any(p["kind"] == "not_converged" for p in m.get("problems", []))]
+        bad = [bid for bid, m in doc_metrics["boats"].items() if int(bid) not in lost   # a dead boat is not judged
+               and (m.get("diverged") or any(p["kind"] == "not_converged" for p in m.get("problems", [])))]
         print(f"{sc.name}: {duration:g} s on the SITL at x{speedup:g}; wrote {out}/")
         for bid, m in doc_metrics["boats"].items():
             if m["law"] in ("lpsi", "ll"):
                 errs = ", ".join(f"{e:+.3g}" for e in m["final_errors"])
-                print(f"  boat {bid:>3} {m['law']:<5} final errors [{errs}]  "
-                      f"{'DIVERGED' if m['diverged'] else 'ok'}")
+                how = "DIVERGED" if m["diverged"] else "lost" if "killed" in m.get("failsafe", {}) else "ok"
+                fs = ", ".join(k for k in m.get("failsafe", {}) if k != "killed")
+                print(f"  boat {bid:>3} {m['law']:<5} final errors [{errs}]  {how}{f' ({fs})' if fs else ''}")
         for name in sorted(dead, key=lambda n: boat_of[n]):
             p = record.doc["processes"][name]
             print(f"  boat {boat_of[name]:>3} daemon {exit_text(procs.procs[name].returncode)} at t = {p['died_at']:.2f} s")
