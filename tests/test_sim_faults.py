@@ -7,6 +7,9 @@ at t0 - 0.05) is fresh while its age is <= 0.5 s, i.e. up to the tick t0 + 0.45;
 which starts the timeout; usable while now - (t0 + 0.5) <= 1, i.e. up to t0 + 1.5; so its l-l followers
 fall back from the tick t0 + 1.55, and are back to "none" at the first tick it publishes again. A killed
 daemon's token goes at once: lost at t0, fallback from t0.
+
+These runs fly the frozen-geometry fallback (``daemon: {reattach: false}``); re-attachment, the daemons'
+default, is tested in tests/test_reattach.py and tests/test_safety_scenarios.py.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ T0, DURATION = 40.0, 5.0
 def _run(faults, duration: float = 60.0):
     data = yaml.safe_load(FLEET.read_text())
     data["duration"] = duration
+    data["daemon"]["reattach"] = False
     if faults:
         data["faults"] = faults
     return simulate(scenario_from_dict(data, "seed-6 with faults"))

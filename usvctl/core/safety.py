@@ -214,6 +214,8 @@ class SafetyFilter:
             return SafetyResult(F, T)
         p = self.vessel
         k = point_kinematics(own, p, self.d, drift)
+        if not math.isfinite(k.px + k.py + k.pvx + k.pvy + k.bx + k.by):   # a diverged boat: the law's neutral
+            return SafetyResult(F, T)
         c, s = k.c, k.s
         g1, g2 = 1.0 / p.m11, self.d / p.m33
         # z = b + M u with M = R(theta) diag(g1, g2)
