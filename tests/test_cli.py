@@ -120,6 +120,10 @@ def test_help_explains_commands():
     (["run", "--fleet", "config/fleets/seed-6.yaml", "--boat", "9"], "no boat 9"),
     (["router", "--listen", "127.0.0.1:7447"], "listen[0]"),
     (["leader", "--fleet", "config/fleets/seed-6.yaml", "--clock", "gps"], "--clock"),
+    (["relay", "--fleet", "config/fleets/seed-6.yaml", "--boat", "1", "--mavlink", "udpin:127.0.0.1:9", "--hull"],
+     "--hull relays a real boat"),
+    (["relay", "--fleet", "config/fleets/seed-6.yaml", "--boat", "3", "--mavlink", "udpin:127.0.0.1:9"],
+     "(a real boat whose daemon is lost: --hull)"),
 ])
 def test_every_cli_error_is_a_message_and_status_2(argv, needle):
     """Bad flags and bad input never end in a traceback (before, `--over x` did): one line naming the flag

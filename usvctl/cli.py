@@ -68,15 +68,25 @@ def _parser() -> argparse.ArgumentParser:
                              "e.g. a SITL's --out stream: mavlink:udpin:127.0.0.1:14550)")
     _service_flags(leader)
 
-    relay = sub.add_parser("relay", help="put a MAVLink vehicle that is not ours on the bus as a neighbour",
+    relay = sub.add_parser("relay", help="put a MAVLink vehicle that is not ours on the bus as a neighbour, or a lost "
+                                         "boat's hull as an obstacle",
                            description="Publish any GLOBAL_POSITION_INT source (a crewed boat with an autopilot, "
                                        "a buoy, a vehicle of another fleet) as the fleet file's virtual boat BOAT, "
-                                       "so the formation can follow it (as ArduPilot's Follow mode does).")
+                                       "so the formation can follow it (as ArduPilot's Follow mode does). With --hull, "
+                                       "publish a real boat of the fleet whose daemon is lost, from its autopilot's "
+                                       "telemetry wherever it still arrives (a ground station, another radio), as an "
+                                       "obstacle only: every safety layer keeps clear of where the hull really is, "
+                                       "and no follower takes the drifting boat back as a neighbour.")
     relay.add_argument("--fleet", type=Path, required=True, help="fleet YAML")
     relay.add_argument("--boat", type=int, required=True, help="the fleet file's virtual boat it stands for")
     relay.add_argument("--mavlink", required=True, help="where the vehicle's MAVLink arrives (udpin:0.0.0.0:14560, "
                                                         "tcp:HOST:PORT, a serial device)")
     relay.add_argument("--sysid", type=int, help="the vehicle's MAVLink sysid (default: the first reporting a position)")
+    relay.add_argument("--hull", action="store_true",
+                       help="BOAT is a real boat whose daemon is lost: publish its hull for the safety layers only")
+    relay.add_argument("--connect", action="append", metavar="EP",
+                       help="Zenoh endpoint(s) to reach the fleet from here (e.g. tcp/10.0.0.2:7447; repeatable), "
+                            "instead of the boat's own zenoh: section (which suits a relay on the boat's host)")
     _log_flag(relay)
 
     form = sub.add_parser("formation", help="change the fleet's shape at a common time, or show what the boats fly",
@@ -319,7 +329,8 @@ def cmd_relay(args) -> int:
     from usvctl.service.relay import run_relay
 
     _logging(args.log_level)
-    return run_relay(load_scenario(args.fleet), args.boat, args.mavlink, args.sysid)
+    return run_relay(load_scenario(args.fleet), args.boat, args.mavlink, args.sysid, hull=args.hull,
+                     connect=args.connect)
 
 
 def cmd_formation(args) -> int:

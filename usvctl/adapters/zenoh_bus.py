@@ -49,7 +49,7 @@ import zenoh
 from usvctl.config.bus import BusConfig
 from usvctl.config.formation_command import parse_formation_command
 from usvctl.core.bus_messages import (
-    alive_key, boat_of_key, dumps, formation_command_key, formation_query_key, loads,
+    alive_key, boat_of_key, dumps, formation_command_key, formation_query_key, hull_key, loads,
     state_key, status_key,
 )
 from usvctl.core.neighbours import FRESH, LOST, STALE, NeighbourTable  # noqa: F401 - re-exported names
@@ -245,12 +245,37 @@ class FleetLink:
         self.close()
 
 
+class HullLink(FleetLink):
+    """A relay's link for a lost boat's hull: publishes its states on ``usv/<fleet>/<boat>/hull`` only, with no
+    liveliness token and no state key, so that no follower takes it back as a neighbour while every safety
+    layer keeps clear of it."""
+
+    def __init__(self, config: BusConfig, boat: int):
+        super().__init__(config)
+        self.boat = boat
+        try:
+            self._pub = self._declare(self._session.declare_publisher(
+                hull_key(self.fleet, boat), encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM,
+                congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=True))
+        except BaseException:
+            self.close()
+            raise
+        self._seq = 0
+
+    def publish(self, s: NeighbourState) -> int:
+        """Publish one hull state (seq numbered here); ``ValueError`` if the codec refuses it."""
+        self._check_open()
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        self._pub.put(encode(replace(s, boat=self.boat, seq=self._seq), self.fleet_tag))
+        return self._seq
+
+
 class Bus(FleetLink):
     """A boat's link to its neighbours: publishes its own state, status and liveliness token,
     subscribes to exactly its neighbours' states and tokens and to formation commands, answers
     formation queries. Use from one thread (the owner's loop)."""
 
-    def __init__(self, config: BusConfig, boat: int, neighbours: Iterable[int]):
+    def __init__(self, config: BusConfig, boat: int, neighbours: Iterable[int], hulls: Iterable[int] = ()):
         if not isinstance(boat, int) or isinstance(boat, bool) or not 0 <= boat <= 255:
             raise ValueError(f"boat: must be an id 0..255, got {boat!r}")
         nbs = []
@@ -265,6 +290,13 @@ class Bus(FleetLink):
         self.neighbour_ids: tuple[int, ...] = tuple(nbs)
         self.table = NeighbourTable(nbs, fleet_tag(config.fleet), config.stale_after_s, config.lost_after_s,
                                     config.accel_filter_s)
+        # hulls relayed for boats whose daemons are lost (``usvctl relay --hull``): obstacles only, no token
+        self.hull_ids = tuple(h for h in dict.fromkeys(hulls) if h != boat)
+        self.hulls = NeighbourTable(self.hull_ids, fleet_tag(config.fleet), config.stale_after_s, config.lost_after_s,
+                                    config.accel_filter_s)
+        for h in self.hull_ids:
+            self.hulls.on_alive(h, True)
+        self._hull_subs: list[tuple[int, Any]] = []
         self._seq = 0
         self._commands: deque[dict] = deque()
         self._formation_provider: Callable[[], Any] | None = None
@@ -284,6 +316,9 @@ class Bus(FleetLink):
                     state_key(fleet, n), zenoh.handlers.RingChannel(STATE_QUEUE)))))
                 self._alive_subs.append((n, self._declare(s.liveliness().declare_subscriber(
                     alive_key(fleet, n), zenoh.handlers.RingChannel(EVENT_QUEUE), history=True))))
+            for h in self.hull_ids:
+                self._hull_subs.append((h, self._declare(s.declare_subscriber(
+                    hull_key(fleet, h), zenoh.handlers.RingChannel(STATE_QUEUE)))))
             self._formation_sub = self._declare(s.declare_subscriber(
                 formation_command_key(fleet), zenoh.handlers.RingChannel(EVENT_QUEUE)))
             self._queryable = self._declare(s.declare_queryable(
@@ -304,6 +339,9 @@ class Bus(FleetLink):
         for n, sub in self._state_subs:
             for sample in _drain(sub):
                 self.table.on_payload(n, sample.payload.to_bytes())
+        for h, sub in self._hull_subs:
+            for sample in _drain(sub):
+                self.hulls.on_payload(h, sample.payload.to_bytes())
         for sample in _drain(self._formation_sub):
             try:
                 cmd = parse_formation_command(loads(sample.payload.to_bytes()))
@@ -387,6 +425,14 @@ class Bus(FleetLink):
     def alive(self, boat: int) -> bool:
         self.poll()
         return self.table.alive(boat)
+
+    def newest_hull(self, boat: int):
+        """The newest state of a hull: the boat's own (its daemon) or a relay's, whichever is newer."""
+        own = self.table.last_state(boat) if boat in self.table.ids else None
+        relayed = self.hulls.last_state(boat) if boat in self.hulls.ids else None
+        if own is None or (relayed is not None and relayed.stamp > own.stamp):
+            return relayed
+        return own
 
     def neighbour_report(self, now: float, ids: Iterable[int] | None = None) -> dict[str, dict]:
         """The table's report (``NeighbourTable.report``) of ``ids`` (default: every boat heard)."""

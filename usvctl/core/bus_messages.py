@@ -25,6 +25,11 @@ def state_key(fleet: str, boat: int | str) -> str:
     return f"usv/{fleet}/{boat}/state"
 
 
+def hull_key(fleet: str, boat: int | str) -> str:
+    """Where a relay publishes a lost boat's hull (``usvctl relay --hull``): an obstacle, never a neighbour."""
+    return f"usv/{fleet}/{boat}/hull"
+
+
 def alive_key(fleet: str, boat: int | str) -> str:
     return f"usv/{fleet}/{boat}/alive"
 

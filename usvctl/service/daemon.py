@@ -124,7 +124,7 @@ class BoatDaemon:
     def run(self) -> int:
         """Run until SIGTERM / SIGINT (or ``stop`` is set); returns the exit status."""
         stop_on_signals(self.stop)
-        with Bus(self.bus_cfg, self.boat.id, self.members) as bus:
+        with Bus(self.bus_cfg, self.boat.id, self.members, self.hulls) as bus:
             self.bus = bus
             bus.serve_formation(self.controller.formation_doc)
             try:
@@ -295,11 +295,10 @@ class BoatDaemon:
             at = now + self.comp.latency_s
             ahead = est.forecast(at) if at > now else est
             own = Estimate(ahead.own(0), ahead.drift(0))
-        table = self.bus.table
         others = None
-        if self.controller.safety is not None:
-            others = {j: (s, at - s.stamp) for j in self.hulls if (s := table.last_state(j)) is not None}
-        out = self.controller.step(at, own, table.views(at), others)
+        if self.controller.safety is not None:   # every hull: its daemon's state, or a relay's (relay --hull)
+            others = {j: (s, at - s.stamp) for j in self.hulls if (s := self.bus.newest_hull(j)) is not None}
+        out = self.controller.step(at, own, self.bus.table.views(at), others)
         held = (now - self._sent_at) / self.period if math.isfinite(self._sent_at) else None
         self._sent_at = now     # the override goes out now and is in force until the next tick's
         self._send(*out.commands, held=held)

@@ -8,17 +8,25 @@ plan with it). The telemetry is read and turned into the core frame exactly as a
 autopilot (``adapters.mavlink.AutopilotLink``, ``core.frames.core_from_nav``). The state carries no
 acceleration (flag clear): receivers estimate it from successive states. Stamps are the vehicle's Unix
 time when it sends SYSTEM_TIME, else the time of arrival here.
+
+``--hull`` relays a boat of the fleet whose daemon is lost (crashed, powered off) while its autopilot still
+talks to a ground station or another radio: its telemetry goes out on ``usv/<fleet>/<boat>/hull`` only
+(``adapters.zenoh_bus.HullLink``: no liveliness token, no state key), so every daemon's safety layer keeps
+clear of where the hull really is instead of extrapolating its last state, while no follower takes the
+drifting boat back as a neighbour. Run it where the boat's telemetry arrives (the ground station, MAVProxy
+``--out udp:127.0.0.1:14551``): ``usvctl relay --fleet F --boat 3 --mavlink udpin:127.0.0.1:14551 --hull``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
 import time
 
 from usvctl.adapters.mavlink import AutopilotLink, Telemetry
-from usvctl.adapters.zenoh_bus import Bus
+from usvctl.adapters.zenoh_bus import Bus, HullLink
 from usvctl.config import Scenario, deploy
 from usvctl.core.frames import core_from_nav, local_from_geodetic
 from usvctl.core.state_codec import NeighbourState
@@ -37,15 +45,26 @@ def relayed_state(boat: int, tm: Telemetry, origin, stamp: float) -> NeighbourSt
     return NeighbourState(boat, 0, 0, stamp, east, north, theta, vx, vy, r, accel_valid=False)
 
 
-def run_relay(sc: Scenario, boat: int, url: str, sysid: int | None, stop: threading.Event | None = None) -> int:
-    """Publish the vehicle at ``url`` as boat ``boat`` until stopped."""
+def run_relay(sc: Scenario, boat: int, url: str, sysid: int | None, stop: threading.Event | None = None,
+              hull: bool = False, connect: list[str] | None = None) -> int:
+    """Publish the vehicle at ``url`` as boat ``boat`` until stopped (``hull``: a lost boat's hull only;
+    ``connect``: Zenoh endpoints instead of the boat's own section)."""
     stop = stop_on_signals(stop)
-    if sc.boat(boat).law != "virtual":
-        raise ValueError(f"boat {boat} is a {sc.boat(boat).law} boat: a relayed vehicle is declared law: virtual")
+    law = sc.boat(boat).law
+    if hull and law == "virtual":
+        raise ValueError(f"boat {boat} is a virtual vehicle: --hull relays a real boat of the fleet whose daemon is lost")
+    if not hull and law != "virtual":
+        raise ValueError(f"boat {boat} is a {law} boat: a relayed vehicle is declared law: virtual "
+                         "(a real boat whose daemon is lost: --hull)")
     link = AutopilotLink(url, target_system=sysid, adopt="position")
     sent, last_pos = 0, math.nan
-    with Bus(deploy.bus_config(sc, boat), boat, []) as bus:
-        log.info("relaying %s as boat %d of fleet %s", url, boat, deploy.fleet_name(sc))
+    cfg = deploy.bus_config(sc, boat)
+    if connect:
+        cfg = dataclasses.replace(cfg, connect=tuple(connect), listen=())
+    with (HullLink(cfg, boat) if hull else Bus(cfg, boat, [])) as bus:
+        publish = bus.publish if hull else bus.publish_state
+        log.info("relaying %s as %s %d of fleet %s", url, "the hull of boat" if hull else "boat", boat,
+                 deploy.fleet_name(sc))
         try:
             while not stop.is_set():
                 link.wait_readable(0.1)
@@ -58,7 +77,7 @@ def run_relay(sc: Scenario, boat: int, url: str, sysid: int | None, stop: thread
                     continue
                 last_pos = tm.pos_boot_s
                 stamp = tm.pos_boot_s + tm.unix_at_boot_s if math.isfinite(tm.unix_at_boot_s) else time.time()
-                bus.publish_state(relayed_state(boat, tm, sc.origin, stamp))
+                publish(relayed_state(boat, tm, sc.origin, stamp))
                 sent += 1
         finally:
             link.close()
