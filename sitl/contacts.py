@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULT_HULL_RADIUS_M = 0.75   # the fleet file's safety.hull_radius when it names none
-HYSTERESIS = 0.1               # a contact ends beyond 2 r (1 + HYSTERESIS)
-COLUMNS = ("start_s", "boat_a", "boat_b", "min_distance_m", "min_at_s", "end_s")
+from usvctl.core.safety import CONTACT_HYSTERESIS as HYSTERESIS  # a contact ends beyond 2 r (1 + HYSTERESIS)
+from usvctl.core.safety import DEFAULT_HULL_RADIUS as DEFAULT_HULL_RADIUS_M   # safety.hull_radius's default
+from usvctl.offline.trace import CONTACT_COLUMNS as COLUMNS
+from usvctl.offline.trace import contact_row
 
 
 @dataclass
@@ -37,8 +38,7 @@ class Contact:
     end_s: float | None = None
 
     def row(self) -> str:
-        end = "" if self.end_s is None else f"{self.end_s:.3f}"
-        return f"{self.start_s:.3f},{self.a},{self.b},{self.min_distance_m:.4f},{self.min_at_s:.3f},{end}"
+        return contact_row(self.start_s, self.a, self.b, self.min_distance_m, self.min_at_s, self.end_s)
 
 
 class ContactDetector:

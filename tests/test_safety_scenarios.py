@@ -110,3 +110,27 @@ def test_with_no_conflict_the_layer_changes_nothing(path):
     off = simulate(sc)
     assert np.array_equal(on.states, off.states, equal_nan=True)
     assert np.array_equal(on.F, off.F) and np.array_equal(on.T, off.T)
+
+
+def test_usvctl_sim_writes_the_contacts_it_counts(tmp_path):
+    """`usvctl sim` of the slot swap without the layer: contacts.csv (the SITL's columns) holds the one contact
+    that metrics.json counts, with the same pair and closest distance."""
+    import csv
+    import json
+    import subprocess
+    import sys
+
+    data = yaml.safe_load((SCENARIOS / "safety-slot-swap.yaml").read_text())
+    data["safety"] = {"enabled": False}
+    path = tmp_path / "swap.yaml"
+    path.write_text(yaml.safe_dump(data))
+    p = subprocess.run([sys.executable, "-m", "usvctl", "sim", str(path), "--out", str(tmp_path / "run"), "--no-figures"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    sep = json.loads((tmp_path / "run" / "metrics.json").read_text())["separation"]
+    with (tmp_path / "run" / "contacts.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(sep["contacts"]) == 1, (rows, sep)
+    assert (int(rows[0]["boat_a"]), int(rows[0]["boat_b"])) == (2, 3)
+    assert float(rows[0]["min_distance_m"]) == pytest.approx(sep["contacts"][0]["min_m"], abs=1e-4)
+    assert float(rows[0]["min_distance_m"]) < 2 * 0.75

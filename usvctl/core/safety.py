@@ -59,6 +59,7 @@ from usvctl.core.model import VesselParams
 AUTOPILOT_HOLD_S = 3.0          # ArduPilot's RC_OVERRIDE_TIME default: the last override held by a dead daemon
 DEFAULT_HULL_RADIUS = 0.75      # m: a 1.5 m boat (the default twin thrusters sit 1 m apart)
 SEPARATION_MARGIN = 0.5         # m between the default min_separation and contact (2 hull radii)
+CONTACT_HYSTERESIS = 0.1        # a hull contact ends when the centres are beyond 2 r (1 + this): a scrape is one
 _TOL = 1e-9
 
 

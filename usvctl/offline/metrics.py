@@ -28,6 +28,7 @@ import numpy as np
 
 from usvctl.core import laws, zero_dynamics
 from usvctl.core.frames import offset_point
+from usvctl.core.safety import CONTACT_HYSTERESIS
 from usvctl.offline.sim import SimResult
 
 ASTERN_SPEED = -0.1      # m/s
@@ -162,12 +163,13 @@ def _hulls(result: SimResult) -> list[int]:
 def separations(result: SimResult) -> dict:
     """The fleet's closest approach and its hull contacts (centres closer than 2 ``safety.hull_radius``).
 
-    A contact is an event from the instant a pair comes closer than contact distance to the instant it is
-    again beyond it: {t_start, t_end (None: still in contact at the end), pair, min_m}. ``min_m`` is the
-    smallest distance between any two centres over the run (a diverged hull, NaN, is left out)."""
+    A contact is an event from the instant a pair comes closer than contact distance until it is again
+    beyond it by ``CONTACT_HYSTERESIS`` (the SITL's rule, so a scrape is one event): {t_start, t_end (None:
+    still in contact at the end), pair, min_m, min_at}. ``min_m`` is the smallest distance between any two
+    centres over the run (a diverged hull, NaN, is left out)."""
     cols = _hulls(result)
-    out = {"min_m": None, "pair": None, "t": None, "contact_m": result.scenario.safety.contact_distance,
-           "contacts": []}
+    touch = result.scenario.safety.contact_distance
+    out = {"min_m": None, "pair": None, "t": None, "contact_m": touch, "contacts": []}
     if len(cols) < 2 or not len(result.t):
         return out
     xy = result.states[:, cols, :2]
@@ -176,14 +178,24 @@ def separations(result: SimResult) -> dict:
     if np.isfinite(gaps).any():
         k, q = np.unravel_index(np.nanargmin(gaps), gaps.shape)
         out.update(min_m=float(gaps[k, q]), pair=[result.ids[cols[i[q]]], result.ids[cols[j[q]]]], t=float(result.t[k]))
-    touching = np.nan_to_num(gaps, nan=np.inf) < out["contact_m"]
+    release = touch * (1.0 + CONTACT_HYSTERESIS)
     t = result.t
-    for q in np.flatnonzero(touching.any(axis=0)):
-        edges = np.diff(np.concatenate(([0], touching[:, q].astype(np.int8), [0])))
-        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
-            out["contacts"].append({"t_start": float(t[a]), "t_end": float(t[b]) if b < len(t) else None,
-                                    "pair": [result.ids[cols[i[q]]], result.ids[cols[j[q]]]],
-                                    "min_m": float(gaps[a:b, q].min())})
+    gaps = np.nan_to_num(gaps, nan=np.inf)
+    for q in np.flatnonzero((gaps < touch).any(axis=0)):
+        pair = sorted((result.ids[cols[i[q]]], result.ids[cols[j[q]]]))
+        event = None
+        for k, g in enumerate(gaps[:, q]):
+            if event is None and g < touch:
+                event = {"t_start": float(t[k]), "t_end": None, "pair": pair, "min_m": float(g), "min_at": float(t[k])}
+            elif event is not None:
+                if g < event["min_m"]:
+                    event["min_m"], event["min_at"] = float(g), float(t[k])
+                if g > release:
+                    event["t_end"] = float(t[k])
+                    out["contacts"].append(event)
+                    event = None
+        if event is not None:
+            out["contacts"].append(event)
     out["contacts"].sort(key=lambda c: c["t_start"])
     return out
 

@@ -14,6 +14,15 @@ from pathlib import Path
 import numpy as np
 
 TRACE_FIELDS = ("x", "y", "theta", "u", "v", "r", "F", "T")
+# contacts.csv, the hull contacts of a run (``usvctl sim`` from its states, ``usv-sitl`` as they happen): one row
+# per contact, times in the run's seconds, ``end_s`` empty for a contact still open when the run ended
+CONTACT_COLUMNS = ("start_s", "boat_a", "boat_b", "min_distance_m", "min_at_s", "end_s")
+
+
+def contact_row(start_s: float, a: int, b: int, min_distance_m: float, min_at_s: float, end_s: float | None) -> str:
+    """One line of contacts.csv (no newline)."""
+    end = "" if end_s is None else f"{end_s:.3f}"
+    return f"{start_s:.3f},{a},{b},{min_distance_m:.4f},{min_at_s:.3f},{end}"
 
 
 def trace_header(ids: list[int]) -> list[str]:

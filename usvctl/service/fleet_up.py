@@ -338,7 +338,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         result = evaluate_trace(flown, sitl_trace, t_offset=-warmup, t_start=0.0, t_end=duration, lost=lost)
         excused = {f.boat for f in faults} | {boat_of[n] for n in dead}
         realtime = watch.summary([b.id for b in sc.boats if b.law != "virtual"], excused)
-        doc_metrics = report.write_run(result, out, figures=figures, extra={
+        doc_metrics = report.write_run(result, out, figures=figures, contacts=False, extra={
             **(extra or {}), "realtime": realtime,
             "estimates": {"columns": ["t", "current_east", "current_north", "force_east", "force_north"],
                           "boats": estimates}})
