@@ -42,6 +42,8 @@ class Plant:
         self.T = np.zeros(self.n)
         self._last_cmd: list = [None] * self.n   # per hull: the commands F, T were computed for (skid only)
         self.tau = np.full(self.n, float(thruster_tau_s))
+        self._lag_key: tuple | None = None      # (dt, tau) of the cached lag factors (see _lag)
+        self._lag_alpha: np.ndarray | None = None
         self.water = water
         self.t = 0.0                           # the plant's clock (for a varying current)
         self.current = np.array(water.current_en, dtype=float)
@@ -55,24 +57,40 @@ class Plant:
         self.is_skid[k] = isinstance(mixer, TwinThrusters)
         self._last_cmd[k] = None
 
+    def _lag(self, dt: float) -> np.ndarray | None:
+        """Per hull the lag's factor 1 - exp(-dt / tau) (1 where tau = 0), None when no hull lags. Cached for
+        the last dt and tau: it is the same every step, and its numpy calls cost more than the step's
+        arithmetic on a small fleet (``tau`` is public and may be rewritten, so it is part of the key)."""
+        key = (dt, self.tau.tobytes())
+        if key != self._lag_key:
+            if np.any(self.tau > 0.0):
+                tau = np.where(self.tau > 0.0, self.tau, 1.0)
+                self._lag_alpha = np.where(self.tau > 0.0, 1.0 - np.exp(-dt / tau), 1.0)[:, None]
+            else:
+                self._lag_alpha = None
+            self._lag_key = key
+        return self._lag_alpha
+
     def actuate(self, target: np.ndarray, dt: float) -> None:
         """Commands (N, 2) in [-1, 1] through the thruster lag (over dt) and the mixers into F, T."""
-        if np.any(self.tau > 0.0):
-            tau = np.where(self.tau > 0.0, self.tau, 1.0)
-            alpha = np.where(self.tau > 0.0, 1.0 - np.exp(-dt / tau), 1.0)
-            self.cmd += alpha[:, None] * (target - self.cmd)
+        alpha = self._lag(dt)
+        if alpha is not None:
+            self.cmd += alpha * (target - self.cmd)
         else:
             self.cmd[:] = target
-        u = self.state[:, 3]
         last = self._last_cmd
+        cmd = self.cmd.tolist()      # Python floats: indexing numpy element by element costs more
+        u = None
         for k in range(self.n):
-            a, b = float(self.cmd[k, 0]), float(self.cmd[k, 1])
+            a, b = cmd[k]
             if self.is_skid[k]:
                 if last[k] != (a, b):   # skid F, T depend on the commands only
                     self.F[k], self.T[k] = self.mixers[k].to_forces(a, b)
                     last[k] = (a, b)
             else:
-                self.F[k], self.T[k] = self.mixers[k].to_forces(a, b, float(u[k]))
+                if u is None:
+                    u = self.state[:, 3].tolist()
+                self.F[k], self.T[k] = self.mixers[k].to_forces(a, b, u[k])
 
     def advance(self, dt: float, forces=None) -> None:
         """Integrate dt: with F, T held, or with ``forces(t_offset, state) -> (F, T)`` at every RK4 stage."""
