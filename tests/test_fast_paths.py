@@ -64,3 +64,81 @@ def test_rk4_step_small_fleet_takes_the_scalar_path_and_a_diverged_hull_still_be
     monkeypatch.setattr(model, "rk4_step_scalar", lambda *a: called.append(1) or model.rk4_step_vectorised(*a))
     model.rk4_step(state[1:], F[1:], T[1:], FleetParams([VesselParams()]), 0.05)
     assert called
+
+
+# ---- the estimator -------------------------------------------------------------------------------------
+
+def estimators(rng, n, lag):
+    """Two estimators of the same n boats, one on the scalar paths and one on the vectorised ones."""
+    from usvctl.core.estimator import FleetEstimator
+    from usvctl.core.mixer import DEFAULT_ACTUATORS, mixer_from_config
+
+    vessels = [VesselParams(*rng.uniform(50.0, 300.0, 6)) for _ in range(n)]
+    mixers = [mixer_from_config(DEFAULT_ACTUATORS) for _ in range(n)]
+    pair = [FleetEstimator(vessels, mixers, np.full(n, lag), latency_s=0.1) for _ in range(2)]
+    pair[0]._scalar, pair[1]._scalar = True, False
+    return pair
+
+
+@pytest.mark.parametrize("n", SIZES)
+def test_estimator_jacobians_scalar_equal_vectorised(n):
+    rng = np.random.default_rng([7, n])
+    est, _ = estimators(rng, n, 0.0)
+    for _ in range(20):
+        est.x = np.column_stack([rng.normal(0, 50, (n, 2)), rng.uniform(-7, 7, n), rng.normal(0, 2, n),
+                                 rng.normal(0, 1, n), rng.normal(0, 0.5, n), rng.normal(0, 0.5, (n, 2)),
+                                 rng.normal(0, 80, (n, 2))])
+        dt = float(rng.uniform(0.001, 0.2))
+        close(est._transition_scalar(dt), est._transition_vectorised(dt))
+        for a, b in zip(est._measurement_scalar(est.x), est._measurement_vectorised(est.x)):
+            close(a, b)
+
+
+@pytest.mark.parametrize("n", SIZES)
+@pytest.mark.parametrize("water", ["still", "current", "wind", "all"])
+@pytest.mark.parametrize("lag", [0.0, 0.2])
+def test_estimator_scalar_run_equals_vectorised_run(n, water, lag):
+    """A run of observe / forecast / sent (a daemon's tick, with lost samples) on both paths: the filter's
+    mean and covariance and the forecast agree at every tick."""
+    from usvctl.core.environment import Water
+    from usvctl.core.mixer import DEFAULT_ACTUATORS, mixer_from_config
+    from usvctl.core.plant import Plant
+
+    rng = np.random.default_rng([11, n, len(water), int(lag * 10)])
+    fast, ref = estimators(rng, n, lag)
+    cur = (0.3, -0.2) if water in ("current", "all") else (0.0, 0.0)
+    wind = 8.0 if water in ("wind", "all") else 0.0
+    sea = Plant([VesselParams()] * n, [mixer_from_config(DEFAULT_ACTUATORS)] * n,
+                np.column_stack([rng.normal(0, 20, (n, 2)), rng.uniform(-3, 3, n), np.ones(n), np.zeros((n, 2))]),
+                Water(cur, wind_speed=wind, wind_from_deg=250.0), lag)
+    for i in range(40):
+        t = 0.05 * i
+        z = sea.measure() + rng.normal(0, 0.05, (n, 6))
+        received = rng.random(n) > 0.1 if i % 3 else None
+        cmd = np.clip(rng.normal(0.4, 0.3, (n, 2)), -1, 1)
+        got = []
+        for est in (fast, ref):
+            est.observe(t, z, received)
+            ahead = est.forecast(t + 0.1)
+            est.sent(t, cmd)
+            got.append((est.x, est.P, ahead.x, [ahead.drift(k) for k in range(n)]))
+        for a, b in zip(*got):
+            close(a, b)
+        sea.step(cmd, 0.05)
+
+
+def test_plant_lag_factors_follow_tau_and_dt():
+    """The cached lag factors are those of the plant's current tau and dt (tau may be rewritten)."""
+    from usvctl.core.mixer import DEFAULT_ACTUATORS, mixer_from_config
+    from usvctl.core.plant import Plant
+
+    plant = Plant([VesselParams()] * 3, [mixer_from_config(DEFAULT_ACTUATORS)] * 3, np.zeros((3, 6)))
+    target = np.array([[1.0, -1.0], [0.5, 0.5], [-0.3, 0.9]])
+    for tau, dt in [((0.0, 0.0, 0.0), 0.05), ((0.2, 0.0, 0.5), 0.05), ((0.2, 0.0, 0.5), 0.02), ((0.3, 0.3, 0.3), 0.02)]:
+        plant.tau[:] = tau
+        before = plant.cmd.copy()
+        plant.actuate(target, dt)
+        t = np.array(tau)
+        alpha = np.where(t > 0, 1.0 - np.exp(-dt / np.where(t > 0, t, 1.0)), 1.0)
+        want = before + alpha[:, None] * (target - before) if np.any(t > 0) else target
+        np.testing.assert_array_equal(plant.cmd, want)

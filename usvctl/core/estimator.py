@@ -40,6 +40,7 @@ import numpy as np
 
 from usvctl.core.environment import Water
 from usvctl.core.laws import Drift, Own
+from usvctl.core.model import SCALAR_MAX_N
 from usvctl.core.plant import Plant
 
 NX = 10
@@ -82,6 +83,8 @@ class FleetEstimator:
                           velocity_mps ** 2, math.radians(yaw_rate_dps) ** 2])
         fp = self.model.fp
         self._m = (fp.m11, fp.m22, fp.m33, fp.d11, fp.d22, fp.d33)
+        self._m_rows = list(zip(*(a.tolist() for a in self._m)))   # the same per boat, as Python floats
+        self._scalar = n <= SCALAR_MAX_N     # the Jacobians on Python floats (see _transition_scalar)
         self._eye = np.eye(NX)
         self._H0 = np.zeros((1, 6, NX))       # the measurement's Jacobian where it does not depend on the state
         self._H0[0, 0, X_] = self._H0[0, 1, Y_] = self._H0[0, 2, TH] = self._H0[0, 5, R_] = 1.0
@@ -130,6 +133,12 @@ class FleetEstimator:
 
     def _transition(self, dt: float) -> np.ndarray:
         """Phi = I + J dt + J^2 dt^2 / 2 of Eq. 1 with the current and the world force, at the estimate."""
+        if self._scalar:
+            return self._transition_scalar(dt)
+        return self._transition_vectorised(dt)
+
+    def _transition_vectorised(self, dt: float) -> np.ndarray:
+        """``_transition`` in numpy over the N boats (the general path)."""
         m11, m22, m33, d11, d22, d33 = self._m
         th, u, v, r = self.x[:, TH], self.x[:, U_], self.x[:, V_], self.x[:, R_]
         wx, wy = self.x[:, WX], self.x[:, WY]
@@ -151,6 +160,29 @@ class FleetEstimator:
         Jdt[:, self._J_ROWS, self._J_COLS] = entries * dt
         return self._eye + Jdt + 0.5 * (Jdt @ Jdt)
 
+    def _transition_scalar(self, dt: float) -> np.ndarray:
+        """``_transition`` with the Jacobian's 24 entries computed on Python floats, boat by boat: on a few
+        boats the vectorised path's ~40 numpy calls on arrays of N cost far more than the arithmetic. The
+        same operations in the same order as ``_transition_vectorised`` (so the same values), and the same
+        numpy products after them (Phi's matrix product stays numpy's)."""
+        cos, sin = math.cos, math.sin
+        values = []
+        for (_, _, th, u, v, r, _, _, wx, wy), (m11, m22, m33, d11, d22, d33) in zip(self.x.tolist(), self._m_rows):
+            c, s = cos(th), sin(th)
+            md = m22 - m11
+            values.append([e * dt for e in (
+                -u * s - v * c, c, -s, 1.0,
+                u * c - v * s, s, c, 1.0,
+                1.0,
+                (-wx * s + wy * c) / m11, c / m11, s / m11,
+                -d11 / m11 * 1.0, m22 * r / m11, m22 * v / m11,
+                (-wx * c - wy * s) / m22, -s / m22, c / m22,
+                -m11 * r / m22, -d22 / m22 * 1.0, -m11 * u / m22,
+                -md * v / m33, -md * u / m33, -d33 / m33 * 1.0)])
+        Jdt = np.zeros((self.n, NX, NX))
+        Jdt[:, self._J_ROWS, self._J_COLS] = values
+        return self._eye + Jdt + 0.5 * (Jdt @ Jdt)
+
     def update(self, z: np.ndarray, received: np.ndarray | None = None) -> None:
         """Correct with measurements z (N, 6) = x, y, theta, vx, vy, r; boats not started are started,
         boats whose ``received`` is False are left as predicted."""
@@ -162,13 +194,8 @@ class FleetEstimator:
         if not every and not on.any():
             return
         x, P = (self.x, self.P) if every else (self.x[on], self.P[on])
-        th, u, v = x[:, TH], x[:, U_], x[:, V_]
-        c, s = np.cos(th), np.sin(th)
-        h = np.stack([x[:, X_], x[:, Y_], th, u * c - v * s + x[:, CX], u * s + v * c + x[:, CY], x[:, R_]], axis=1)
-        H = np.repeat(self._H0, len(x), axis=0)
-        H[:, 3, TH], H[:, 3, U_], H[:, 3, V_] = -u * s - v * c, c, -s
-        H[:, 4, TH], H[:, 4, U_], H[:, 4, V_] = u * c - v * s, s, c
-        innov = z[on] - h
+        h, H = self._measurement_scalar(x) if self._scalar else self._measurement_vectorised(x)
+        innov = (np.asarray(z, dtype=float) if every else z[on]) - h
         innov[:, 2] = (innov[:, 2] + math.pi) % (2 * math.pi) - math.pi
         Ht = np.swapaxes(H, 1, 2)
         PHt = P @ Ht
@@ -181,6 +208,32 @@ class FleetEstimator:
             self.x, self.P = x, P
         else:
             self.x[on], self.P[on] = x, P
+
+    _H_ROWS = (3, 3, 3, 4, 4, 4)
+    _H_COLS = (TH, U_, V_, TH, U_, V_)
+
+    def _measurement_vectorised(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The predicted measurement h (M, 6) of states x (M, NX) and its Jacobian H (M, 6, NX)."""
+        th, u, v = x[:, TH], x[:, U_], x[:, V_]
+        c, s = np.cos(th), np.sin(th)
+        h = np.stack([x[:, X_], x[:, Y_], th, u * c - v * s + x[:, CX], u * s + v * c + x[:, CY], x[:, R_]], axis=1)
+        H = np.repeat(self._H0, len(x), axis=0)
+        H[:, 3, TH], H[:, 3, U_], H[:, 3, V_] = -u * s - v * c, c, -s
+        H[:, 4, TH], H[:, 4, U_], H[:, 4, V_] = u * c - v * s, s, c
+        return h, H
+
+    def _measurement_scalar(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``_measurement_vectorised`` on Python floats, boat by boat (same operations, same values): for a
+        few boats a dozen numpy calls cost more than the arithmetic."""
+        cos, sin = math.cos, math.sin
+        hs, Hs = [], []
+        for px, py, th, u, v, r, cx, cy, _, _ in x.tolist():
+            c, s = cos(th), sin(th)
+            hs.append((px, py, th, u * c - v * s + cx, u * s + v * c + cy, r))
+            Hs.append((-u * s - v * c, c, -s, u * c - v * s, s, c))
+        H = np.repeat(self._H0, len(hs), axis=0)
+        H[:, self._H_ROWS, self._H_COLS] = Hs
+        return np.array(hs, dtype=float).reshape(len(hs), 6), H
 
     # ---- the timeline ----------------------------------------------------------------------------------
     def _acting(self, t: float) -> np.ndarray:
