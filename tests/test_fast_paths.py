@@ -142,3 +142,20 @@ def test_plant_lag_factors_follow_tau_and_dt():
         alpha = np.where(t > 0, 1.0 - np.exp(-dt / np.where(t > 0, t, 1.0)), 1.0)
         want = before + alpha[:, None] * (target - before) if np.any(t > 0) else target
         np.testing.assert_array_equal(plant.cmd, want)
+
+
+@pytest.mark.parametrize("n", SIZES)
+@pytest.mark.parametrize("current", ["none", "shared", "per hull"])
+def test_plant_measure_scalar_equals_vectorised(n, current):
+    from usvctl.core.environment import Water
+    from usvctl.core.mixer import DEFAULT_ACTUATORS, mixer_from_config
+    from usvctl.core.plant import Plant
+
+    rng = np.random.default_rng([5, n, len(current)])
+    _, state = fleet(rng, n)
+    plant = Plant([VesselParams()] * n, [mixer_from_config(DEFAULT_ACTUATORS)] * n, state,
+                  Water((0.3, -0.2)) if current == "shared" else Water())
+    if current == "per hull":
+        plant.current, plant.has_current = rng.normal(0, 0.5, (n, 2)), True
+    close(plant._measure_scalar(), plant._measure_vectorised())
+    close(plant.measure(), plant._measure_vectorised())

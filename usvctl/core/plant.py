@@ -20,11 +20,14 @@ idealised continuous evaluation of ``usvctl sim --evaluation continuous``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from usvctl.core.environment import Water
 from usvctl.core.mixer import TwinThrusters
-from usvctl.core.model import FleetParams, VesselParams, derivatives, rk4, rk4_step
+from usvctl.core.model import (SCALAR_MAX_N, FleetParams, VesselParams, derivatives, rk4, rk4_step,
+                               rk4_step_scalar)
 
 
 class Plant:
@@ -100,6 +103,13 @@ class Plant:
         wind = self.wind_en if self.has_wind else None
         bf = self.body_force
         F, T, sway = (self.F, self.T, None) if bf is None else (self.F + bf[:, 0], self.T + bf[:, 2], bf[:, 1])
+        if forces is None and self.n <= SCALAR_MAX_N:
+            try:   # Python floats raise no numpy warnings: no errstate to enter (it costs ~4 us a step)
+                self.state = rk4_step_scalar(self.state, F, T, self.fp, dt, current, wind, sway)
+                self.t += dt
+                return
+            except ValueError:   # a diverged hull (see rk4_step_scalar): numpy's path below makes it NaN
+                pass
         with np.errstate(all="ignore"):   # a diverged hull becomes NaN; the caller looks at it
             if forces is None:
                 self.state = rk4_step(self.state, F, T, self.fp, dt, current, wind, sway)
@@ -125,9 +135,32 @@ class Plant:
 
     def measure(self) -> np.ndarray:
         """(N, 6) what each hull's sensors see, exact: x, y, theta, ground velocity (east, north), r."""
+        if self.n <= SCALAR_MAX_N:
+            try:
+                return self._measure_scalar()
+            except ValueError:   # math.cos of an infinity: numpy's path gives NaN
+                pass
+        return self._measure_vectorised()
+
+    def _measure_vectorised(self) -> np.ndarray:
         st = self.state
         out = np.empty_like(st)
         out[:, :3] = st[:, :3]
         out[:, 3:5] = self.ground_velocity()
         out[:, 5] = st[:, 5]
         return out
+
+    def _measure_scalar(self) -> np.ndarray:
+        """``measure`` on Python floats for a few hulls (numpy's dozen calls cost more than the arithmetic):
+        the same operations as ``ground_velocity``, so the same values."""
+        cur = np.asarray(self.current, dtype=float).reshape(-1, 2).tolist() if self.has_current else None
+        if cur is not None and len(cur) == 1:
+            cur = cur * self.n
+        out = []
+        for k, (x, y, th, u, v, r) in enumerate(self.state.tolist()):
+            c, s = math.cos(th), math.sin(th)
+            ve, vn = u * c - v * s, u * s + v * c
+            if cur is not None:
+                ve, vn = ve + cur[k][0], vn + cur[k][1]
+            out.append((x, y, th, ve, vn, r))
+        return np.array(out, dtype=float).reshape(self.n, 6)
