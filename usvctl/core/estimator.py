@@ -102,6 +102,10 @@ class FleetEstimator:
         self.started[k] = True
         self._to_model()
 
+    @property
+    def _all_started(self) -> bool:
+        return bool(self.started.all())
+
     def _to_model(self) -> None:
         m = self.model
         m.state = self.x[:, :6].copy()
@@ -186,13 +190,16 @@ class FleetEstimator:
     def update(self, z: np.ndarray, received: np.ndarray | None = None) -> None:
         """Correct with measurements z (N, 6) = x, y, theta, vx, vy, r; boats not started are started,
         boats whose ``received`` is False are left as predicted."""
-        received = np.ones(self.n, dtype=bool) if received is None else np.asarray(received, dtype=bool)
-        for k in np.flatnonzero(received & ~self.started):
-            self.start(int(k), z[k])
-        on = received & self.started
-        every = bool(on.all())
-        if not every and not on.any():
-            return
+        if received is None and self._all_started:   # the usual tick: no masks to build
+            on, every = None, True
+        else:
+            received = np.ones(self.n, dtype=bool) if received is None else np.asarray(received, dtype=bool)
+            for k in np.flatnonzero(received & ~self.started):
+                self.start(int(k), z[k])
+            on = received & self.started
+            every = bool(on.all())
+            if not every and not on.any():
+                return
         x, P = (self.x, self.P) if every else (self.x[on], self.P[on])
         h, H = self._measurement_scalar(x) if self._scalar else self._measurement_vectorised(x)
         innov = (np.asarray(z, dtype=float) if every else z[on]) - h
@@ -209,9 +216,6 @@ class FleetEstimator:
         else:
             self.x[on], self.P[on] = x, P
 
-    _H_ROWS = (3, 3, 3, 4, 4, 4)
-    _H_COLS = (TH, U_, V_, TH, U_, V_)
-
     def _measurement_vectorised(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The predicted measurement h (M, 6) of states x (M, NX) and its Jacobian H (M, 6, NX)."""
         th, u, v = x[:, TH], x[:, U_], x[:, V_]
@@ -224,16 +228,18 @@ class FleetEstimator:
 
     def _measurement_scalar(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``_measurement_vectorised`` on Python floats, boat by boat (same operations, same values): for a
-        few boats a dozen numpy calls cost more than the arithmetic."""
+        few boats a dozen numpy calls cost more than the arithmetic. H's state-dependent entries are rows
+        3, 4 (vx, vy) and the adjacent columns TH, U_, V_, filled as one block."""
         cos, sin = math.cos, math.sin
         hs, Hs = [], []
         for px, py, th, u, v, r, cx, cy, _, _ in x.tolist():
             c, s = cos(th), sin(th)
             hs.append((px, py, th, u * c - v * s + cx, u * s + v * c + cy, r))
-            Hs.append((-u * s - v * c, c, -s, u * c - v * s, s, c))
-        H = np.repeat(self._H0, len(hs), axis=0)
-        H[:, self._H_ROWS, self._H_COLS] = Hs
-        return np.array(hs, dtype=float).reshape(len(hs), 6), H
+            Hs.append(((-u * s - v * c, c, -s), (u * c - v * s, s, c)))
+        m = len(hs)
+        H = np.repeat(self._H0, m, axis=0)
+        H[:, 3:5, TH:V_ + 1] = Hs
+        return np.array(hs, dtype=float).reshape(m, 6), H
 
     # ---- the timeline ----------------------------------------------------------------------------------
     def _acting(self, t: float) -> np.ndarray:
