@@ -40,7 +40,6 @@ import numpy as np
 
 from usvctl.core.environment import Water
 from usvctl.core.laws import Drift, Own
-from usvctl.core.model import SCALAR_MAX_N
 from usvctl.core.plant import Plant
 
 NX = 10
@@ -51,6 +50,10 @@ X_, Y_, TH, U_, V_, R_, CX, CY, WX, WY = range(NX)
 # +-20 % model error: 1e2 N^2/s leaves 0.8 mrad of psi at the end, 4 N^2/s 2.6 mrad)
 Q_RATE = np.array([1e-4, 1e-4, 1e-6, 4e-4, 4e-4, 2.5e-5, 1e-4, 1e-4, 100.0, 100.0])
 P0_WATER = np.array([0.25, 0.25, 2500.0, 2500.0])
+# Up to this many boats the Jacobians are computed on Python floats (``_transition_scalar``,
+# ``_measurement_scalar``): a daemon's one boat, ``usvctl sim`` of a few. Beyond it numpy's vectorised
+# path wins (measured: break-even between 10 and 16 boats)
+SCALAR_MAX_N = 8
 
 
 class FleetEstimator:
