@@ -50,6 +50,10 @@ X_, Y_, TH, U_, V_, R_, CX, CY, WX, WY = range(NX)
 # +-20 % model error: 1e2 N^2/s leaves 0.8 mrad of psi at the end, 4 N^2/s 2.6 mrad)
 Q_RATE = np.array([1e-4, 1e-4, 1e-6, 4e-4, 4e-4, 2.5e-5, 1e-4, 1e-4, 100.0, 100.0])
 P0_WATER = np.array([0.25, 0.25, 2500.0, 2500.0])
+# Up to this many boats the Jacobians are computed on Python floats (``_transition_scalar``,
+# ``_measurement_scalar``): a daemon's one boat, ``usvctl sim`` of a few. Beyond it numpy's vectorised
+# path wins (measured: break-even between 10 and 16 boats)
+SCALAR_MAX_N = 8
 
 
 class FleetEstimator:
@@ -82,6 +86,8 @@ class FleetEstimator:
                           velocity_mps ** 2, math.radians(yaw_rate_dps) ** 2])
         fp = self.model.fp
         self._m = (fp.m11, fp.m22, fp.m33, fp.d11, fp.d22, fp.d33)
+        self._m_rows = list(zip(*(a.tolist() for a in self._m)))   # the same per boat, as Python floats
+        self._scalar = n <= SCALAR_MAX_N     # the Jacobians on Python floats (see _transition_scalar)
         self._eye = np.eye(NX)
         self._H0 = np.zeros((1, 6, NX))       # the measurement's Jacobian where it does not depend on the state
         self._H0[0, 0, X_] = self._H0[0, 1, Y_] = self._H0[0, 2, TH] = self._H0[0, 5, R_] = 1.0
@@ -98,6 +104,10 @@ class FleetEstimator:
                                             P0_WATER]))
         self.started[k] = True
         self._to_model()
+
+    @property
+    def _all_started(self) -> bool:
+        return bool(self.started.all())
 
     def _to_model(self) -> None:
         m = self.model
@@ -130,6 +140,12 @@ class FleetEstimator:
 
     def _transition(self, dt: float) -> np.ndarray:
         """Phi = I + J dt + J^2 dt^2 / 2 of Eq. 1 with the current and the world force, at the estimate."""
+        if self._scalar:
+            return self._transition_scalar(dt)
+        return self._transition_vectorised(dt)
+
+    def _transition_vectorised(self, dt: float) -> np.ndarray:
+        """``_transition`` in numpy over the N boats (the general path)."""
         m11, m22, m33, d11, d22, d33 = self._m
         th, u, v, r = self.x[:, TH], self.x[:, U_], self.x[:, V_], self.x[:, R_]
         wx, wy = self.x[:, WX], self.x[:, WY]
@@ -151,24 +167,45 @@ class FleetEstimator:
         Jdt[:, self._J_ROWS, self._J_COLS] = entries * dt
         return self._eye + Jdt + 0.5 * (Jdt @ Jdt)
 
+    def _transition_scalar(self, dt: float) -> np.ndarray:
+        """``_transition`` with the Jacobian's 24 entries computed on Python floats, boat by boat: on a few
+        boats the vectorised path's ~40 numpy calls on arrays of N cost far more than the arithmetic. The
+        same operations in the same order as ``_transition_vectorised`` (so the same values), and the same
+        numpy products after them (Phi's matrix product stays numpy's)."""
+        cos, sin = math.cos, math.sin
+        values = []
+        for (_, _, th, u, v, r, _, _, wx, wy), (m11, m22, m33, d11, d22, d33) in zip(self.x.tolist(), self._m_rows):
+            c, s = cos(th), sin(th)
+            md = m22 - m11
+            values.append([e * dt for e in (
+                -u * s - v * c, c, -s, 1.0,
+                u * c - v * s, s, c, 1.0,
+                1.0,
+                (-wx * s + wy * c) / m11, c / m11, s / m11,
+                -d11 / m11 * 1.0, m22 * r / m11, m22 * v / m11,
+                (-wx * c - wy * s) / m22, -s / m22, c / m22,
+                -m11 * r / m22, -d22 / m22 * 1.0, -m11 * u / m22,
+                -md * v / m33, -md * u / m33, -d33 / m33 * 1.0)])
+        Jdt = np.zeros((self.n, NX, NX))
+        Jdt[:, self._J_ROWS, self._J_COLS] = values
+        return self._eye + Jdt + 0.5 * (Jdt @ Jdt)
+
     def update(self, z: np.ndarray, received: np.ndarray | None = None) -> None:
         """Correct with measurements z (N, 6) = x, y, theta, vx, vy, r; boats not started are started,
         boats whose ``received`` is False are left as predicted."""
-        received = np.ones(self.n, dtype=bool) if received is None else np.asarray(received, dtype=bool)
-        for k in np.flatnonzero(received & ~self.started):
-            self.start(int(k), z[k])
-        on = received & self.started
-        every = bool(on.all())
-        if not every and not on.any():
-            return
+        if received is None and self._all_started:   # the usual tick: no masks to build
+            on, every = None, True
+        else:
+            received = np.ones(self.n, dtype=bool) if received is None else np.asarray(received, dtype=bool)
+            for k in np.flatnonzero(received & ~self.started):
+                self.start(int(k), z[k])
+            on = received & self.started
+            every = bool(on.all())
+            if not every and not on.any():
+                return
         x, P = (self.x, self.P) if every else (self.x[on], self.P[on])
-        th, u, v = x[:, TH], x[:, U_], x[:, V_]
-        c, s = np.cos(th), np.sin(th)
-        h = np.stack([x[:, X_], x[:, Y_], th, u * c - v * s + x[:, CX], u * s + v * c + x[:, CY], x[:, R_]], axis=1)
-        H = np.repeat(self._H0, len(x), axis=0)
-        H[:, 3, TH], H[:, 3, U_], H[:, 3, V_] = -u * s - v * c, c, -s
-        H[:, 4, TH], H[:, 4, U_], H[:, 4, V_] = u * c - v * s, s, c
-        innov = z[on] - h
+        h, H = self._measurement_scalar(x) if self._scalar else self._measurement_vectorised(x)
+        innov = (np.asarray(z, dtype=float) if every else z[on]) - h
         innov[:, 2] = (innov[:, 2] + math.pi) % (2 * math.pi) - math.pi
         Ht = np.swapaxes(H, 1, 2)
         PHt = P @ Ht
@@ -181,6 +218,31 @@ class FleetEstimator:
             self.x, self.P = x, P
         else:
             self.x[on], self.P[on] = x, P
+
+    def _measurement_vectorised(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The predicted measurement h (M, 6) of states x (M, NX) and its Jacobian H (M, 6, NX)."""
+        th, u, v = x[:, TH], x[:, U_], x[:, V_]
+        c, s = np.cos(th), np.sin(th)
+        h = np.stack([x[:, X_], x[:, Y_], th, u * c - v * s + x[:, CX], u * s + v * c + x[:, CY], x[:, R_]], axis=1)
+        H = np.repeat(self._H0, len(x), axis=0)
+        H[:, 3, TH], H[:, 3, U_], H[:, 3, V_] = -u * s - v * c, c, -s
+        H[:, 4, TH], H[:, 4, U_], H[:, 4, V_] = u * c - v * s, s, c
+        return h, H
+
+    def _measurement_scalar(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``_measurement_vectorised`` on Python floats, boat by boat (same operations, same values): for a
+        few boats a dozen numpy calls cost more than the arithmetic. H's state-dependent entries are rows
+        3, 4 (vx, vy) and the adjacent columns TH, U_, V_, filled as one block."""
+        cos, sin = math.cos, math.sin
+        hs, Hs = [], []
+        for px, py, th, u, v, r, cx, cy, _, _ in x.tolist():
+            c, s = cos(th), sin(th)
+            hs.append((px, py, th, u * c - v * s + cx, u * s + v * c + cy, r))
+            Hs.append(((-u * s - v * c, c, -s), (u * c - v * s, s, c)))
+        m = len(hs)
+        H = np.repeat(self._H0, m, axis=0)
+        H[:, 3:5, TH:V_ + 1] = Hs
+        return np.array(hs, dtype=float).reshape(m, 6), H
 
     # ---- the timeline ----------------------------------------------------------------------------------
     def _acting(self, t: float) -> np.ndarray:
