@@ -135,6 +135,7 @@ class _Fleet:
         self.ctrls = [self._controller(b) for b in sc.boats]
         self.real = [k for k, b in enumerate(sc.boats) if b.law != "virtual"]
         self.hulls = {sc.boats[k].id for k in self.real}
+        self.row = {k: r for r, k in enumerate(self.real)}   # a real boat's row in the plant
         self.heard: dict[int, tuple] = {}   # without a bus: each hull's newest published state and its time
         env = sc.environment
         reals = [sc.boats[k] for k in self.real]
@@ -227,7 +228,7 @@ class _Fleet:
                 nb = out.published
                 self.states[k] = (nb.x, nb.y, nb.theta, math.hypot(nb.vx, nb.vy), 0.0, nb.omega)
             else:
-                if received is not None and not received[self.real.index(k)]:
+                if received is not None and not received[self.row[k]]:
                     continue
                 own = owns[k] if owns is not None else Measurement.of_state(self.states[k], self.plant.current)
                 # the whole fleet (a re-attaching boat may need any of them); a boat later in the order is unheard
