@@ -7,9 +7,10 @@
    RC_CHANNELS_OVERRIDE against the GLOBAL_POSITION_INT that triggered it (both ends on loopback, so the
    figure includes two TCP hops and pymavlink's parsing on each side); target p99 < 2 ms;
 2. CPU share and RSS of that daemon at 50 Hz from /proc over the same run; targets < 5 % of a core, < 100 MB;
-   with --members N the fleet file has N boats and this script publishes the other N - 2 members' states
-   (20 Hz, with liveliness tokens) on Zenoh straight to the daemon, which hears them all and runs the safety
-   layer against every hull (issue 11's target: still p99 < 2 ms and < 5 % with 30 members);
+   with --members N the fleet file has N boats, the daemon under test is the last one (every other hull comes
+   before it in the formation's order, so its safety layer keeps clear of all of them: the most work), flown
+   at its slot, and this script publishes the other N - 2 members' states at their slots (20 Hz, with
+   liveliness tokens) on Zenoh straight to the daemon (issue 11's target: still p99 < 2 ms and < 5 % with 30);
 3. with --fleet-sizes, the largest fleet `usvctl fleet up` holds in real time with every follower
    converged: a grid of l-psi and l-l followers behind a virtual leader, every boat within two links of
    it (target >= 30 boats; `grid` says why not a ladder or a chain).
@@ -42,6 +43,17 @@ MAV = mavutil.mavlink
 ORIGIN = (-35.363262, 149.165237, 584.0)
 
 
+def grid_places(n: int, columns: int = 6, spacing: float = 5.0) -> tuple[dict, dict]:
+    """The grid's cells {(row, column): boat} and every boat's centre {boat: (x, y)} (the leader at 0, 0)."""
+    cells = {}
+    for k in range(2, n + 1):
+        r, c = divmod(k - 2, columns)
+        cells[(r, c)] = k
+    place = {1: (0.0, 0.0)}
+    place.update({k: (-spacing * (r + 1), spacing * (c - (columns - 1) / 2)) for (r, c), k in cells.items()})
+    return cells, place
+
+
 def grid(n: int, columns: int = 6, spacing: float = 5.0, d: float = 1.0) -> tuple[list[dict], dict]:
     """n boats: a virtual leader heading East and n - 1 followers on a grid behind it, `columns` abreast.
 
@@ -53,12 +65,7 @@ def grid(n: int, columns: int = 6, spacing: float = 5.0, d: float = 1.0) -> tupl
     (|F|max 118 N at boat 15, 815 N at boat 21, 12 kN at boat 24; a 30-boat ladder diverges offline even with continuous
     evaluation), and a chain of l-psi boats passes heading wobble down the line; `usvctl check` flags both.
     Returns (boat entries without links, shape values)."""
-    cells = {}
-    for k in range(2, n + 1):
-        r, c = divmod(k - 2, columns)
-        cells[(r, c)] = k
-    place = {1: (0.0, 0.0)}
-    place.update({k: (-spacing * (r + 1), spacing * (c - (columns - 1) / 2)) for (r, c), k in cells.items()})
+    cells, place = grid_places(n, columns, spacing)
     boats = [{"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}}]
     shape = {}
     for (r, c), k in cells.items():
@@ -110,7 +117,7 @@ class FakeMembers:
     """Boats 3..n of the grid fleet on the bus, flying their slots East at 1 m/s: a thread publishing their
     states at 20 Hz on one Zenoh session connected to the daemon under test, with their tokens."""
 
-    def __init__(self, doc: dict, endpoint: str, start: float):
+    def __init__(self, doc: dict, endpoint: str, start: float, under_test: int):
         import threading
 
         import zenoh
@@ -124,14 +131,8 @@ class FakeMembers:
         cfg.insert_json5("scouting/multicast/enabled", "false")
         self.session = zenoh.open(cfg)
         fleet, tag = doc["fleet"], fleet_tag(doc["fleet"])
-        _, shape = grid(len(doc["boats"]))
-        places = {1: (0.0, 0.0)}
-        for b in doc["boats"][1:]:
-            v = shape[b["id"]]
-            if "psi_deg" in v:
-                places[b["id"]] = (v["l"] * math.cos(math.radians(v["psi_deg"])) - 1.0,
-                                   v["l"] * math.sin(math.radians(v["psi_deg"])))
-        ids = [b["id"] for b in doc["boats"][2:]]
+        _, places = grid_places(len(doc["boats"]))
+        ids = [b["id"] for b in doc["boats"][1:] if b["id"] != under_test]
         self.tokens = [self.session.liveliness().declare_token(alive_key(fleet, j)) for j in ids]
         pubs = {j: self.session.declare_publisher(state_key(fleet, j)) for j in ids}
         self.stop = threading.Event()
@@ -142,7 +143,7 @@ class FakeMembers:
                 t = time.time()
                 seq += 1
                 for j, pub in pubs.items():
-                    x, y = places.get(j, (-5.0 * (1 + j // 6), 5.0 * (j % 6)))
+                    x, y = places[j]
                     pub.put(encode(NeighbourState(j, 0, seq, t, x + (t - start), y, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
                                                   0.0, True), tag))
 
@@ -170,10 +171,11 @@ def latency_and_load(seconds: float, rate: float, compensation: str, members: in
         fleet.write_text(yaml.safe_dump(doc))
         leader = subprocess.Popen([sys.executable, "-m", "usvctl", "leader", "--fleet", str(fleet)],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        daemon = subprocess.Popen([sys.executable, "-m", "usvctl", "run", "--fleet", str(fleet), "--boat", "2"],
+        me = max(2, members)
+        daemon = subprocess.Popen([sys.executable, "-m", "usvctl", "run", "--fleet", str(fleet), "--boat", str(me)],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         if members > 2:
-            fakes = FakeMembers(doc, f"tcp/127.0.0.1:{zports[1]}", start)
+            fakes = FakeMembers(doc, f"tcp/127.0.0.1:{zports[me - 1]}", start, me)
         try:
             conn, _ = srv.accept()
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -185,7 +187,8 @@ def latency_and_load(seconds: float, rate: float, compensation: str, members: in
             next_send = time.monotonic()
             cpu0 = None
             rss_max = 0.0
-            x = -6.0
+            x, y = grid_places(max(2, members))[1][me] if members > 2 else (-6.0, -3.0)
+            x -= 1.0
             while time.time() - t0 < seconds:
                 now = time.monotonic()
                 if now >= next_send:
@@ -193,7 +196,7 @@ def latency_and_load(seconds: float, rate: float, compensation: str, members: in
                     unix = time.time()
                     boot_ms = int((unix - t0) * 1000)
                     x += 1.0 * period
-                    lat, lon, _ = geodetic_from_local(x, -3.0, 0.0, ORIGIN)
+                    lat, lon, _ = geodetic_from_local(x, y, 0.0, ORIGIN)
                     msgs = []
                     if now >= next_second:
                         next_second = now + 1.0

@@ -203,9 +203,9 @@ class SafetyFilter:
                 continue
             if last is None or not math.isfinite(last.x + last.y + last.vx + last.vy + age):
                 continue
-            ax, ay = (last.ax, last.ay) if math.isfinite(last.ax + last.ay) else (0.0, 0.0)
-            seen = Obstacle(last.x, last.y, last.vx, last.vy, ax, ay)
-            out[j] = quiet_obstacle(seen, age, self.stale_after_s, self.members.get(j, self.vessel), current, self.cfg)
+            if not math.isfinite(last.ax + last.ay):   # an acceleration it could not say: none
+                last = Obstacle(last.x, last.y, last.vx, last.vy, 0.0, 0.0)
+            out[j] = quiet_obstacle(last, age, self.stale_after_s, self.members.get(j, self.vessel), current, self.cfg)
         return out
 
     def filter(self, own: Own, F: float, T: float, obstacles: Mapping[int, Obstacle],
@@ -222,13 +222,13 @@ class SafetyFilter:
         # z = b + M u with M = R(theta) diag(g1, g2)
         zx = k.bx + c * g1 * F - s * g2 * T
         zy = k.by + s * g1 * F + c * g2 * T
-        rows, seen = [], []
-        for j, ob in obstacles.items():
-            nx, ny, beta, rho, rdot, h = barrier(k.px, k.py, k.pvx, k.pvy, ob, self.radius + ob.sigma, self.cfg)
-            rows.append((nx, ny, beta))
-            seen.append((j, rho, rdot, h, nx * zx + ny * zy < beta - _TOL * (1.0 + abs(beta))))
-        if not any(v[4] for v in seen):
+        px, py, pvx, pvy, radius, cfg = k.px, k.py, k.pvx, k.pvy, self.radius, self.cfg
+        found = [(j, barrier(px, py, pvx, pvy, ob, radius + ob.sigma, cfg)) for j, ob in obstacles.items()]
+        broken = [b[0] * zx + b[1] * zy < b[2] - _TOL * (1.0 + abs(b[2])) for _, b in found]
+        if not any(broken):
             return SafetyResult(F, T)
+        rows = [b[:3] for _, b in found]
+        seen = [(j, b[3], b[4], b[5], hit) for (j, b), hit in zip(found, broken)]
         # the actuators' set a F + b T <= e, in z: u = M^-1 (z - b), M^-1 = diag(1/g1, 1/g2) R^T
         box = []
         for a, bb, e in self.mixer.halfplanes(own.u):
