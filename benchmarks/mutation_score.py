@@ -279,6 +279,8 @@ def configure(repo: Path, modules: list[str], include_slow: bool) -> None:
 # ==== the tool ==============================================================================================
 
 def has_mutmut(python: str) -> bool:
+    if not Path(python).exists():             # the tool venv not made yet
+        return False
     code = f"import mutmut, sys; sys.exit(0 if mutmut.__version__.split('.')[0] == '{MUTMUT_VERSION[0]}' else 1)"
     return subprocess.run([python, "-c", code], capture_output=True).returncode == 0
 

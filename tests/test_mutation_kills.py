@@ -932,3 +932,89 @@ def test_track_leader_with_an_estimate_gives_the_drift_to_the_tracking_law():
     ref = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam, drift)
     plain = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam)
     assert (out.F_law, out.T_law) == (ref.F, ref.T) and (ref.F, ref.T) != (plain.F, plain.T)
+
+
+# ---- survivors of the full ardupilot_rc and mixer runs (after deaf96d) -------------------------------------------
+
+def test_a_fine_shaper_sends_full_reverse_as_full_reverse_whatever_residual_it_carries():
+    """OutputShaper._override, ``max(-1.0, ...)`` -> ``max(-2.0, ...)`` on either thruster's target: the target
+    (command + carried residual) is clipped to the ESCs' range [-1, 1] before the chain is inverted.
+
+    On ArduPilot's defaults (fine) the override for (-0.995, 0.5) gives the ESCs (-0.986, 0.506): both carried
+    residuals are negative (-0.009, -0.006). Full reverse on both then asks for targets below -1. Clipped, they are
+    (-1, -1): throttle -100 and no steering, ch1 at RC1_TRIM and ch3 at RC3_MIN, both ESCs at SERVO_MIN, i.e. -1.0
+    exactly, and nothing is left to carry. Unclipped, the excess below -1 on one side is a difference of the two
+    targets, i.e. steering (about -0.009 x 4500 / 2 = -20 on RC1), which skid_mix takes from the *other* thruster
+    once the throttle is at -100: it gets -0.99 (left side too low) or -0.996 (right side) instead of full reverse."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    shaper = OutputShaper("skid")
+    assert shaper.fine
+    shaper.override(-0.995, 0.5)
+    assert shaper.residual[0] < 0.0 and shaper.residual[1] < 0.0
+    assert shaper.override(-1.0, -1.0) == (1500, 1000)
+    assert shaper.output == (-1.0, -1.0) and shaper.residual == (0.0, 0.0)
+
+
+# the issue's coarse calibration (tests/links/test_autopilot_settings.py, CAL): MOT_THR_MIN 5, MOT_THST_EXPO 0.4
+_COARSE = {"RC1_TRIM": 1530, "RC1_DZ": 50, "RC3_MIN": 1100, "RC3_TRIM": 1480, "MOT_THST_ASYM": 1.6,
+           "MOT_THST_EXPO": 0.4, "MOT_THR_MIN": 5}
+
+
+def _timed_shaping_reference(settings, curve, steepest, commands, helds):
+    """OutputShaper's coarse rule as its docstring states it, on the module's chain (skid_override / skid_outputs):
+    u = thrust / max_forward; after an override in force ``held`` periods (h in [0, 2]; None or 1: untimed) the
+    residual is r = clamp(miss h + carried (1 - h), B), B = 2 limit x the curve's steepest slope of u; the target
+    u = clip(wanted u + r, u(-1), u(1)) is sent as the curve's command; miss = target u - u of what the ESC got, and
+    the untimed residual is clamp(miss, B). Returns the overrides and the largest |miss h + carried (1 - h)| / B."""
+    from usvctl.core.ardupilot_rc import skid_outputs, skid_override
+    limit = max(0.02, settings.rounding_bound("skid"))
+    bound = 2.0 * limit * steepest
+
+    def u(c):
+        return curve.thrust(c) / curve.max_forward
+
+    def clamp(x):
+        return max(-bound, min(bound, x))
+
+    r, miss, carried, out, excess = (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), [], 0.0
+    for (c0, c1), h in zip(commands, helds):
+        if h is not None and h != 1.0:
+            h = max(0.0, min(2.0, h))
+            raw = [m * h + q * (1.0 - h) for m, q in zip(miss, carried)]
+            excess = max(excess, max(abs(x) for x in raw) / bound)
+            r = tuple(clamp(x) for x in raw)
+        tu = [min(u(1.0), max(u(-1.0), u(c) + q)) for c, q in zip((c0, c1), r)]
+        t = [curve.command(x * curve.max_forward)[0] for x in tu]
+        ch = skid_override(t[0], t[1], settings)
+        got = skid_outputs(*ch, settings)
+        carried = r
+        miss = tuple(x - u(g) for x, g in zip(tu, got))
+        r = tuple(clamp(m) for m in miss)
+        out.append(ch)
+    return out, excess
+
+
+def test_timed_shaping_clamps_the_residual_after_a_late_override_to_twice_the_limit_in_thrust():
+    """OutputShaper.__init__'s residual bound ``_lims = 2 limit x _steepest(curve)``, mutated to ``2 limit /
+    _steepest``, ``2 / limit x ...``, ``3 limit x ...`` and ``_steepest(None)`` (= 1): the clamp of the timed residual.
+
+    After an override in force h = 2 periods (the most the rule takes: a late tick), r = 2 miss - carried. The rule
+    is marginally stable there (|1 - h| = 1): commands that make each miss oppose the carried residual grow |r| by
+    about 2 |miss| a tick, and the clamp B = 2 limit x slope is what bounds it (``|r| <= held |miss| / (1 - |1 -
+    held|)`` holds only for |held - 1| < 1). With thrusters whose reverse is twice the forward thrust (200 / 400 N,
+    linear: u's steepest slope is 2, so B = 4 limit, limit 0.189 here), the commands below (found by a greedy search
+    for that growth; left = right) reach |2 miss - carried| = 1.3 B at the fifth override; the overrides must then
+    be the documented rule's, which clamps. With too loose a bound (2 / limit x 2: 28 B; 3 limit x 2: 1.5 B) the
+    fifth target, and so its PWMs, are not clamped; with too tight a one (2 limit / 2 = B / 4; 2 limit x 1 = B / 2)
+    the third already is (0.54 B)."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    from usvctl.core.mixer import ThrustCurve
+    s = AutopilotSettings.from_params(_COARSE, "skid")
+    curve = ThrustCurve(200.0, 400.0, "linear")
+    shaper = OutputShaper("skid", s, (curve, curve))
+    assert not shaper.fine
+    commands = [(c, c) for c in (0.3, -0.105, 0.498, -0.393, 0.849, -0.48, 0.0)]
+    helds = [None] + [2.0] * (len(commands) - 1)
+    want, excess = _timed_shaping_reference(s, curve, 2.0, commands, helds)
+    assert excess > 1.2                            # the clamp acts
+    assert [shaper.override(*c, h) for c, h in zip(commands, helds)] == want
