@@ -178,9 +178,8 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.laws.x_lpsi__mutmut_86": ("_finite(F, )", "F and T combine the same w1, w2 with cos and sin of one "
                                            "angle: a non-finite w makes both non-finite (inf, or inf * 0 = NaN)"),
     # ardupilot_rc
-    "usvctl.core.ardupilot_rc.xǁOutputShaperǁoverride__mutmut_13": ("held != 2.0", "the timed path at held = 1 is "
-                                                                   "the untimed one (tests/test_mutation_kills.py: "
-                                                                   "an override held exactly one period)"),
+    # (override's ``held != 2.0``, listed here before deaf96d as mutant 13, now 9, is not equivalent: it agrees at
+    # held = 1 only; tests/test_mutation_kills.py's timed-residual clamp test kills it at held = 2)
     # formation
     "usvctl.core.formation.x_smoothstep5__mutmut_1": ("tau < 0.0", "the quintic is (0, 0, 0) at tau = 0 exactly"),
     "usvctl.core.formation.x_smoothstep5__mutmut_6": ("tau > 1.0", "the quintic is (1, 0, 0) at tau = 1 exactly"),

@@ -24,7 +24,7 @@ from usvctl.core.controller import (NEUTRAL, NONE, STOPPED_SPEED, BoatController
 from usvctl.core.formation import ShapeChange, auto_over
 from usvctl.core.frames import body_velocity, enu_from_ned, flu_from_frd, wrap_pi
 from usvctl.core.laws import Desired, Drift, LawResult, Neighbour, Own
-from usvctl.core.mixer import mixer_from_config
+from usvctl.core.mixer import DEFAULT_ACTUATORS, mixer_from_config
 from usvctl.core.model import VesselParams, world_accelerations
 
 
@@ -1006,7 +1006,8 @@ def test_timed_shaping_clamps_the_residual_after_a_late_override_to_twice_the_li
     for that growth; left = right) reach |2 miss - carried| = 1.3 B at the fifth override; the overrides must then
     be the documented rule's, which clamps. With too loose a bound (2 / limit x 2: 28 B; 3 limit x 2: 1.5 B) the
     fifth target, and so its PWMs, are not clamped; with too tight a one (2 limit / 2 = B / 4; 2 limit x 1 = B / 2)
-    the third already is (0.54 B)."""
+    the third already is (0.54 B). It also kills override's ``held != 1.0`` -> ``held != 2.0``, which skips the
+    timed rule at held = 2 (it agrees with the rule at held = 1 only, where the timed residual is the untimed one)."""
     from usvctl.core.ardupilot_rc import OutputShaper
     from usvctl.core.mixer import ThrustCurve
     s = AutopilotSettings.from_params(_COARSE, "skid")
@@ -1018,3 +1019,48 @@ def test_timed_shaping_clamps_the_residual_after_a_late_override_to_twice_the_li
     want, excess = _timed_shaping_reference(s, curve, 2.0, commands, helds)
     assert excess > 1.2                            # the clamp acts
     assert [shaper.override(*c, h) for c, h in zip(commands, helds)] == want
+
+
+@pytest.mark.parametrize("priority", ["torque", "force"])
+def test_twin_thrusters_flag_a_surge_force_below_full_reverse_as_saturated(priority):
+    """TwinThrusters.to_commands, the lower end of F's clip ``2.0 * lo`` -> ``3.0 * lo`` (torque: ``2 lo + |d|``;
+    force: ``2 lo``). With T = 0 the feasible F is [2 lo, 2 hi] = [-400, 800] N (400 / 200 N thrusters); F = -500
+    is beyond full reverse on both, so the policy must change the request: both commands -1, F = -400, and
+    ``saturated`` True (MixResult: True exactly when the request was changed). The mutant's clip at 3 lo = -600
+    keeps f = -500; the thrusters' own clip still makes -1 each, but f == F and d == D then report the request
+    as met (saturated False) while 100 N of it is not."""
+    m = mixer_from_config({**DEFAULT_ACTUATORS, "priority": priority})
+    res = m.to_commands(-500.0, 0.0)
+    assert res.commands == (-1.0, -1.0) and res.F == -400.0 and res.T == 0.0
+    assert res.saturated
+    assert not m.to_commands(-400.0, 0.0).saturated      # full reverse itself is feasible
+
+
+def _coarse_shaper():
+    from usvctl.core.ardupilot_rc import OutputShaper
+    thruster = mixer_from_config(DEFAULT_ACTUATORS).thruster
+    shaper = OutputShaper("skid", AutopilotSettings.from_params(_COARSE, "skid"), (thruster, thruster))
+    assert not shaper.fine
+    return shaper
+
+
+@pytest.mark.parametrize("held", [0.0, 0.5, 2.0])
+def test_the_first_override_of_a_coarse_shaper_weighs_no_earlier_one(held):
+    """OutputShaper.__init__, ``_miss = (0.0, 0.0)`` / ``_carried = (0.0, 0.0)`` -> (1, 0) or (0, 1): before its
+    first override a shaper has sent nothing, so there is no miss to weigh by the time it was in force: whatever
+    ``held`` says (the daemon gives one after a reset, whose state must be a new shaper's), the first override is
+    the untimed one, which carries no residual. A start value of 1 in either would enter the timed residual
+    m h + r (1 - h) as h for m or as 1 - h for r (0.5 to 2 in size at these held, but for m at held 0), clamped to
+    2 limit = 0.36 here: a third of full thrust added to that thruster's target."""
+    commands = [(0.123, -0.456), (0.5, 0.25)]
+    timed, plain = _coarse_shaper(), _coarse_shaper()
+    assert timed.override(*commands[0], held) == plain.override(*commands[0])
+    assert timed.residual == plain.residual and timed.output == plain.output
+
+
+def test_a_new_shaper_reports_neutral_before_its_first_override():
+    """OutputShaper.__init__, ``output = (0.0, 0.0)`` -> (1, 0) or (0, 1): ``output`` is what the ESCs get from the
+    last override; before the first there is none, and the shaper must not report a thruster at full command."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    assert OutputShaper("skid").output == (0.0, 0.0)
+    assert _coarse_shaper().output == (0.0, 0.0)
