@@ -154,6 +154,10 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.mixer.xǁThrustCurveǁthrust__mutmut_13": ("cmd >= 1.0", "at cmd = 1 both give c = 1.0"),
     "usvctl.core.mixer.x__keys__mutmut_7": ("'XXmixer specXX'", "unreachable: _keys is called with where = '' only "
                                             "by mixer_from_config, after its own check that spec is a mapping"),
+    "usvctl.core.mixer.x__keys__mutmut_8": ("'MIXER SPEC'", "as mutant 7"),
+    "usvctl.core.mixer.x__keys__mutmut_6": ("rstrip('XX.XX')", "the three callers pass where = '', 'thruster.' or "
+                                            "'propeller.': stripping trailing 'X' and '.' leaves what stripping '.' "
+                                            "does (no X before the dot)"),
     # model
     "usvctl.core.model.x_derivatives__mutmut_31": ("reshape(-2, 2)", "numpy (2.4 here) takes any negative size as the "
                                                    "one to infer: the same (N, 2) array"),

@@ -936,23 +936,26 @@ def test_track_leader_with_an_estimate_gives_the_drift_to_the_tracking_law():
 
 # ---- survivors of the full ardupilot_rc and mixer runs (after deaf96d) -------------------------------------------
 
-def test_a_fine_shaper_sends_full_reverse_as_full_reverse_whatever_residual_it_carries():
-    """OutputShaper._override, ``max(-1.0, ...)`` -> ``max(-2.0, ...)`` on either thruster's target: the target
-    (command + carried residual) is clipped to the ESCs' range [-1, 1] before the chain is inverted.
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_fine_shaper_sends_full_reverse_as_full_reverse_whatever_residual_it_carries(sign):
+    """OutputShaper._override, ``max(-1.0, ...)`` -> ``max(-2.0, ...)`` on either thruster's target (and, sign -1,
+    the mirror image: ``min(1.0, ...)`` -> ``min(2.0, ...)`` at full forward), and ``self.output = got`` dropped:
+    the target (command + carried residual) is clipped to the ESCs' range [-1, 1] before the chain is inverted.
 
     On ArduPilot's defaults (fine) the override for (-0.995, 0.5) gives the ESCs (-0.986, 0.506): both carried
     residuals are negative (-0.009, -0.006). Full reverse on both then asks for targets below -1. Clipped, they are
     (-1, -1): throttle -100 and no steering, ch1 at RC1_TRIM and ch3 at RC3_MIN, both ESCs at SERVO_MIN, i.e. -1.0
     exactly, and nothing is left to carry. Unclipped, the excess below -1 on one side is a difference of the two
     targets, i.e. steering (about -0.009 x 4500 / 2 = -20 on RC1), which skid_mix takes from the *other* thruster
-    once the throttle is at -100: it gets -0.99 (left side too low) or -0.996 (right side) instead of full reverse."""
+    once the throttle is at -100: it gets -0.99 (left side too low) or -0.996 (right side) instead of full reverse.
+    The chain and the defaults are symmetric about trim: (0.995, -0.5) then (1, 1) is the same at full forward."""
     from usvctl.core.ardupilot_rc import OutputShaper
     shaper = OutputShaper("skid")
     assert shaper.fine
-    shaper.override(-0.995, 0.5)
-    assert shaper.residual[0] < 0.0 and shaper.residual[1] < 0.0
-    assert shaper.override(-1.0, -1.0) == (1500, 1000)
-    assert shaper.output == (-1.0, -1.0) and shaper.residual == (0.0, 0.0)
+    shaper.override(-0.995 * sign, 0.5 * sign)
+    assert shaper.residual[0] * sign < 0.0 and shaper.residual[1] * sign < 0.0
+    assert shaper.override(-sign, -sign) == (1500, 1000 if sign > 0 else 2000)
+    assert shaper.output == (-sign, -sign) and shaper.residual == (0.0, 0.0)
 
 
 # the issue's coarse calibration (tests/links/test_autopilot_settings.py, CAL): MOT_THR_MIN 5, MOT_THST_EXPO 0.4
@@ -1064,3 +1067,17 @@ def test_a_new_shaper_reports_neutral_before_its_first_override():
     from usvctl.core.ardupilot_rc import OutputShaper
     assert OutputShaper("skid").output == (0.0, 0.0)
     assert _coarse_shaper().output == (0.0, 0.0)
+
+
+def test_mixer_config_errors_of_a_rudder_boat_and_of_the_frame_name_the_field_and_list_the_choices():
+    """mixer.mixer_from_config / _keys: the rudder frame's keys are checked with no prefix (``""`` -> None gives
+    "Nonecolour"), an unknown key's message lists the allowed keys with ", " (``'XX, XX'.join``), and an unknown
+    frame is named "frame" (``"XXframeXX"``)."""
+    prop = {"max_forward": 400.0, "max_reverse": 200.0}
+    with pytest.raises(ValueError) as err:
+        mixer_from_config({"frame": "rudder", "propeller": prop, "rudder_gain": 50.0, "colour": "red"})
+    assert str(err.value) == "colour: unknown key (allowed: frame, propeller, rudder_gain, wash_gain, priority, lag_s)"
+    with pytest.raises(ValueError, match=r"^rudder_gain is required$"):
+        mixer_from_config({"frame": "rudder", "propeller": prop})
+    with pytest.raises(ValueError, match=r"^frame must be one of skid, rudder, got 'boat'$"):
+        mixer_from_config({"frame": "boat"})
