@@ -182,6 +182,10 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.laws.x_lpsi__mutmut_86": ("_finite(F, )", "F and T combine the same w1, w2 with cos and sin of one "
                                            "angle: a non-finite w makes both non-finite (inf, or inf * 0 = NaN)"),
     # ardupilot_rc
+    "usvctl.core.ardupilot_rc.x_skid_controls__mutmut_11": ("left if left > 0 else", "differs only at left = +-0.0 "
+                                                            "(NaN takes the else branch in both), where left / a, a "
+                                                            ">= 1, is the same signed zero"),
+    "usvctl.core.ardupilot_rc.x_skid_controls__mutmut_17": ("right if right > 0 else", "as mutant 11, for right"),
     # (override's ``held != 2.0``, listed here before deaf96d as mutant 13, now 9, is not equivalent: it agrees at
     # held = 1 only; tests/test_mutation_kills.py's timed-residual clamp test kills it at held = 2)
     # formation

@@ -1081,3 +1081,63 @@ def test_mixer_config_errors_of_a_rudder_boat_and_of_the_frame_name_the_field_an
         mixer_from_config({"frame": "rudder", "propeller": prop})
     with pytest.raises(ValueError, match=r"^frame must be one of skid, rudder, got 'boat'$"):
         mixer_from_config({"frame": "boat"})
+
+
+def test_a_rudder_boat_at_zero_throttle_steers_unreversed():
+    """ardupilot_rc.rudder_controls ``throttle >= 0`` -> ``> 0`` and rudder_outputs ``throttle < 0.0`` -> ``<= 0.0``
+    or ``< 1.0``: ArduPilot reverses the steering only for a *negative* throttle (``output_regular``); at zero
+    throttle a port rudder (core's rudder > 0) is ArduPilot's negative steering, below RC1's trim, and comes back as
+    the same rudder. rudder 0.3 -> steering -1350 -> ch1 = 1470 - round(1350 x 470 / 4500) = 1329; back: the
+    integer control and the servo's microsecond cost at most 1 / 4500 + 1 / 500 + 0.5 / 470 of a full command. A
+    reversal at zero throttle turns it into -0.3."""
+    from usvctl.core.ardupilot_rc import rudder_outputs, rudder_override
+    ch1, ch3 = rudder_override(0.0, 0.3)
+    assert (ch1, ch3) == (1329, 1500)
+    thr, rud = rudder_outputs(ch1, ch3)
+    assert thr == 0.0 and abs(rud - 0.3) <= 1 / 4500 + 1 / 500 + 0.5 / 470
+
+
+def test_a_rudder_boat_at_full_throttle_gets_full_propeller_command():
+    """ardupilot_rc.rudder_outputs, ``command_of(s.scaled(throttle), 100.0)`` -> ``101.0``: the throttle's scale is
+    100. RC3 at its maximum (2000) is throttle 100, scaled 100 (no MOT_THR_MIN, no curve), SERVO3 at its maximum:
+    the propeller gets 1.0 exactly (and -1.0 at RC3's minimum); over 101 it would get 1500 + int(500 x 100 / 101) =
+    1995 us, 0.99."""
+    from usvctl.core.ardupilot_rc import rudder_outputs
+    assert rudder_outputs(1500, 2000) == (1.0, 0.0)
+    assert rudder_outputs(1500, 1000) == (-1.0, 0.0)
+
+
+@pytest.mark.parametrize("mix, want", [(1.0, (1.0, -1.0)), (0.5, (1.0, 0.0)), (0.0, (1.0, 1.0))])
+def test_skid_outputs_saturate_with_the_settings_steering_throttle_mix(mix, want):
+    """ardupilot_rc.skid_outputs, ``str_thr_mix=s.str_thr_mix`` -> None or dropped (skid_mix's default 0.5): the
+    settings' MOT_STR_THR_MIX decides a saturated mix. Full steering and full throttle (ch1 = ch3 = 2000: s = 1,
+    t = 1, saturation 2, fair 1/2): mix 1 keeps the steering (s = 1, t = 1 - |s| = 0: left 1, right -1), 0.5 scales
+    it by lerp(1/2, 1, 0.5, ...) = 1/2 (t = 1/2: left 1, right 0), 0 keeps the throttle (s = (1 - t) = 0). Each
+    output is a whole-range servo value, so the ESCs get these exactly."""
+    from usvctl.core.ardupilot_rc import skid_outputs
+    assert skid_outputs(2000, 2000, AutopilotSettings.from_params({"MOT_STR_THR_MIX": mix}, "skid")) == want
+
+
+def test_a_calibration_with_no_range_has_no_slew_threshold():
+    """AutopilotSettings.slew_steps, ``return 0`` -> ``return 1`` for a non-finite rounding bound: RC3_MAX 1520 with
+    trim 1500 and dead zone 30 has no throttle range above the dead zone (control_error inf); there is nothing to
+    shape, so no slew rate is too slow for it: ``problems`` names the calibration only, not MOT_SLEWRATE 30 %/s
+    (with 1 step a tick it would ask for 50 %/s at 50 Hz)."""
+    s = AutopilotSettings.from_params({"RC3_MAX": 1520, "MOT_SLEWRATE": 30}, "skid")
+    assert s.slew_steps("skid") == 0
+    assert s.problems("skid", 50.0) == ["RC3_TRIM + RC3_DZ (1500 + 30) >= RC3_MAX 1520: no range above the dead zone"]
+
+
+def test_slew_steps_round_the_bound_up_to_a_whole_percent_at_a_millionth_of_a_percent():
+    """AutopilotSettings.slew_steps = max(2, ceil(round(100 limit, 6))): ``round(.., 6)`` -> ``round(..)`` (or
+    ``round(.., None)``) and -> ``round(.., 7)``.
+
+    MOT_THR_MIN 1: limit = 0.034226 (test_rounding_bound_adds_the_jump_of_a_one_percent_throttle_minimum), 3.42 %:
+    the shaper can move ArduPilot's throttle by 4 whole percent a tick, not the 3 of rounding first to an integer.
+    The 6 decimals absorb the rounding noise of the bound's float sum (~1e-14 %), and only that: this pins the
+    function's resolution of a millionth of a percent (MOT_THR_MIN 5 with MOT_THST_EXPO 0.4482167673547661, found by
+    bisection, puts 100 limit at 19 + 2e-7: 19 steps; at 7 decimals it would be 20)."""
+    assert AutopilotSettings.from_params({"MOT_THR_MIN": 1}, "skid").slew_steps("skid") == 4
+    s = AutopilotSettings.from_params({"MOT_THR_MIN": 5, "MOT_THST_EXPO": 0.4482167673547661}, "skid")
+    assert 1e-7 < 100.0 * s.rounding_bound("skid") - 19.0 < 5e-7
+    assert s.slew_steps("skid") == 19
