@@ -186,6 +186,8 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                             "(NaN takes the else branch in both), where left / a, a "
                                                             ">= 1, is the same signed zero"),
     "usvctl.core.ardupilot_rc.x_skid_controls__mutmut_17": ("right if right > 0 else", "as mutant 11, for right"),
+    "usvctl.core.ardupilot_rc.x_unscaled_throttle__mutmut_11": ("output <= 0.0", "output = +-0 has returned before"
+                                                              " (and NaN fails both tests)"),
     # (override's ``held != 2.0``, listed here before deaf96d as mutant 13, now 9, is not equivalent: it agrees at
     # held = 1 only; tests/test_mutation_kills.py's timed-residual clamp test kills it at held = 2)
     # formation

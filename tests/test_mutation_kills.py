@@ -1141,3 +1141,29 @@ def test_slew_steps_round_the_bound_up_to_a_whole_percent_at_a_millionth_of_a_pe
     s = AutopilotSettings.from_params({"MOT_THR_MIN": 5, "MOT_THST_EXPO": 0.4482167673547661}, "skid")
     assert 1e-7 < 100.0 * s.rounding_bound("skid") - 19.0 < 5e-7
     assert s.slew_steps("skid") == 19
+
+
+def test_unscaled_throttle_at_the_top_of_the_jump_and_beyond_full_scale():
+    """ardupilot_rc.unscaled_throttle, ``if x > 0.0`` -> ``>= 0.0`` and ``min(abs(output), 100.0)`` -> ``101.0``.
+
+    MOT_THR_MIN 5, no curve: an output of exactly 5 % (y0, the top of the jump at 0: p = 0.05, x = (5 - 5) x 100 /
+    95 = 0) is made by the smallest positive throttle, 1e-6 %, which ArduPilot scales to 5 % and a hair; a throttle
+    of 0 (the mutant's x = 0 returned) gives ArduPilot's 0, 5 % short. An output beyond full scale is made by full
+    throttle, the nearest ArduPilot can make: 100.5 % -> 100, -150 % -> -100 (the mutant's 101 cap gives 100.5)."""
+    from usvctl.core.ardupilot_motors import scaled_throttle
+    from usvctl.core.ardupilot_rc import unscaled_throttle
+    assert unscaled_throttle(5.0, 5) == 1e-6
+    assert scaled_throttle(1e-6, 5) == pytest.approx(5.0, abs=1e-5)
+    assert unscaled_throttle(100.5) == 100.0 and unscaled_throttle(-150.0) == -100.0
+
+
+def test_unscaled_throttle_without_a_throttle_minimum_is_the_exact_identity():
+    """ardupilot_rc.unscaled_throttle, ``if throttle_min <= 0`` -> ``< 0``: with MOT_THR_MIN 0 and no curve the
+    inverse is 100 q, q = |output| / 100, one rounding fewer than the general (100 p - 0) x 100 / (100 - 0), whose
+    extra product and quotient are off by an ulp for some outputs (0.013 % gives 0.013000000000000001). Wherever
+    100 (v x 0.01) rounds back to v, the identity's inverse must return v itself."""
+    from usvctl.core.ardupilot_rc import unscaled_throttle
+    grid = [k / 1000.0 for k in range(1, 20001)]
+    exact = [v for v in grid if 100.0 * (v * 0.01) == v]
+    assert len(exact) > 0.5 * len(grid) and 0.013 in exact
+    assert all(unscaled_throttle(v) == v and unscaled_throttle(-v) == -v for v in exact)
