@@ -1167,3 +1167,14 @@ def test_unscaled_throttle_without_a_throttle_minimum_is_the_exact_identity():
     exact = [v for v in grid if 100.0 * (v * 0.01) == v]
     assert len(exact) > 0.5 * len(grid) and 0.013 in exact
     assert all(unscaled_throttle(v) == v and unscaled_throttle(-v) == -v for v in exact)
+
+
+def test_unscaled_throttle_splits_the_jump_at_its_middle():
+    """ardupilot_rc.unscaled_throttle, ``y0 = 100.0 * _curve(..)`` -> ``101.0 * ..`` and ``abs(output) < 0.5 * y0``
+    -> ``<=``: MOT_THR_MIN 5, no curve: ArduPilot makes no output in (0, y0 = 5 %); the nearest it can make is 0
+    below y0 / 2 = 2.5 % and y0 (throttle 1e-6 %) from there on, as the docstring says ("below y0 / 2 the answer is
+    0"): 2.49 -> 0, 2.5 and 2.51 -> 1e-6. The mutants move the split to 2.525 or send the middle itself to 0."""
+    from usvctl.core.ardupilot_rc import unscaled_throttle
+    assert unscaled_throttle(2.49, 5) == 0.0
+    assert unscaled_throttle(2.5, 5) == 1e-6 and unscaled_throttle(2.51, 5) == 1e-6
+    assert unscaled_throttle(-2.51, 5) == -1e-6
