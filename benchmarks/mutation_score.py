@@ -188,6 +188,11 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.ardupilot_rc.x_skid_controls__mutmut_17": ("right if right > 0 else", "as mutant 11, for right"),
     "usvctl.core.ardupilot_rc.x_unscaled_throttle__mutmut_11": ("output <= 0.0", "output = +-0 has returned before"
                                                               " (and NaN fails both tests)"),
+    "usvctl.core.ardupilot_rc.xǁOutputShaperǁoverride__mutmut_52": ("min(_u(None, 1.0)", "_u(curve, 1.0) is "
+                                                                   "thrust(1) / max_forward = 1.0 * max_forward / "
+                                                                   "max_forward = 1.0 exactly for every curve (the "
+                                                                   "shape of 1 is 1, linear or quadratic), and 1.0 "
+                                                                   "without one: the same top"),
     # (override's ``held != 2.0``, listed here before deaf96d as mutant 13, now 9, is not equivalent: it agrees at
     # held = 1 only; tests/test_mutation_kills.py's timed-residual clamp test kills it at held = 2)
     # formation

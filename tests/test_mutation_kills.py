@@ -1178,3 +1178,34 @@ def test_unscaled_throttle_splits_the_jump_at_its_middle():
     assert unscaled_throttle(2.49, 5) == 0.0
     assert unscaled_throttle(2.5, 5) == 1e-6 and unscaled_throttle(2.51, 5) == 1e-6
     assert unscaled_throttle(-2.51, 5) == -1e-6
+
+
+def test_a_coarse_shaper_without_thrust_curves_clips_its_target_at_full_forward():
+    """OutputShaper.override, ``min(_u(curve, 1.0), ..)`` -> ``_u(curve, 2.0)``: with no thrust curves (command
+    space, _u the identity) the target's top is the command 1. On the issue's coarse calibration (0.9, 0.9) leaves a
+    positive residual (0.006 each); full forward then asks for 1.006, clipped to 1, which the chain makes exactly
+    (RC3 at its maximum, both ESCs at 1.0): nothing is left to carry. Unclipped, 0.006 would be carried as a miss
+    that full thrust can never make up, and pushed into the next commands. (With a curve, thrust(2) = thrust(1)
+    and u(1) = 1: the bound is the same, so the mutant ``_u(None, 1.0)`` is equivalent there and here.)"""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    shaper = OutputShaper("skid", AutopilotSettings.from_params(_COARSE, "skid"))
+    assert not shaper.fine and shaper.curves == (None, None)
+    shaper.override(0.9, 0.9)
+    assert shaper.residual[0] > 0.0 and shaper.residual[1] > 0.0
+    assert shaper.override(1.0, 1.0) == (1530, 2000)
+    assert shaper.output == (1.0, 1.0) and shaper.residual == (0.0, 0.0)
+
+
+def test_a_timed_override_weighs_a_tick_later_than_two_periods_as_two():
+    """OutputShaper.override, ``h = max(0.0, min(2.0, held))`` -> ``min(3.0, ..)``: the timed rule r = miss h +
+    carried (1 - h) is stable only for h in (0, 2) and marginal at 2 (the rule takes held in [0, 2]); a later tick
+    (held 3) is weighed as 2: the same overrides as held 2 on the sequence of the clamp test above. With h = 3,
+    r = 3 miss - 2 carried: other targets once a miss is carried."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    from usvctl.core.mixer import ThrustCurve
+    s = AutopilotSettings.from_params(_COARSE, "skid")
+    curve = ThrustCurve(200.0, 400.0, "linear")
+    commands = [(c, c) for c in (0.3, -0.105, 0.498, -0.393, 0.849, -0.48, 0.0)]
+    late, two = OutputShaper("skid", s, (curve, curve)), OutputShaper("skid", s, (curve, curve))
+    assert ([late.override(*c, None if k == 0 else 3.0) for k, c in enumerate(commands)]
+            == [two.override(*c, None if k == 0 else 2.0) for k, c in enumerate(commands)])
