@@ -154,6 +154,10 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.mixer.xǁThrustCurveǁthrust__mutmut_13": ("cmd >= 1.0", "at cmd = 1 both give c = 1.0"),
     "usvctl.core.mixer.x__keys__mutmut_7": ("'XXmixer specXX'", "unreachable: _keys is called with where = '' only "
                                             "by mixer_from_config, after its own check that spec is a mapping"),
+    "usvctl.core.mixer.x__keys__mutmut_8": ("'MIXER SPEC'", "as mutant 7"),
+    "usvctl.core.mixer.x__keys__mutmut_6": ("rstrip('XX.XX')", "the three callers pass where = '', 'thruster.' or "
+                                            "'propeller.': stripping trailing 'X' and '.' leaves what stripping '.' "
+                                            "does (no X before the dot)"),
     # model
     "usvctl.core.model.x_derivatives__mutmut_31": ("reshape(-2, 2)", "numpy (2.4 here) takes any negative size as the "
                                                    "one to infer: the same (N, 2) array"),
@@ -178,9 +182,19 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.laws.x_lpsi__mutmut_86": ("_finite(F, )", "F and T combine the same w1, w2 with cos and sin of one "
                                            "angle: a non-finite w makes both non-finite (inf, or inf * 0 = NaN)"),
     # ardupilot_rc
-    "usvctl.core.ardupilot_rc.xǁOutputShaperǁoverride__mutmut_13": ("held != 2.0", "the timed path at held = 1 is "
-                                                                   "the untimed one (tests/test_mutation_kills.py: "
-                                                                   "an override held exactly one period)"),
+    "usvctl.core.ardupilot_rc.x_skid_controls__mutmut_11": ("left if left > 0 else", "differs only at left = +-0.0 "
+                                                            "(NaN takes the else branch in both), where left / a, a "
+                                                            ">= 1, is the same signed zero"),
+    "usvctl.core.ardupilot_rc.x_skid_controls__mutmut_17": ("right if right > 0 else", "as mutant 11, for right"),
+    "usvctl.core.ardupilot_rc.x_unscaled_throttle__mutmut_11": ("output <= 0.0", "output = +-0 has returned before"
+                                                              " (and NaN fails both tests)"),
+    "usvctl.core.ardupilot_rc.xǁOutputShaperǁoverride__mutmut_52": ("min(_u(None, 1.0)", "_u(curve, 1.0) is "
+                                                                   "thrust(1) / max_forward = 1.0 * max_forward / "
+                                                                   "max_forward = 1.0 exactly for every curve (the "
+                                                                   "shape of 1 is 1, linear or quadratic), and 1.0 "
+                                                                   "without one: the same top"),
+    # (override's ``held != 2.0``, listed here before deaf96d as mutant 13, now 9, is not equivalent: it agrees at
+    # held = 1 only; tests/test_mutation_kills.py's timed-residual clamp test kills it at held = 2)
     # formation
     "usvctl.core.formation.x_smoothstep5__mutmut_1": ("tau < 0.0", "the quintic is (0, 0, 0) at tau = 0 exactly"),
     "usvctl.core.formation.x_smoothstep5__mutmut_6": ("tau > 1.0", "the quintic is (1, 0, 0) at tau = 1 exactly"),
@@ -279,6 +293,8 @@ def configure(repo: Path, modules: list[str], include_slow: bool) -> None:
 # ==== the tool ==============================================================================================
 
 def has_mutmut(python: str) -> bool:
+    if not Path(python).exists():             # the tool venv not made yet
+        return False
     code = f"import mutmut, sys; sys.exit(0 if mutmut.__version__.split('.')[0] == '{MUTMUT_VERSION[0]}' else 1)"
     return subprocess.run([python, "-c", code], capture_output=True).returncode == 0
 

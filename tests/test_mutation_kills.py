@@ -24,7 +24,7 @@ from usvctl.core.controller import (NEUTRAL, NONE, STOPPED_SPEED, BoatController
 from usvctl.core.formation import ShapeChange, auto_over
 from usvctl.core.frames import body_velocity, enu_from_ned, flu_from_frd, wrap_pi
 from usvctl.core.laws import Desired, Drift, LawResult, Neighbour, Own
-from usvctl.core.mixer import mixer_from_config
+from usvctl.core.mixer import DEFAULT_ACTUATORS, mixer_from_config
 from usvctl.core.model import VesselParams, world_accelerations
 
 
@@ -932,3 +932,280 @@ def test_track_leader_with_an_estimate_gives_the_drift_to_the_tracking_law():
     ref = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam, drift)
     plain = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam)
     assert (out.F_law, out.T_law) == (ref.F, ref.T) and (ref.F, ref.T) != (plain.F, plain.T)
+
+
+# ---- survivors of the full ardupilot_rc and mixer runs (after deaf96d) -------------------------------------------
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_fine_shaper_sends_full_reverse_as_full_reverse_whatever_residual_it_carries(sign):
+    """OutputShaper._override, ``max(-1.0, ...)`` -> ``max(-2.0, ...)`` on either thruster's target (and, sign -1,
+    the mirror image: ``min(1.0, ...)`` -> ``min(2.0, ...)`` at full forward), and ``self.output = got`` dropped:
+    the target (command + carried residual) is clipped to the ESCs' range [-1, 1] before the chain is inverted.
+
+    On ArduPilot's defaults (fine) the override for (-0.995, 0.5) gives the ESCs (-0.986, 0.506): both carried
+    residuals are negative (-0.009, -0.006). Full reverse on both then asks for targets below -1. Clipped, they are
+    (-1, -1): throttle -100 and no steering, ch1 at RC1_TRIM and ch3 at RC3_MIN, both ESCs at SERVO_MIN, i.e. -1.0
+    exactly, and nothing is left to carry. Unclipped, the excess below -1 on one side is a difference of the two
+    targets, i.e. steering (about -0.009 x 4500 / 2 = -20 on RC1), which skid_mix takes from the *other* thruster
+    once the throttle is at -100: it gets -0.99 (left side too low) or -0.996 (right side) instead of full reverse.
+    The chain and the defaults are symmetric about trim: (0.995, -0.5) then (1, 1) is the same at full forward."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    shaper = OutputShaper("skid")
+    assert shaper.fine
+    shaper.override(-0.995 * sign, 0.5 * sign)
+    assert shaper.residual[0] * sign < 0.0 and shaper.residual[1] * sign < 0.0
+    assert shaper.override(-sign, -sign) == (1500, 1000 if sign > 0 else 2000)
+    assert shaper.output == (-sign, -sign) and shaper.residual == (0.0, 0.0)
+
+
+# the issue's coarse calibration (tests/links/test_autopilot_settings.py, CAL): MOT_THR_MIN 5, MOT_THST_EXPO 0.4
+_COARSE = {"RC1_TRIM": 1530, "RC1_DZ": 50, "RC3_MIN": 1100, "RC3_TRIM": 1480, "MOT_THST_ASYM": 1.6,
+           "MOT_THST_EXPO": 0.4, "MOT_THR_MIN": 5}
+
+
+def _timed_shaping_reference(settings, curve, steepest, commands, helds):
+    """OutputShaper's coarse rule as its docstring states it, on the module's chain (skid_override / skid_outputs):
+    u = thrust / max_forward; after an override in force ``held`` periods (h in [0, 2]; None or 1: untimed) the
+    residual is r = clamp(miss h + carried (1 - h), B), B = 2 limit x the curve's steepest slope of u; the target
+    u = clip(wanted u + r, u(-1), u(1)) is sent as the curve's command; miss = target u - u of what the ESC got, and
+    the untimed residual is clamp(miss, B). Returns the overrides and the largest |miss h + carried (1 - h)| / B."""
+    from usvctl.core.ardupilot_rc import skid_outputs, skid_override
+    limit = max(0.02, settings.rounding_bound("skid"))
+    bound = 2.0 * limit * steepest
+
+    def u(c):
+        return curve.thrust(c) / curve.max_forward
+
+    def clamp(x):
+        return max(-bound, min(bound, x))
+
+    r, miss, carried, out, excess = (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), [], 0.0
+    for (c0, c1), h in zip(commands, helds):
+        if h is not None and h != 1.0:
+            h = max(0.0, min(2.0, h))
+            raw = [m * h + q * (1.0 - h) for m, q in zip(miss, carried)]
+            excess = max(excess, max(abs(x) for x in raw) / bound)
+            r = tuple(clamp(x) for x in raw)
+        tu = [min(u(1.0), max(u(-1.0), u(c) + q)) for c, q in zip((c0, c1), r)]
+        t = [curve.command(x * curve.max_forward)[0] for x in tu]
+        ch = skid_override(t[0], t[1], settings)
+        got = skid_outputs(*ch, settings)
+        carried = r
+        miss = tuple(x - u(g) for x, g in zip(tu, got))
+        r = tuple(clamp(m) for m in miss)
+        out.append(ch)
+    return out, excess
+
+
+def test_timed_shaping_clamps_the_residual_after_a_late_override_to_twice_the_limit_in_thrust():
+    """OutputShaper.__init__'s residual bound ``_lims = 2 limit x _steepest(curve)``, mutated to ``2 limit /
+    _steepest``, ``2 / limit x ...``, ``3 limit x ...`` and ``_steepest(None)`` (= 1): the clamp of the timed residual.
+
+    After an override in force h = 2 periods (the most the rule takes: a late tick), r = 2 miss - carried. The rule
+    is marginally stable there (|1 - h| = 1): commands that make each miss oppose the carried residual grow |r| by
+    about 2 |miss| a tick, and the clamp B = 2 limit x slope is what bounds it (``|r| <= held |miss| / (1 - |1 -
+    held|)`` holds only for |held - 1| < 1). With thrusters whose reverse is twice the forward thrust (200 / 400 N,
+    linear: u's steepest slope is 2, so B = 4 limit, limit 0.189 here), the commands below (found by a greedy search
+    for that growth; left = right) reach |2 miss - carried| = 1.3 B at the fifth override; the overrides must then
+    be the documented rule's, which clamps. With too loose a bound (2 / limit x 2: 28 B; 3 limit x 2: 1.5 B) the
+    fifth target, and so its PWMs, are not clamped; with too tight a one (2 limit / 2 = B / 4; 2 limit x 1 = B / 2)
+    the third already is (0.54 B). It also kills override's ``held != 1.0`` -> ``held != 2.0``, which skips the
+    timed rule at held = 2 (it agrees with the rule at held = 1 only, where the timed residual is the untimed one)."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    from usvctl.core.mixer import ThrustCurve
+    s = AutopilotSettings.from_params(_COARSE, "skid")
+    curve = ThrustCurve(200.0, 400.0, "linear")
+    shaper = OutputShaper("skid", s, (curve, curve))
+    assert not shaper.fine
+    commands = [(c, c) for c in (0.3, -0.105, 0.498, -0.393, 0.849, -0.48, 0.0)]
+    helds = [None] + [2.0] * (len(commands) - 1)
+    want, excess = _timed_shaping_reference(s, curve, 2.0, commands, helds)
+    assert excess > 1.2                            # the clamp acts
+    assert [shaper.override(*c, h) for c, h in zip(commands, helds)] == want
+
+
+@pytest.mark.parametrize("priority", ["torque", "force"])
+def test_twin_thrusters_flag_a_surge_force_below_full_reverse_as_saturated(priority):
+    """TwinThrusters.to_commands, the lower end of F's clip ``2.0 * lo`` -> ``3.0 * lo`` (torque: ``2 lo + |d|``;
+    force: ``2 lo``). With T = 0 the feasible F is [2 lo, 2 hi] = [-400, 800] N (400 / 200 N thrusters); F = -500
+    is beyond full reverse on both, so the policy must change the request: both commands -1, F = -400, and
+    ``saturated`` True (MixResult: True exactly when the request was changed). The mutant's clip at 3 lo = -600
+    keeps f = -500; the thrusters' own clip still makes -1 each, but f == F and d == D then report the request
+    as met (saturated False) while 100 N of it is not."""
+    m = mixer_from_config({**DEFAULT_ACTUATORS, "priority": priority})
+    res = m.to_commands(-500.0, 0.0)
+    assert res.commands == (-1.0, -1.0) and res.F == -400.0 and res.T == 0.0
+    assert res.saturated
+    assert not m.to_commands(-400.0, 0.0).saturated      # full reverse itself is feasible
+
+
+def _coarse_shaper():
+    from usvctl.core.ardupilot_rc import OutputShaper
+    thruster = mixer_from_config(DEFAULT_ACTUATORS).thruster
+    shaper = OutputShaper("skid", AutopilotSettings.from_params(_COARSE, "skid"), (thruster, thruster))
+    assert not shaper.fine
+    return shaper
+
+
+@pytest.mark.parametrize("held", [0.0, 0.5, 2.0])
+def test_the_first_override_of_a_coarse_shaper_weighs_no_earlier_one(held):
+    """OutputShaper.__init__, ``_miss = (0.0, 0.0)`` / ``_carried = (0.0, 0.0)`` -> (1, 0) or (0, 1): before its
+    first override a shaper has sent nothing, so there is no miss to weigh by the time it was in force: whatever
+    ``held`` says (the daemon gives one after a reset, whose state must be a new shaper's), the first override is
+    the untimed one, which carries no residual. A start value of 1 in either would enter the timed residual
+    m h + r (1 - h) as h for m or as 1 - h for r (0.5 to 2 in size at these held, but for m at held 0), clamped to
+    2 limit = 0.36 here: a third of full thrust added to that thruster's target."""
+    commands = [(0.123, -0.456), (0.5, 0.25)]
+    timed, plain = _coarse_shaper(), _coarse_shaper()
+    assert timed.override(*commands[0], held) == plain.override(*commands[0])
+    assert timed.residual == plain.residual and timed.output == plain.output
+
+
+def test_a_new_shaper_reports_neutral_before_its_first_override():
+    """OutputShaper.__init__, ``output = (0.0, 0.0)`` -> (1, 0) or (0, 1): ``output`` is what the ESCs get from the
+    last override; before the first there is none, and the shaper must not report a thruster at full command."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    assert OutputShaper("skid").output == (0.0, 0.0)
+    assert _coarse_shaper().output == (0.0, 0.0)
+
+
+def test_mixer_config_errors_of_a_rudder_boat_and_of_the_frame_name_the_field_and_list_the_choices():
+    """mixer.mixer_from_config / _keys: the rudder frame's keys are checked with no prefix (``""`` -> None gives
+    "Nonecolour"), an unknown key's message lists the allowed keys with ", " (``'XX, XX'.join``), and an unknown
+    frame is named "frame" (``"XXframeXX"``)."""
+    prop = {"max_forward": 400.0, "max_reverse": 200.0}
+    with pytest.raises(ValueError) as err:
+        mixer_from_config({"frame": "rudder", "propeller": prop, "rudder_gain": 50.0, "colour": "red"})
+    assert str(err.value) == "colour: unknown key (allowed: frame, propeller, rudder_gain, wash_gain, priority, lag_s)"
+    with pytest.raises(ValueError, match=r"^rudder_gain is required$"):
+        mixer_from_config({"frame": "rudder", "propeller": prop})
+    with pytest.raises(ValueError, match=r"^frame must be one of skid, rudder, got 'boat'$"):
+        mixer_from_config({"frame": "boat"})
+
+
+def test_a_rudder_boat_at_zero_throttle_steers_unreversed():
+    """ardupilot_rc.rudder_controls ``throttle >= 0`` -> ``> 0`` and rudder_outputs ``throttle < 0.0`` -> ``<= 0.0``
+    or ``< 1.0``: ArduPilot reverses the steering only for a *negative* throttle (``output_regular``); at zero
+    throttle a port rudder (core's rudder > 0) is ArduPilot's negative steering, below RC1's trim, and comes back as
+    the same rudder. rudder 0.3 -> steering -1350 -> ch1 = 1470 - round(1350 x 470 / 4500) = 1329; back: the
+    integer control and the servo's microsecond cost at most 1 / 4500 + 1 / 500 + 0.5 / 470 of a full command. A
+    reversal at zero throttle turns it into -0.3."""
+    from usvctl.core.ardupilot_rc import rudder_outputs, rudder_override
+    ch1, ch3 = rudder_override(0.0, 0.3)
+    assert (ch1, ch3) == (1329, 1500)
+    thr, rud = rudder_outputs(ch1, ch3)
+    assert thr == 0.0 and abs(rud - 0.3) <= 1 / 4500 + 1 / 500 + 0.5 / 470
+
+
+def test_a_rudder_boat_at_full_throttle_gets_full_propeller_command():
+    """ardupilot_rc.rudder_outputs, ``command_of(s.scaled(throttle), 100.0)`` -> ``101.0``: the throttle's scale is
+    100. RC3 at its maximum (2000) is throttle 100, scaled 100 (no MOT_THR_MIN, no curve), SERVO3 at its maximum:
+    the propeller gets 1.0 exactly (and -1.0 at RC3's minimum); over 101 it would get 1500 + int(500 x 100 / 101) =
+    1995 us, 0.99."""
+    from usvctl.core.ardupilot_rc import rudder_outputs
+    assert rudder_outputs(1500, 2000) == (1.0, 0.0)
+    assert rudder_outputs(1500, 1000) == (-1.0, 0.0)
+
+
+@pytest.mark.parametrize("mix, want", [(1.0, (1.0, -1.0)), (0.5, (1.0, 0.0)), (0.0, (1.0, 1.0))])
+def test_skid_outputs_saturate_with_the_settings_steering_throttle_mix(mix, want):
+    """ardupilot_rc.skid_outputs, ``str_thr_mix=s.str_thr_mix`` -> None or dropped (skid_mix's default 0.5): the
+    settings' MOT_STR_THR_MIX decides a saturated mix. Full steering and full throttle (ch1 = ch3 = 2000: s = 1,
+    t = 1, saturation 2, fair 1/2): mix 1 keeps the steering (s = 1, t = 1 - |s| = 0: left 1, right -1), 0.5 scales
+    it by lerp(1/2, 1, 0.5, ...) = 1/2 (t = 1/2: left 1, right 0), 0 keeps the throttle (s = (1 - t) = 0). Each
+    output is a whole-range servo value, so the ESCs get these exactly."""
+    from usvctl.core.ardupilot_rc import skid_outputs
+    assert skid_outputs(2000, 2000, AutopilotSettings.from_params({"MOT_STR_THR_MIX": mix}, "skid")) == want
+
+
+def test_a_calibration_with_no_range_has_no_slew_threshold():
+    """AutopilotSettings.slew_steps, ``return 0`` -> ``return 1`` for a non-finite rounding bound: RC3_MAX 1520 with
+    trim 1500 and dead zone 30 has no throttle range above the dead zone (control_error inf); there is nothing to
+    shape, so no slew rate is too slow for it: ``problems`` names the calibration only, not MOT_SLEWRATE 30 %/s
+    (with 1 step a tick it would ask for 50 %/s at 50 Hz)."""
+    s = AutopilotSettings.from_params({"RC3_MAX": 1520, "MOT_SLEWRATE": 30}, "skid")
+    assert s.slew_steps("skid") == 0
+    assert s.problems("skid", 50.0) == ["RC3_TRIM + RC3_DZ (1500 + 30) >= RC3_MAX 1520: no range above the dead zone"]
+
+
+def test_slew_steps_round_the_bound_up_to_a_whole_percent_at_a_millionth_of_a_percent():
+    """AutopilotSettings.slew_steps = max(2, ceil(round(100 limit, 6))): ``round(.., 6)`` -> ``round(..)`` (or
+    ``round(.., None)``) and -> ``round(.., 7)``.
+
+    MOT_THR_MIN 1: limit = 0.034226 (test_rounding_bound_adds_the_jump_of_a_one_percent_throttle_minimum), 3.42 %:
+    the shaper can move ArduPilot's throttle by 4 whole percent a tick, not the 3 of rounding first to an integer.
+    The 6 decimals absorb the rounding noise of the bound's float sum (~1e-14 %), and only that: this pins the
+    function's resolution of a millionth of a percent (MOT_THR_MIN 5 with MOT_THST_EXPO 0.4482167673547661, found by
+    bisection, puts 100 limit at 19 + 2e-7: 19 steps; at 7 decimals it would be 20)."""
+    assert AutopilotSettings.from_params({"MOT_THR_MIN": 1}, "skid").slew_steps("skid") == 4
+    s = AutopilotSettings.from_params({"MOT_THR_MIN": 5, "MOT_THST_EXPO": 0.4482167673547661}, "skid")
+    assert 1e-7 < 100.0 * s.rounding_bound("skid") - 19.0 < 5e-7
+    assert s.slew_steps("skid") == 19
+
+
+def test_unscaled_throttle_at_the_top_of_the_jump_and_beyond_full_scale():
+    """ardupilot_rc.unscaled_throttle, ``if x > 0.0`` -> ``>= 0.0`` and ``min(abs(output), 100.0)`` -> ``101.0``.
+
+    MOT_THR_MIN 5, no curve: an output of exactly 5 % (y0, the top of the jump at 0: p = 0.05, x = (5 - 5) x 100 /
+    95 = 0) is made by the smallest positive throttle, 1e-6 %, which ArduPilot scales to 5 % and a hair; a throttle
+    of 0 (the mutant's x = 0 returned) gives ArduPilot's 0, 5 % short. An output beyond full scale is made by full
+    throttle, the nearest ArduPilot can make: 100.5 % -> 100, -150 % -> -100 (the mutant's 101 cap gives 100.5)."""
+    from usvctl.core.ardupilot_motors import scaled_throttle
+    from usvctl.core.ardupilot_rc import unscaled_throttle
+    assert unscaled_throttle(5.0, 5) == 1e-6
+    assert scaled_throttle(1e-6, 5) == pytest.approx(5.0, abs=1e-5)
+    assert unscaled_throttle(100.5) == 100.0 and unscaled_throttle(-150.0) == -100.0
+
+
+def test_unscaled_throttle_without_a_throttle_minimum_is_the_exact_identity():
+    """ardupilot_rc.unscaled_throttle, ``if throttle_min <= 0`` -> ``< 0``: with MOT_THR_MIN 0 and no curve the
+    inverse is 100 q, q = |output| / 100, one rounding fewer than the general (100 p - 0) x 100 / (100 - 0), whose
+    extra product and quotient are off by an ulp for some outputs (0.013 % gives 0.013000000000000001). Wherever
+    100 (v x 0.01) rounds back to v, the identity's inverse must return v itself."""
+    from usvctl.core.ardupilot_rc import unscaled_throttle
+    grid = [k / 1000.0 for k in range(1, 20001)]
+    exact = [v for v in grid if 100.0 * (v * 0.01) == v]
+    assert len(exact) > 0.5 * len(grid) and 0.013 in exact
+    assert all(unscaled_throttle(v) == v and unscaled_throttle(-v) == -v for v in exact)
+
+
+def test_unscaled_throttle_splits_the_jump_at_its_middle():
+    """ardupilot_rc.unscaled_throttle, ``y0 = 100.0 * _curve(..)`` -> ``101.0 * ..`` and ``abs(output) < 0.5 * y0``
+    -> ``<=``: MOT_THR_MIN 5, no curve: ArduPilot makes no output in (0, y0 = 5 %); the nearest it can make is 0
+    below y0 / 2 = 2.5 % and y0 (throttle 1e-6 %) from there on, as the docstring says ("below y0 / 2 the answer is
+    0"): 2.49 -> 0, 2.5 and 2.51 -> 1e-6. The mutants move the split to 2.525 or send the middle itself to 0."""
+    from usvctl.core.ardupilot_rc import unscaled_throttle
+    assert unscaled_throttle(2.49, 5) == 0.0
+    assert unscaled_throttle(2.5, 5) == 1e-6 and unscaled_throttle(2.51, 5) == 1e-6
+    assert unscaled_throttle(-2.51, 5) == -1e-6
+
+
+def test_a_coarse_shaper_without_thrust_curves_clips_its_target_at_full_forward():
+    """OutputShaper.override, ``min(_u(curve, 1.0), ..)`` -> ``_u(curve, 2.0)``: with no thrust curves (command
+    space, _u the identity) the target's top is the command 1. On the issue's coarse calibration (0.9, 0.9) leaves a
+    positive residual (0.006 each); full forward then asks for 1.006, clipped to 1, which the chain makes exactly
+    (RC3 at its maximum, both ESCs at 1.0): nothing is left to carry. Unclipped, 0.006 would be carried as a miss
+    that full thrust can never make up, and pushed into the next commands. (With a curve, thrust(2) = thrust(1)
+    and u(1) = 1: the bound is the same, so the mutant ``_u(None, 1.0)`` is equivalent there and here.)"""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    shaper = OutputShaper("skid", AutopilotSettings.from_params(_COARSE, "skid"))
+    assert not shaper.fine and shaper.curves == (None, None)
+    shaper.override(0.9, 0.9)
+    assert shaper.residual[0] > 0.0 and shaper.residual[1] > 0.0
+    assert shaper.override(1.0, 1.0) == (1530, 2000)
+    assert shaper.output == (1.0, 1.0) and shaper.residual == (0.0, 0.0)
+
+
+def test_a_timed_override_weighs_a_tick_later_than_two_periods_as_two():
+    """OutputShaper.override, ``h = max(0.0, min(2.0, held))`` -> ``min(3.0, ..)``: the timed rule r = miss h +
+    carried (1 - h) is stable only for h in (0, 2) and marginal at 2 (the rule takes held in [0, 2]); a later tick
+    (held 3) is weighed as 2: the same overrides as held 2 on the sequence of the clamp test above. With h = 3,
+    r = 3 miss - 2 carried: other targets once a miss is carried."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    from usvctl.core.mixer import ThrustCurve
+    s = AutopilotSettings.from_params(_COARSE, "skid")
+    curve = ThrustCurve(200.0, 400.0, "linear")
+    commands = [(c, c) for c in (0.3, -0.105, 0.498, -0.393, 0.849, -0.48, 0.0)]
+    late, two = OutputShaper("skid", s, (curve, curve)), OutputShaper("skid", s, (curve, curve))
+    assert ([late.override(*c, None if k == 0 else 3.0) for k, c in enumerate(commands)]
+            == [two.override(*c, None if k == 0 else 2.0) for k, c in enumerate(commands)])
