@@ -115,6 +115,12 @@ def test_an_lpsi_boat_with_nobody_left_holds_its_heading(seed6):
     ctrl = BoatController(seed6.boat(2), seed6.formation, 0.0, 1.0, reattach=True)
     out = ctrl.step(3.0, Measurement(0.0, 0.0, 0.3, 1.0, 0.0, 0.0), {1: (None, "lost")})
     assert out.mode == "hold_heading" and ctrl.attachment is None
+    # the leader heard again: holding the heading kept no geometry to blend from, so the law flies at once
+    # (as at a start before any neighbour is heard), with the formation's own desired values
+    out = ctrl.step(3.05, Measurement(0.0, 0.0, 0.3, 1.0, 0.0, 0.0), {1: (_neighbour(3.0, 0.0), "fresh")})
+    assert out.mode == "none" and ctrl.attachment is None
+    want = seed6.formation.desired(2, 3.05)
+    assert out.desired == (want[0].value, want[1].value)
 
 
 def _silent_3(reattach_list=None):

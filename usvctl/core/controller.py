@@ -29,7 +29,9 @@ left; an l-l boat keeps l-l with the replacement whose geometry is best conditio
 neighbour it kept when none is. The switch blends from the outputs the boat had to the new desired values
 with the quintic smoothstep of a shape change, over ``AUTO_OVER_FACTOR`` times the largest change divided
 by the leader's speed (at least ``AUTO_OVER_MIN``): mode ``reattached``. When the lost boat is back the
-boat rejoins its own neighbours through the same blend (mode ``rejoining``), then ``none``.
+boat rejoins its own neighbours through the same blend (mode ``rejoining``), then ``none``. A boat that was
+holding its heading (nobody to fly to, or a start before any neighbour is heard) holds no geometry to
+blend from: it flies its law at once, as the plain failsafe does.
 """
 
 from __future__ import annotations
@@ -177,9 +179,9 @@ class Attachment:
     def blend(self, t: float, want: tuple[Desired, Desired]) -> tuple[Desired, Desired]:
         """The desired values at t: y0 + s (Y - y0) with the smoothstep s of the shape changes, and its
         first and second derivatives (Y's own rates carried through); Y once the blend is over."""
-        tau = (t - self.since) / self.over
-        if tau >= 1.0:
+        if self.over <= 0.0 or t >= self.since + self.over:   # no blend (after holding the heading), or done
             return want
+        tau = (t - self.since) / self.over
         s, ds, dds = smoothstep5(tau)
         ds, dds = ds / self.over, dds / self.over ** 2
         out = []
@@ -313,7 +315,9 @@ class BoatController:
         a = self.attachment
         flying = (a.law, a.neighbours) if a is not None else ((b.law, tuple(b.neighbours)) if fs.mode != HOLD_HEADING
                                                                 else None)
-        if flying != (law, nbs):   # a new set of neighbours (or back from holding the heading): blend to it
+        if flying is None:   # back from holding the heading (or a start with nobody heard): the law at once
+            a = self.attachment = None if original else Attachment(law, nbs, side, t, (0.0, 0.0), 0.0)
+        elif flying != (law, nbs):   # from one set of neighbours to another: blend from where the boat is
             y0 = measured_outputs(own, b.d, law, states)
             if law == "ll":
                 gap = max(abs(want[0].value - y0[0]), abs(want[1].value - y0[1]))
