@@ -205,11 +205,14 @@ def test_autopilot_link_cut_and_restored_without_restart(fleet):
     again = wait_for(back, f"boat {boat} running again after the restore", 0.1)
     assert proc.poll() is None and proc.pid == pid             # not restarted
     assert relay.accepted >= 2 and relay.connections() >= 1    # it reconnected through the relay
-    # ticks keep increasing after the reconnection
+    # ticks keep increasing after the reconnection, and it flies its own law on its own neighbour. Not "every
+    # status none": on a loaded host the first ticks after the reconnection can find neighbour 2 older than
+    # the timeout (the daemon's fleet clock restarts from the autopilot's telemetry), and boat 4 then
+    # re-attaches to 2's neighbour for a tick and rejoins 2 through a blend of at least AUTO_OVER_MIN seconds
     t1 = again["ticks"]
-    later = wait_for(lambda: next((d for d in f.status.history(boat, wall_restore) if d["ticks"] > t1 + 10), None),
-                     "ticks increasing", 0.1)
-    assert later["failsafe"] == "none"
+    later = wait_for(lambda: next((d for d in f.status.history(boat, wall_restore) if d["ticks"] > t1 + 10
+                                   and d["failsafe"] == "none"), None), "ticks increasing, failsafe none", 0.1)
+    assert later["mode"] == "running"
     f.assert_alive()
 
 
