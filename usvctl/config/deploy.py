@@ -12,13 +12,17 @@ A fleet file is a scenario file (``usvctl.config``) with these extra keys, so ``
       - id: 2
         mavlink: tcp:127.0.0.1:5770   # the boat's autopilot (pymavlink URL); --mavlink overrides
         zenoh: {listen: [tcp/127.0.0.1:7452], connect: [tcp/127.0.0.1:7451]}   # merged over zenoh:
+        mavlink_signing: {key_file: keys/boat2.key}   # MAVLink 2 signing (or in defaults:); usvctl.config.signing
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pathlib import Path
+
 from usvctl.config import ConfigError, Scenario
+from usvctl.config import signing
 from usvctl.config.bus import BusConfig
 from usvctl.core.mixer import mixer_from_config
 from usvctl.core.safety import SafetyFilter
@@ -97,3 +101,21 @@ def mavlink_url(sc: Scenario, boat_id: int, override: str | None) -> str:
     if not url:
         raise ConfigError(sc.source, f"boats[id={boat_id}].mavlink", "no autopilot link: give `mavlink:` or --mavlink")
     return url
+
+
+def signing_key_file(sc: Scenario, boat_id: int) -> Path | None:
+    """The boat's MAVLink signing key file (its ``mavlink_signing.key_file``, else the defaults'; relative to
+    the fleet file's folder), or None: the link is not signed."""
+    return signing.key_file_path(boat_raw(sc, boat_id), sc.raw.get("defaults"), sc.source)
+
+
+def signing_key(sc: Scenario, boat_id: int) -> bytes | None:
+    """The boat's 32-byte signing key, or None when the fleet file names no key file for it. ConfigError naming
+    the field and the file if the key file cannot be used (missing, readable by others, not 64 hex characters)."""
+    path = signing_key_file(sc, boat_id)
+    if path is None:
+        return None
+    try:
+        return signing.read_key(path)
+    except signing.KeyFileError as exc:
+        raise ConfigError(sc.source, f"boats[id={boat_id}].mavlink_signing.key_file", str(exc)) from None

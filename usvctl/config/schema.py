@@ -2,7 +2,7 @@
 
 One schema serves usvctl and the SITL alike: the scenario (``SCENARIO``) with its water (``ENVIRONMENT``,
 ``TRUTH``, ``COMPENSATION``) and deployment sections (``ZENOH``, ``DAEMON``, ``SITL``, per-boat ``mavlink`` /
-``zenoh``, the simulated autopilots' parameters ``AUTOPILOT``), the SITL's own fleet files (``SITL_FLEET``), and
+``zenoh`` / ``mavlink_signing``, the simulated autopilots' parameters ``AUTOPILOT``), the SITL's own fleet files (``SITL_FLEET``), and
 the formation command that travels on the bus (``FORMATION_COMMAND``).
 
 Structure only: types, ranges, required and unknown keys. What needs the whole file (neighbours that
@@ -139,6 +139,10 @@ SAFETY = _obj({"enabled": _bool, "hull_radius": _range(0.05, 100), "min_separati
                "brake_accel": _range(0.01, 10), "gamma": _range(0.01, 100), "lost_growth_mps": _range(0, 10),
                "max_uncertainty_m": _range(0, 100)})
 
+# MAVLink 2 signing between a daemon and its autopilot (usvctl.config.signing): the boat's key file (64 hex
+# characters, mode 0600; a relative path is relative to the fleet file's folder)
+MAVLINK_SIGNING = _obj({"key_file": _text}, ("key_file",))
+
 ORIGIN = _obj({"lat": _range(-90, 90), "lon": _range(-180, 180), "alt": _range(-1e4, 1e5)}, ("lat", "lon"))
 
 BOAT = _obj({
@@ -153,6 +157,7 @@ BOAT = _obj({
     "vessel": VESSEL,
     "actuators": ACTUATORS,
     "mavlink": _text,
+    "mavlink_signing": MAVLINK_SIGNING,
     "zenoh": BOAT_ZENOH,
     "truth": TRUTH,
     "autopilot": AUTOPILOT,
@@ -171,7 +176,7 @@ SCENARIO = _obj({
                  "warmup_s": _nonneg}),
     "tolerance": _obj({"l": _pos, "angle": _pos}),
     "defaults": _obj({"vessel": VESSEL, "d": _pos, "lambda": _pair_pos, "actuators": ACTUATORS,
-                      "autopilot": AUTOPILOT}),
+                      "autopilot": AUTOPILOT, "mavlink_signing": MAVLINK_SIGNING}),
     "boats": {"type": "array", "items": BOAT, "minItems": 1},
     "shapes": {"type": "object", "minProperties": 1,
                "additionalProperties": {"type": "object", "patternProperties": {"^[0-9]+$": SHAPE_VALUES},
@@ -201,12 +206,12 @@ SITL_FLEET = {
     "type": "object",
     "properties": {
         "origin": ORIGIN, "vessel": VESSEL, "actuators": ACTUATORS, "sitl": SITL, "environment": ENVIRONMENT,
-        "autopilot": AUTOPILOT, "safety": SAFETY,
+        "autopilot": AUTOPILOT, "safety": SAFETY, "mavlink_signing": MAVLINK_SIGNING,
         "boats": {"type": "array", "minItems": 1, "items": {
             "type": "object", "required": ["id"],
             "properties": {
                 "id": {"type": "integer"}, "law": {"type": "string"}, "vessel": VESSEL, "actuators": ACTUATORS,
-                "autopilot": AUTOPILOT,
+                "autopilot": AUTOPILOT, "mavlink_signing": MAVLINK_SIGNING,
                 "initial": _obj({"x": _num, "y": _num, "heading_deg": _num, "u": _num, "v": _num, "r": _num},
                                 ("x", "y", "heading_deg")),
             },
