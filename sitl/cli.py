@@ -12,6 +12,8 @@ import math
 import sys
 from dataclasses import replace
 
+from usvctl.config import signing
+
 from sitl import link
 from sitl.fleet_file import CMAC_HOME, FleetError, fleet_from_flags, load_fleet, parse_home
 from sitl.sim import Options, Simulator
@@ -33,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "HDG clockwise from North (default CMAC, heading 0)")
     src.add_argument("--spacing", type=float, default=5.0, metavar="M", help="metres between boats, abeam to "
                      "starboard (default 5)")
+    src.add_argument("--signing-key", metavar="FILE", help="every boat boots with this MAVLink 2 signing key (64 hex "
+                     "characters, mode 0600; over the fleet file's mavlink_signing key files) and then, like "
+                     "ArduPilot, refuses unsigned, wrongly signed and replayed frames and signs what it sends")
     net = p.add_argument_group("network")
     net.add_argument("--bind", default="127.0.0.1", metavar="ADDR", help="address of the boats' TCP servers and "
                      "UDP --out sockets (default 127.0.0.1; 0.0.0.0 in a container)")
@@ -115,6 +120,13 @@ def configure(args: argparse.Namespace) -> tuple:
     else:
         home = parse_home(args.home) if args.home else (*CMAC_HOME, 0.0)
         fleet = fleet_from_flags(1 if args.vessels is None else args.vessels, home, args.spacing)
+    if args.signing_key:
+        try:
+            key = signing.read_key(args.signing_key)
+        except signing.KeyFileError as err:
+            raise FleetError(f"--signing-key: {err}") from None
+        for b in fleet.boats:
+            b.signing_key = key
     s = fleet.settings
     _check_range(args.rate, 1.0, 2000.0, "--rate")
     _check_range(args.speedup, 1e-3, 1e4, "--speedup")

@@ -15,6 +15,9 @@
   throttle channel, ``manual_override``: pwm = RC_MIN + (RC_MAX - RC_MIN) (v + 1000) / 2000; INT16_MAX
   releases the axis; |v| > 1000 is ignored and counted. Same SYSID_MYGCS rule.
 - PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET (see sitl.params), REQUEST_DATA_STREAM.
+- MAVLink 2 signing (sitl.signing, GCS_Signing.cpp): once the boat has a key, a frame that is not signed with
+  it, or whose timestamp does not move its stream on, is refused before anything else looks at it (counted by
+  class); SETUP_SIGNING installs a key (or, all zero, removes it), taken under the same rule.
 """
 
 from __future__ import annotations
@@ -173,6 +176,11 @@ def handle(boat, msg, now_us: int, c: Counters) -> None:
     if kind.startswith("UNKNOWN_"):  # pymavlink's MAVLink_unknown: a valid frame of an id not in the dialect
         c["unknown_msg"] += 1
         return
+    if boat.signing.active:
+        verdict = boat.signing.check(msg)
+        c[verdict] += 1
+        if verdict not in ("signed_ok", "unsigned_allowed"):
+            return
     c["rx_msgs"] += 1
     if not _for_us(msg, boat.sysid):
         c["other_sysid"] += 1
@@ -198,6 +206,13 @@ def handle(boat, msg, now_us: int, c: Counters) -> None:
             _manual_control(boat, msg, c, now_us)
     elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
         _param(boat, msg, kind, c)
+    elif kind == "SETUP_SIGNING":
+        key = bytes(msg.secret_key)
+        if len(key) != 32:
+            c["bad_field"] += 1
+            return
+        boat.signing.install(key, int(msg.initial_timestamp))
+        c["signing_setup"] += 1
     elif kind == "REQUEST_DATA_STREAM":
         rate = msg.req_message_rate if msg.start_stop else 0
         if not boat.streams.set_group_rate(msg.req_stream_id, rate, now_us):

@@ -6,7 +6,9 @@ from collections import Counter
 
 # names used across the simulator (a fixed order for the status line)
 ORDER = ("rx_bytes", "rx_msgs", "bad_data", "unknown_msg", "other_sysid", "rc_not_mygcs", "pwm_out_of_range",
-         "bad_field", "unsupported_cmd", "param_unknown", "param_refused", "handler_error", "tx_frames",
+         "bad_field", "unsupported_cmd", "param_unknown", "param_refused", "handler_error", "signed_ok",
+         "unsigned_refused", "bad_signature", "replay_refused", "old_timestamp", "unsigned_allowed", "signing_setup",
+         "tx_frames",
          "tx_lost", "tx_overflow", "udp_errors", "clients", "disconnects", "late_ticks")
 
 

@@ -14,6 +14,8 @@ Keys read (all others are ignored, so scenario files of ``usvctl`` can be given 
         vessel: {...}                  # optional per-boat override (whole or partial)
         actuators: {...}               # optional per-boat mixer spec
         autopilot: {...}               # optional per-boat parameters, over the fleet's (name by name)
+        mavlink_signing: {key_file: F} # optional: the boat boots with this MAVLink 2 signing key (sitl.signing)
+    mavlink_signing: {key_file: F}     # every boat's key (per boat over it); relative to the file's folder
     environment: {...}                 # the water and the sensors: usvctl.core.environment
     sitl: {rate_hz, sysids}            # see sitl.environment
     safety: {hull_radius: 0.75}        # m; two centres closer than 2 hull_radius are a hull contact
@@ -22,7 +24,8 @@ Keys read (all others are ignored, so scenario files of ``usvctl`` can be given 
 A usvctl scenario or fleet file (one with ``name`` and ``duration``) is resolved by ``usvctl.config``
 instead: its ``defaults``, per-boat ``vessel`` / ``actuators`` and ``initial`` (absolute or
 ``slot_offset``) give the same start as ``usvctl sim``; its ``defaults.autopilot`` and per-boat ``autopilot``
-the parameters as above. Parameter names and ranges are checked by the schema
+the parameters as above, its ``defaults.mavlink_signing`` and per-boat ``mavlink_signing`` the keys (the daemons'
+key files: usvctl.config.signing). Parameter names and ranges are checked by the schema
 (``usvctl.config.schema.AUTOPILOT``). Boats with ``law: virtual`` (a virtual leader,
 not a hull) are skipped. Every error is a ``FleetError`` that names the file and the field.
 """
@@ -35,7 +38,7 @@ from dataclasses import dataclass, field
 import yaml
 
 from usvctl.core.mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters, mixer_from_config
-from usvctl.config import DEFAULT_ORIGIN, schema
+from usvctl.config import DEFAULT_ORIGIN, schema, signing
 from usvctl.core.environment import Environment
 from usvctl.core.model import VesselParams
 
@@ -58,6 +61,7 @@ class BoatSpec:
     actuators: dict
     mixer: TwinThrusters | PropellerRudder
     autopilot: dict = field(default_factory=dict)   # parameter name -> start value (the file's autopilot:)
+    signing_key: bytes | None = None                # MAVLink 2 signing key installed at boot (None: unsigned)
 
     @property
     def frame(self) -> str:
@@ -111,6 +115,17 @@ def _hull_radius(safety: dict | None) -> float:
     return float((safety or {}).get("hull_radius", DEFAULT_HULL_RADIUS_M))
 
 
+def _signing_key(raw_boat: dict, defaults: dict | None, source: str, where: str, fail) -> bytes | None:
+    """The key of a boat's ``mavlink_signing.key_file`` (or the defaults'), None if neither names one."""
+    path = signing.key_file_path(raw_boat, defaults, source)
+    if path is None:
+        return None
+    try:
+        return signing.read_key(path)
+    except signing.KeyFileError as err:
+        raise fail(f"{where}.mavlink_signing.key_file", str(err)) from None
+
+
 def _assign_sysids(boats: list[BoatSpec], settings: SimSettings, fail) -> None:
     ids = {b.id for b in boats}
     for k in settings.sysids:
@@ -155,7 +170,8 @@ def fleet_from_dict(data, source: str = "<fleet>") -> FleetSpec:
         vessel = VesselParams(**{**vessel_base, **(raw.get("vessel") or {})})
         act = raw.get("actuators") or act_base
         boats.append(BoatSpec(raw["id"], 0, state, vessel, act, _mixer(act, f"{where}.actuators", fail),
-                              {**ap_base, **(raw.get("autopilot") or {})}))
+                              {**ap_base, **(raw.get("autopilot") or {})},
+                              _signing_key(raw, data, source, where, fail)))
     if not boats:
         raise fail("boats", "no boat to simulate (only virtual ones)")
     settings = _settings(data.get("sitl"), data.get("environment"))
@@ -179,8 +195,9 @@ def _from_scenario(data: dict, source: str, fail) -> FleetSpec:
             continue
         act = b.truth_actuators or DEFAULT_ACTUATORS     # the SITL is the water: it flies the real hull
         autopilot = {**ap_base, **(sc.raw["boats"][k].get("autopilot") or {})}
+        key = _signing_key(sc.raw["boats"][k], sc.raw.get("defaults"), source, f"boats[{k}]", fail)
         boats.append(BoatSpec(b.id, 0, tuple(b.initial), b.truth_vessel, act,
-                              _mixer(act, f"boats[{k}].actuators", fail), autopilot))
+                              _mixer(act, f"boats[{k}].actuators", fail), autopilot, key))
     if not boats:
         raise fail("boats", "no boat to simulate (only virtual ones)")
     settings = _settings(sc.raw.get("sitl"), sc.raw.get("environment"))

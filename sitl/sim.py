@@ -40,6 +40,7 @@ from sitl.lockstep import ControlServer, parse, stats_reply
 from sitl.mav import mavlink, new_encoder
 from sitl.params import Params, param_table
 from sitl.record import Tlog, tlog_paths
+from sitl.signing import BoatSigning
 
 LOCKSTEP_EPOCH_S = 1767225600  # 2026-01-01T00:00:00Z: a fixed Unix time base makes lockstep repeatable
 
@@ -72,6 +73,7 @@ class Boat:
         self.sysid = spec.sysid
         self.sim = sim
         self.mav, self.sink = new_encoder(spec.sysid, 1)
+        self.signing = BoatSigning(self.mav, spec.signing_key)   # signs what mav sends once it has a key
         fwd, rev = spec.thrust_limits
         self.params = Params(param_table(spec.sysid, spec.frame, fwd, rev, sim.settings.env.thruster_tau_s))
         for name, value in spec.autopilot.items():     # the fleet file's autopilot: block, before the autopilot boots
@@ -124,6 +126,8 @@ class Simulator:
             self.epoch_us = int(round(opts.epoch_s * 1e6))
         else:
             self.epoch_us = LOCKSTEP_EPOCH_S * 1_000_000 if opts.lockstep else int(time.time() * 1e6)
+        for b in self.boats:        # the GPS time at boot (ArduPilot's update_signing_timestamp)
+            b.signing.clock(self.epoch_us / 1e6)
         self.links: Links | None = None
         self.control: ControlServer | None = None
         self.trace: TraceWriter | None = None
@@ -167,6 +171,9 @@ class Simulator:
                  f"sysids={','.join(str(b.sysid) for b in self.boats)}", f"dt={self.dt!r}"]
         if self.control is not None:
             parts.append(f"control={self.control.port}")
+        signed = [str(b.sysid) for b in self.boats if b.signing.active]
+        if signed:
+            parts.append(f"signed={','.join(signed)}")     # sysids that boot with a signing key (never the key)
         return " ".join(parts)
 
     def close(self) -> None:
@@ -221,6 +228,8 @@ class Simulator:
     def tick(self) -> None:
         now = self.t_us
         n = len(self.boats)
+        for b in self.boats:
+            b.signing.clock((self.epoch_us + now) / 1e6)
         self.check_contacts()      # the state at `now` (the trace's previous row): announced in this tick's flush
         target = np.empty((n, 2))
         for k, b in enumerate(self.boats):
