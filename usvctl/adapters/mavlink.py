@@ -12,13 +12,28 @@ What it does, as ArduPilot expects a companion computer to behave:
 - reads parameters by name with PARAM_REQUEST_READ (``read_params``: a few in flight at once, the unanswered
   asked again, what never answered reported missing);
 - commands the thrusters through RC_CHANNELS_OVERRIDE (channel 1 steering, channel 3 throttle; 0
-  releases a channel) or MANUAL_CONTROL, and sets MANUAL / HOLD and arms through COMMAND_LONG.
+  releases a channel) or MANUAL_CONTROL, and sets MANUAL / HOLD and arms through COMMAND_LONG;
+- with the boat's key (``signing_key``), signs everything it sends (MAVLink 2 signing, pymavlink's
+  ``setup_signing``) and takes from the autopilot only frames signed with that key whose timestamp moves on
+  (below); ``install_signing_key`` sends SETUP_SIGNING, which ArduPilot takes over a link it trusts.
+
+Signing. The timestamp of what the link sends starts at the wall clock (10 us since 2015, MAVLink 2's rule;
+never below what an earlier link of this process used, so a reconnect does not go back in time) and follows the
+autopilot's when that is ahead (``MAVLink.check_signature`` keeps the larger). Incoming frames are checked in
+the order of the MAVLink C library (``mavlink_signature_check``, which ArduPilot runs): the signature first, then
+the timestamp against the stream's last one (link id, sysid, component: a replay is refused), a new stream at
+most a minute behind ours. pymavlink checks the timestamp first and records it before the signature, so one
+forged frame with a far timestamp would shut the autopilot's real stream out: its check is replaced with that
+order. Refused frames are counted ``unsigned``, ``bad_signature``, ``replay`` and ``old_timestamp``. A signing
+link speaks first (a heartbeat in ``wait_heartbeat``): an autopilot's clock behind ours (no GPS fix, a SITL on a
+fixed epoch) is refused as an old stream until it has heard one of our frames and moved its timestamp up.
 
 The time base is the autopilot's (``time_boot_ms`` of its telemetry), so a speeded-up SITL works.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import socket
@@ -29,6 +44,7 @@ from dataclasses import dataclass, field
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+from usvctl.config.signing import KEY_BYTES, signing_timestamp  # noqa: E402
 from usvctl.core.controller import Measurement  # noqa: E402
 from usvctl.core.frames import core_from_nav, local_from_geodetic  # noqa: E402
 
@@ -40,6 +56,8 @@ RECV_CHUNK = 65536     # bytes per socket read in poll()
 LINK_TIMEOUT_S = 2.0   # no heartbeat for this long (autopilot time or wall time): the link is lost
 PARAM_TIMEOUT_S = 5.0  # a parameter not answered by then is missing (ArduPilot answers within tens of ms)
 PARAM_RETRY_S = 1.0    # a request unanswered this long is sent again (a lost frame, a full queue)
+NEW_STREAM_MAX_BEHIND = 60 * 100_000   # a new signed stream at most a minute behind our timestamp (10 us units)
+_last_signing_timestamp = 0  # the newest signing timestamp any link of this process used (a reconnect goes on)
 PARAM_WINDOW = 8       # requests in flight at once: ArduPilot queues 20 for all its links and 5 replies
 #                        (libraries/GCS_MAVLink/GCS_Param.cpp param_requests(20), param_replies(5))
 
@@ -92,10 +110,12 @@ class AutopilotLink:
     """One autopilot over pymavlink; ``poll()`` reads what arrived, the ``send_*`` methods command it."""
 
     def __init__(self, url: str, *, sysid: int = 255, compid: int = MAV.MAV_COMP_ID_ONBOARD_COMPUTER,
-                 baud: int = 57600, target_system: int | None = None, adopt: str = "boat"):
+                 baud: int = 57600, target_system: int | None = None, adopt: str = "boat",
+                 signing_key: bytes | None = None):
         """``adopt``: whom to take as the vehicle when ``target_system`` is None: the first boat autopilot
         heard ("boat", a daemon's own autopilot) or the first vehicle that reports a position
-        ("position", a relayed vehicle of any kind)."""
+        ("position", a relayed vehicle of any kind). ``signing_key``: the boat's 32-byte MAVLink 2 signing key
+        (None: the link is not signed)."""
         self.url = url
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, baud=baud,
                                                dialect="ardupilotmega", autoreconnect=False,
@@ -115,6 +135,63 @@ class AutopilotLink:
         self.last_heartbeat_wall = math.nan
         self.acks: dict[int, int] = {}
         self.params: dict[str, float] = {}      # every PARAM_VALUE of the autopilot's component, by name
+        self.signing = False
+        self._verdict = ""                      # why the last signed frame failed check_signature
+        if signing_key is not None:
+            self.enable_signing(signing_key)
+
+    # ---- signing ----------------------------------------------------------------------------------------
+    def enable_signing(self, key: bytes) -> None:
+        """Sign everything sent from now on with ``key`` and take only frames signed with it (module docstring)."""
+        global _last_signing_timestamp
+        if len(key) != KEY_BYTES:
+            raise ValueError(f"a signing key is {KEY_BYTES} bytes")
+        start = max(signing_timestamp(time.time()), _last_signing_timestamp + 1)
+        self.conn.setup_signing(bytes(key), sign_outgoing=True, allow_unsigned_callback=self._refused,
+                                initial_timestamp=start)
+        self.conn.mav.check_signature = self._check_signature   # the C library's order (module docstring)
+        for k in ("unsigned", "bad_signature", "replay", "old_timestamp"):
+            self.counters.setdefault(k, 0)
+        self.signing = True
+
+    def signing_timestamp(self) -> int:
+        return int(self.conn.mav.signing.timestamp)
+
+    def _check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        global _last_signing_timestamp
+        sg = self.conn.mav.signing
+        if hashlib.sha256(sg.secret_key + bytes(msgbuf[:-6])).digest()[:6] != bytes(msgbuf[-6:]):
+            self._verdict = "bad_signature"
+            return False
+        stamp = int.from_bytes(bytes(msgbuf[-12:-6]), "little")
+        stream = (msgbuf[-13], src_system, src_component)
+        last = sg.stream_timestamps.get(stream)
+        if last is None and stamp + NEW_STREAM_MAX_BEHIND < sg.timestamp:
+            self._verdict = "old_timestamp"
+            return False
+        if last is not None and stamp <= last:
+            self._verdict = "replay"
+            return False
+        sg.stream_timestamps[stream] = stamp
+        sg.timestamp = max(sg.timestamp, stamp)
+        _last_signing_timestamp = max(_last_signing_timestamp, sg.timestamp)
+        return True
+
+    def _refused(self, _mav, _msg_id: int) -> bool:
+        """pymavlink's allow_unsigned_callback: nothing unsigned or badly signed is taken from the autopilot."""
+        self.counters[self._verdict or "unsigned"] += 1
+        self._verdict = ""
+        return False
+
+    def install_signing_key(self, key: bytes, initial_timestamp: int | None = None) -> None:
+        """SETUP_SIGNING to the autopilot with ``key``, then sign with it: ArduPilot stores the key and signs from
+        its next frame on; it takes the message only where it would take any other (unsigned while it has no key
+        or on its USB port, else signed with the key it has: ``enable_signing`` with that key first)."""
+        if len(key) != KEY_BYTES:
+            raise ValueError(f"a signing key is {KEY_BYTES} bytes")
+        stamp = initial_timestamp if initial_timestamp is not None else signing_timestamp(time.time())
+        self.conn.mav.setup_signing_send(self.target_system or 1, self.target_component, list(key), stamp)
+        self.enable_signing(key)
 
     # ---- receiving --------------------------------------------------------------------------------------
     def poll(self, max_messages: int = 500) -> int:
@@ -202,8 +279,15 @@ class AutopilotLink:
         return 0
 
     def wait_heartbeat(self, timeout_s: float) -> bool:
-        """Block until the autopilot's heartbeat (a MAV_TYPE_SURFACE_BOAT, or target_system's)."""
+        """Block until the autopilot's heartbeat (a MAV_TYPE_SURFACE_BOAT, or target_system's). A signing link
+        sends its own heartbeat first (module docstring)."""
         deadline = time.monotonic() + timeout_s
+        if self.signing:
+            try:
+                self.send_heartbeat()
+            except OSError:
+                self.broken = True
+                return False
         while time.monotonic() < deadline:
             try:
                 msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
@@ -327,6 +411,9 @@ class AutopilotLink:
         4.2.2.13) instead of a FIN, and the autopilot may then discard the last commands before it reads
         them: the neutral thrust, the released overrides, the disarm. So: half-close (FIN after the data),
         read until the autopilot closes its side or ``drain_s`` passes, then close."""
+        global _last_signing_timestamp
+        if self.signing:
+            _last_signing_timestamp = max(_last_signing_timestamp, self.signing_timestamp())
         sock = getattr(self.conn, "port", None)
         if isinstance(sock, socket.socket) and sock.type == socket.SOCK_STREAM:
             try:
