@@ -90,6 +90,7 @@ class BoatDaemon:
         self.policy = deploy.daemon_policy(scenario)
         self.start = deploy.start_time(scenario, start)
         self.url = deploy.mavlink_url(scenario, boat_id, mavlink)
+        self.signing_key = deploy.signing_key(scenario, boat_id)   # MAVLink 2 signing (None: unsigned link)
         self.bus_cfg = deploy.bus_config(scenario, boat_id)
         self.origin = scenario.origin
         self.controller = BoatController(self.boat, scenario.formation, self.start, self.policy.neighbour_timeout_s,
@@ -137,7 +138,7 @@ class BoatDaemon:
     def _session(self) -> None:
         """One autopilot connection: wait for it, set it up, fly until the link is lost or we stop."""
         try:
-            self.link = AutopilotLink(self.url)
+            self.link = AutopilotLink(self.url, signing_key=self.signing_key)
         except OSError as exc:  # nobody listening yet (or any more): report, wait, try again
             self._open_failures += 1
             n = self._open_failures
@@ -149,8 +150,17 @@ class BoatDaemon:
             self.stop.wait(1.0)
             return
         self._open_failures = 0
-        log.info("boat %d: waiting for the autopilot at %s", self.boat.id, self.url)
+        log.info("boat %d: waiting for the autopilot at %s%s", self.boat.id, self.url,
+                 f" (MAVLink signing on, key file {deploy.signing_key_file(self.sc, self.boat.id)})"
+                 if self.signing_key else "")
+        warned = False
         while not self.stop.is_set() and not self.link.wait_heartbeat(1.0):
+            refused = self.link.signing_refusals()
+            if not warned and (refused.get("unsigned") or refused.get("bad_signature")):   # not a clock behind
+                warned = True
+                log.warning("boat %d: the autopilot's frames are refused by MAVLink signing (%s): is this boat's key "
+                            "installed on it? (usvctl keys install)", self.boat.id,
+                            ", ".join(f"{k} {v}" for k, v in refused.items()))
             self._bus_io()
             self._publish_status(math.nan)
             if self.link.broken:
@@ -346,7 +356,7 @@ class BoatDaemon:
             return
         if self.link is None:
             try:
-                self.link = AutopilotLink(self.url)
+                self.link = AutopilotLink(self.url, signing_key=self.signing_key)
                 if not self.link.wait_heartbeat(1.0):
                     raise OSError("no heartbeat")
             except OSError as exc:
