@@ -16,6 +16,7 @@ EPILOG = """examples:
   usvctl sim config/scenarios/seed-4.3a-rect-to-triangle.yaml --out runs/4.3a
   usvctl check config/scenarios/seed-4.3b-triangle-to-rect.yaml
   usvctl identify runs/4.3a/trace.csv --boat 3 --from 10 --out boat3.yaml
+  usvctl keys signing --fleet config/fleets/seed-6.yaml --out /etc/usvctl/keys
 """
 
 
@@ -145,6 +146,33 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--to", dest="t_to", type=float, metavar="S", help="end of the span used [s of the trace's t]")
     ident.add_argument("--out", type=Path, metavar="VESSEL.yaml", help="write the vessel: YAML here (default: to stdout, after the table)")
 
+    keys = sub.add_parser("keys", help="the fleet's MAVLink 2 signing keys: make them, install them on the autopilots",
+                          description="MAVLink 2 signing between each daemon and its autopilot, as ArduPilot does it. "
+                                      "Key files hold 32 bytes as 64 hex characters, mode 0600; one readable by "
+                                      "the group or others is refused. No key is ever printed or logged.")
+    keys_sub = keys.add_subparsers(dest="keys_command", required=True, metavar="ACTION")
+    ksig = keys_sub.add_parser("signing", help="make a new signing key per boat, each in DIR/boat<ID>.key")
+    ksig.add_argument("--fleet", type=Path, help="fleet YAML: a key for each real boat (or those of --boats)")
+    ksig.add_argument("--boats", type=_boat_list, metavar="ID[,ID...]", help="only these boats (without --fleet: "
+                                                                            "these boat ids)")
+    ksig.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the key files (made 0700)")
+    ksig.add_argument("--force", action="store_true", help="replace existing key files (the boats keyed with them "
+                                                            "refuse their daemons until the new keys are installed)")
+    kins = keys_sub.add_parser("install", help="send a boat's key to its autopilot (SETUP_SIGNING) and check it "
+                                               "signs with it",
+                               description="Send the boat's key (its fleet-file mavlink_signing key file) to its "
+                                           "autopilot in SETUP_SIGNING over a link it trusts, then wait until the "
+                                           "autopilot signs with it. ArduPilot takes SETUP_SIGNING unsigned only "
+                                           "while it has no key (or on its USB port); to change a key, sign with the "
+                                           "old one (--current-key). Exit status 1 if the autopilot does not answer "
+                                           "or does not take the key.")
+    kins.add_argument("--fleet", type=Path, required=True, help="fleet YAML")
+    kins.add_argument("--boat", type=int, required=True, help="the boat's id")
+    kins.add_argument("--mavlink", help="autopilot URL (default: the boat's `mavlink:`), e.g. /dev/ttyACM0 (USB)")
+    kins.add_argument("--current-key", type=Path, metavar="FILE", help="the key the autopilot has now (rekeying)")
+    kins.add_argument("--timeout", type=_positive, default=10.0, help="seconds to wait for the autopilot (default 10)")
+    _log_flag(kins)
+
     fleet = sub.add_parser("fleet", help="run a whole fleet locally: SITL + one daemon per boat + virtual leader")
     fleet_sub = fleet.add_subparsers(dest="fleet_command", required=True, metavar="ACTION")
     up = fleet_sub.add_parser("up", help="start the fleet, fly its schedule, stop it, judge the run",
@@ -217,6 +245,16 @@ def _over(text: str):
     if not (value >= 0 and value < float("inf")):
         raise argparse.ArgumentTypeError(f"must be >= 0 seconds, got {text}")
     return value
+
+
+def _boat_list(text: str) -> list[int]:
+    try:
+        ids = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of boat ids: {text!r}") from None
+    if not ids or any(not 1 <= i <= 250 for i in ids):
+        raise argparse.ArgumentTypeError(f"boat ids are 1..250: {text!r}")
+    return ids
 
 
 def _positive(text: str) -> float:
@@ -388,12 +426,26 @@ def cmd_fleet(args) -> int:
                     faults=args.fault)
 
 
+def cmd_keys(args) -> int:
+    from usvctl.service import keys
+
+    if args.keys_command == "signing":
+        sc = load_scenario(args.fleet) if args.fleet else None
+        made = keys.make_signing_keys(args.out, keys.boats_of(sc, args.boats), replace=args.force)
+        print(keys.signing_report(made, args.fleet))
+        return 0
+    _logging(args.log_level)
+    return keys.install_signing_key(load_scenario(args.fleet), args.boat, args.mavlink, args.current_key,
+                                    args.timeout)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"sim": cmd_sim, "check": cmd_check, "run": cmd_run, "leader": cmd_leader,
                 "fleet": cmd_fleet, "evaluate": cmd_evaluate, "identify": cmd_identify,
-                "formation": cmd_formation, "relay": cmd_relay, "router": cmd_router}[args.command](args)
+                "formation": cmd_formation, "relay": cmd_relay, "router": cmd_router,
+                "keys": cmd_keys}[args.command](args)
     except ValueError as exc:  # ConfigError and the daemon's own refusals
         print(f"usvctl: error: {exc}", file=sys.stderr)
         return 2

@@ -57,6 +57,7 @@ LINK_TIMEOUT_S = 2.0   # no heartbeat for this long (autopilot time or wall time
 PARAM_TIMEOUT_S = 5.0  # a parameter not answered by then is missing (ArduPilot answers within tens of ms)
 PARAM_RETRY_S = 1.0    # a request unanswered this long is sent again (a lost frame, a full queue)
 NEW_STREAM_MAX_BEHIND = 60 * 100_000   # a new signed stream at most a minute behind our timestamp (10 us units)
+SIGNING_REFUSALS = ("unsigned", "bad_signature", "replay", "old_timestamp")   # counters of refused frames
 _last_signing_timestamp = 0  # the newest signing timestamp any link of this process used (a reconnect goes on)
 PARAM_WINDOW = 8       # requests in flight at once: ArduPilot queues 20 for all its links and 5 replies
 #                        (libraries/GCS_MAVLink/GCS_Param.cpp param_requests(20), param_replies(5))
@@ -135,6 +136,7 @@ class AutopilotLink:
         self.last_heartbeat_wall = math.nan
         self.acks: dict[int, int] = {}
         self.params: dict[str, float] = {}      # every PARAM_VALUE of the autopilot's component, by name
+        self.last_heartbeat_frame: bytes | None = None   # the autopilot's last heartbeat as sent (signed or not)
         self.signing = False
         self._verdict = ""                      # why the last signed frame failed check_signature
         if signing_key is not None:
@@ -150,9 +152,13 @@ class AutopilotLink:
         self.conn.setup_signing(bytes(key), sign_outgoing=True, allow_unsigned_callback=self._refused,
                                 initial_timestamp=start)
         self.conn.mav.check_signature = self._check_signature   # the C library's order (module docstring)
-        for k in ("unsigned", "bad_signature", "replay", "old_timestamp"):
+        for k in SIGNING_REFUSALS:
             self.counters.setdefault(k, 0)
         self.signing = True
+
+    def signing_refusals(self) -> dict[str, int]:
+        """The autopilot's frames refused by signing so far, by class (empty when none or not signing)."""
+        return {k: self.counters[k] for k in SIGNING_REFUSALS if self.counters.get(k)}
 
     def signing_timestamp(self) -> int:
         return int(self.conn.mav.signing.timestamp)
@@ -243,6 +249,7 @@ class AutopilotLink:
         if kind == "HEARTBEAT":
             if msg.get_srcComponent() == self.target_component or msg.type == MAV.MAV_TYPE_SURFACE_BOAT:
                 self.counters["heartbeats"] += 1
+                self.last_heartbeat_frame = bytes(msg.get_msgbuf())
                 tm.custom_mode = msg.custom_mode
                 tm.armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.last_heartbeat_boot_s = tm.boot_s
@@ -432,6 +439,15 @@ class AutopilotLink:
             self.conn.close()
         except (OSError, AttributeError):
             pass
+
+
+def signed_with(frame: bytes, key: bytes | None = None) -> bool:
+    """Whether a MAVLink 2 frame carries a signature (``key`` None), or a signature of ``key`` (its timestamp
+    not judged)."""
+    signed = len(frame) > 25 and frame[0] == MAV.PROTOCOL_MARKER_V2 and bool(frame[2] & MAV.MAVLINK_IFLAG_SIGNED)
+    if not signed or key is None:
+        return signed
+    return hashlib.sha256(bytes(key) + bytes(frame[:-6])).digest()[:6] == bytes(frame[-6:])
 
 
 AHEAD_MAX_S = 30.0          # a sample this far ahead of the newest one is a corrupt clock, not news
