@@ -84,6 +84,20 @@ def test_fleet_file_names_key_files_relative_to_its_folder(tmp_path):
         deploy.signing_key(sc, 2)
 
 
+def test_a_copy_of_the_fleet_document_written_elsewhere_names_the_same_key_files(tmp_path):
+    """fleet up writes the fleet's raw document into its run folder: relative key files are made absolute at load."""
+    (tmp_path / "fleet" / "keys").mkdir(parents=True)
+    k = write_key(tmp_path / "fleet" / "keys" / "two.key", new_key())
+    path = tmp_path / "fleet" / "fleet.yaml"
+    path.write_text(yaml.safe_dump(fleet_doc(mavlink_signing={"key_file": "keys/two.key"})))
+    sc = load_scenario(path)
+    assert sc.raw["boats"][1]["mavlink_signing"]["key_file"] == str(k.resolve())
+    (tmp_path / "run").mkdir()
+    copy = tmp_path / "run" / "fleet.resolved.yaml"
+    copy.write_text(yaml.safe_dump(sc.raw))
+    assert deploy.signing_key(load_scenario(copy), 2) == read_key(k)
+
+
 @pytest.mark.parametrize("block, field", [({"key_file": ""}, "key_file"), ({}, "key_file"),
                                           ({"key_file": "k", "key": "00"}, "key")])
 def test_schema_of_the_signing_block(block, field):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import yaml
 
-from usvctl.config import schema
+from usvctl.config import schema, signing
 from usvctl.core.formation import LAWS_ROOT, Formation, FormationError, Member, ShapeChange, auto_over
 from usvctl.core.environment import Environment
 from usvctl.core.mixer import DEFAULT_ACTUATORS
@@ -158,6 +158,7 @@ def load_scenario(path: str | Path) -> Scenario:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ConfigError(str(path), where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    signing.absolute_key_files(data, path.parent)   # key files relative to this file, wherever raw is copied to
     return scenario_from_dict(data, str(path))
 
 

@@ -104,3 +104,19 @@ def key_file_path(raw_boat: dict, raw_defaults: dict | None, fleet_file: str | o
     if not p.is_absolute() and fleet_file is not None and not str(fleet_file).startswith("<"):
         p = Path(fleet_file).resolve().parent / p
     return p
+
+
+def absolute_key_files(data, folder: str | os.PathLike) -> None:
+    """Make every ``mavlink_signing.key_file`` of a parsed fleet file (per boat, defaults, top) absolute, relative
+    ones taken from ``folder`` (the file's), in place: a copy of the document written elsewhere (``fleet up``'s
+    resolved fleet file) then names the same key files."""
+    if not isinstance(data, dict):
+        return
+    blocks = [data.get("mavlink_signing"), (data.get("defaults") or {}).get("mavlink_signing")
+              if isinstance(data.get("defaults"), dict) else None]
+    blocks += [b.get("mavlink_signing") for b in data.get("boats") or [] if isinstance(b, dict)]
+    for block in blocks:
+        if isinstance(block, dict) and isinstance(block.get("key_file"), str) and block["key_file"]:
+            p = Path(os.path.expanduser(block["key_file"]))
+            if not p.is_absolute():
+                block["key_file"] = str(Path(folder).resolve() / p)
