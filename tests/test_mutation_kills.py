@@ -731,7 +731,6 @@ def test_decode_error_messages_name_the_payload_fault():
 # ---- survivors of the run with core.formation and core.ardupilot_rc (benchmarks/mutation_score.py) ---------------
 from usvctl.core import state_codec  # noqa: E402
 from usvctl.core.ardupilot_rc import AutopilotSettings  # noqa: E402
-from usvctl.core.controller import virtual_vehicle  # noqa: E402
 from usvctl.core.trajectory import HalfSine  # noqa: E402
 
 

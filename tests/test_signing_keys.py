@@ -178,7 +178,7 @@ def test_keys_install_over_an_unsigned_link_then_the_boat_refuses_unsigned(tmp_p
         r = run_cli("keys", "install", "--fleet", str(path), "--boat", "2")
         assert r.returncode == 0 and "already signs with this key" in r.stdout, r.stdout + r.stderr
 
-        other = write_key(tmp_path / "new.key", new_key())
+        write_key(tmp_path / "new.key", new_key())
         doc = fleet_doc(mavlink_signing={"key_file": "new.key"}, mavlink=f"tcp:127.0.0.1:{sim.ports[0]}")
         path2 = tmp_path / "fleet2.yaml"
         path2.write_text(yaml.safe_dump(doc))

@@ -1,8 +1,6 @@
 """The daemon's tick schedule: one control tick per period of the autopilot's clock, on the telemetry's own
 samples, whatever the phase of the stream; never faster than the period on average, no burst after a gap."""
 
-import math
-
 import pytest
 from hypothesis import given, settings, strategies as st
 
