@@ -15,16 +15,19 @@ from pathlib import Path
 import yaml
 
 from usvctl.config import schema
-from usvctl.core.formation import LAWS_ROOT, Formation, FormationError, Member, ShapeChange, auto_over
+from usvctl.core.formation import (LAWS_ROOT, Formation, FormationError, Member, ShapeChange, _circle_intersection,
+                                   auto_over, topological_order, values_from_place)
 from usvctl.core.environment import Environment
 from usvctl.core.mixer import DEFAULT_ACTUATORS
 from usvctl.core.model import VesselParams
 from usvctl.core.safety import SafetyConfig
+from usvctl.core.templates import TemplateError, template_slots
 from usvctl.core.trajectory import Trajectory, from_config as trajectory_from_config
 
 DEFAULT_D = 1.0
 DEFAULT_LAMBDA = (0.4, 0.4)
 DEFAULT_ORIGIN = (-35.363262, 149.165237, 584.0)  # ArduPilot SITL's home (CMAC), when a file names none
+SLOT_AGREEMENT_M = 0.01   # a shape entry with both slot and numbers: the two places must agree this closely
 
 
 class ConfigError(ValueError):
@@ -209,9 +212,6 @@ def _resolve(data: dict, source: str) -> Scenario:
             raise fail(f"{where}.trajectory", f"law {law} needs a trajectory")
         if law not in LAWS_ROOT and "trajectory" in b:
             raise fail(f"{where}.trajectory", f"law {law} follows neighbours and takes no trajectory")
-        if law == "ll" and "side" not in b:
-            raise fail(f"{where}.side", "law ll needs the mirror side: left or right of the line from its "
-                                        "first to its second neighbour")
         if law != "ll" and "side" in b:
             raise fail(f"{where}.side", f"side is for law ll only, not {law}")
         d = 0.0 if law == "virtual" else float(b.get("d", defaults.get("d", DEFAULT_D)))
@@ -226,29 +226,23 @@ def _resolve(data: dict, source: str) -> Scenario:
         raise fail("shapes", "followers need at least one shape with their desired values")
     if followers and not schedule_raw:
         raise fail("schedule", "needs at least one entry naming the starting shape (at: 0)")
-    shapes: dict[str, dict[int, dict]] = {}
-    for name, entries in shapes_raw.items():
-        shapes[name] = {}
-        for key, v in entries.items():
-            i, where = int(key), f"shapes.{name}.{key}"
-            if i not in members:
-                raise fail(where, f"unknown boat {i}")
-            law = members[i].law
-            if law in LAWS_ROOT:
-                raise fail(where, f"boat {i} is a {law} leader and has no desired values")
-            if "l" not in v:
-                raise fail(f"{where}.l", "is missing")
-            if law == "lpsi":
-                if isinstance(v["l"], list) or "psi_deg" not in v:
-                    raise fail(where, "an l-psi boat takes l: DISTANCE and psi_deg: ANGLE")
-                shapes[name][i] = {"l": float(v["l"]), "psi": math.radians(v["psi_deg"])}
-            else:
-                if not isinstance(v["l"], list) or "psi_deg" in v:
-                    raise fail(where, "an l-l boat takes l: [DISTANCE_TO_FIRST, DISTANCE_TO_SECOND] and no psi_deg")
-                shapes[name][i] = {"l": (float(v["l"][0]), float(v["l"][1]))}
-        for i in followers:
-            if i not in shapes[name]:
-                raise fail(f"shapes.{name}", f"boat {i} ({members[i].law}) has no desired values")
+    trajectories = {}
+    for k, b in enumerate(boats_raw):
+        if "trajectory" in b:
+            try:
+                trajectories[b["id"]] = trajectory_from_config(b["trajectory"])
+            except ValueError as exc:
+                raise fail(f"boats[{k}].trajectory", str(exc)) from None
+    roots = _root_places(members, trajectories)
+    contact = SafetyConfig.from_config(data.get("safety")).contact_distance
+    shapes, members = _resolve_shapes(shapes_raw, members, followers, roots, contact, fail)
+    for k, b in enumerate(boats_raw):
+        m = members[b["id"]]
+        if m.law == "ll" and m.side is None:
+            raise fail(f"boats[{k}].side", "law ll needs the mirror side: left or right of the line from its "
+                                           "first to its second neighbour (or slots, from which it follows)")
+        if m.law == "ll" and "side" not in b:
+            b["side"] = m.side     # the resolved file names the side its slots gave
 
     schedule = []
     for k, entry in enumerate(schedule_raw):
@@ -264,14 +258,6 @@ def _resolve(data: dict, source: str) -> Scenario:
     if not schedule:  # leaders only
         shapes, schedule = {"none": {}}, [ShapeChange(0.0, "none")]
 
-    trajectories = {}
-    for k, b in enumerate(boats_raw):
-        if "trajectory" in b:
-            try:
-                trajectories[b["id"]] = trajectory_from_config(b["trajectory"])
-            except ValueError as exc:
-                raise fail(f"boats[{k}].trajectory", str(exc)) from None
-    roots = _root_places(members, trajectories)
     provisional = [ShapeChange(c.at, c.shape, 0.0 if c.over == "auto" else float(c.over), c.profile)
                    for c in schedule]
     formation = Formation(members, shapes, provisional, roots, {i: trajectories[i] for i in roots},
@@ -327,6 +313,172 @@ def _resolve(data: dict, source: str) -> Scenario:
         compensation=Compensation.from_config(data.get("compensation")), warmup_s=float(sim.get("warmup_s", 0.0)),
         safety=SafetyConfig.from_config(data.get("safety")),
     )
+
+
+class _NeedSide(Exception):
+    """A numeric l-l entry of a boat whose side the file does not give (yet: a slot may give it)."""
+
+    def __init__(self, boat: int):
+        self.boat = boat
+
+
+def _resolve_shapes(shapes_raw: dict, members: dict[int, Member], followers: list[int], roots: dict,
+                    contact: float, fail) -> tuple[dict[str, dict[int, dict]], dict[int, Member]]:
+    """Every shape's desired values {name: {boat: values}} from its numbers, slots or template, and the members
+    with the l-l sides the slots give. Slots are places of the centres in the formation frame with the first
+    leader's centre at (0, 0) (``roots`` holds the leaders' places, the first one's centre at (-d, 0) for a
+    tracking leader); each is turned into its law's numbers by ``formation.values_from_place``, the inverse of
+    ``Formation.slot_places``. The raw shapes are completed in place: every entry gets both forms."""
+    order = topological_order(members)
+    first = next(i for i in members if members[i].law in LAWS_ROOT)
+    origin = roots[first]
+    sides = {i: m.side for i, m in members.items()}
+    side_from: dict[int, str] = {}
+    entries: dict[str, dict[int, dict]] = {}
+    for name, raw in shapes_raw.items():
+        per: dict[int, dict] = {}
+        if "template" in raw:
+            try:
+                slots = template_slots(raw["template"], len(followers))
+            except TemplateError as exc:
+                field = f"shapes.{name}.template" + (f".{exc.field}" if exc.field else "")
+                raise fail(field, f"shape {name!r}: {exc.message}") from None
+            per.update({i: {"slot": list(xy), "template": True} for i, xy in zip(followers, slots)})
+        for key, v in raw.items():
+            if key == "template":
+                continue
+            i, where = int(key), f"shapes.{name}.{key}"
+            if i not in members:
+                raise fail(where, f"unknown boat {i}")
+            law = members[i].law
+            if law in LAWS_ROOT:
+                raise fail(where, f"boat {i} is a {law} leader and has no desired values" +
+                           (f" (a slot on the leader: shape {name!r} puts it at [0, 0])" if "slot" in v else ""))
+            if "slot" not in v and "l" not in v:
+                raise fail(f"{where}.l", "is missing (give l and psi_deg, or slot: [x, y])")
+            per[i] = dict(v)
+        for i in followers:
+            if i not in per:
+                raise fail(f"shapes.{name}", f"boat {i} ({members[i].law}) has no desired values")
+        entries[name] = per
+
+    resolved: dict[str, dict[int, dict]] = {}
+    pending = list(shapes_raw)
+    while pending:
+        waiting = None
+        for name in list(pending):
+            try:
+                resolved[name] = _resolve_shape(name, entries[name], members, order, roots, origin, sides,
+                                                side_from, contact, fail)
+            except _NeedSide as exc:
+                waiting = exc.boat
+                continue
+            pending.remove(name)
+            break   # a side found in this shape may unblock an earlier one: start over
+        else:
+            if waiting is not None:
+                k = list(members).index(waiting)
+                raise fail(f"boats[{k}].side", "law ll needs the mirror side: left or right of the line from its "
+                                               "first to its second neighbour (or a slot in some shape, from which "
+                                               "it follows)")
+    for name, raw in shapes_raw.items():   # the resolved file keeps both forms
+        for i, (values, slot) in resolved[name].items():
+            entry = raw.setdefault(str(i), {})
+            entry["slot"] = [slot[0], slot[1]]
+            if "psi" in values:
+                entry.update(l=values["l"], psi_deg=math.degrees(values["psi"]))
+            else:
+                entry["l"] = list(values["l"])
+    out_members = {i: Member(m.id, m.law, m.neighbours, m.d, sides[i]) for i, m in members.items()}
+    return {name: {i: vs for i, (vs, _) in resolved[name].items()} for name in shapes_raw}, out_members
+
+
+def _resolve_shape(name, per, members, order, roots, origin, sides, side_from, contact, fail) -> dict:
+    """One shape: {boat: (values, slot)} in the boats' order (neighbours first)."""
+    com = dict(roots)
+    out: dict[int, tuple[dict, tuple[float, float]]] = {}
+    from_slot: list[int] = []
+    slots = {i: (origin[0] + float(v["slot"][0]), origin[1] + float(v["slot"][1])) for i, v in per.items()
+             if "slot" in v}
+    _check_apart(name, per, members, order, {**roots, **slots}, [i for i in order if i in slots], contact, fail)
+    for i in order:
+        m = members[i]
+        if m.law in LAWS_ROOT:
+            continue
+        v, where = per[i], f"shapes.{name}.{i}"
+        numbers = None
+        if "l" in v:
+            numbers = _numbers(v, m, where, fail)
+            if m.law == "ll" and sides[i] is None and "slot" not in v:
+                raise _NeedSide(i)
+        if "slot" in v:
+            place = (origin[0] + float(v["slot"][0]), origin[1] + float(v["slot"][1]))
+            try:
+                values, side = values_from_place(Member(m.id, m.law, m.neighbours, m.d, sides[i]), place, com, where)
+            except FormationError as exc:
+                how = " (its slot from the template)" if v.get("template") else ""
+                raise fail(exc.field, f"shape {name!r}{how}: {exc.message}") from None
+            if side is not None:
+                if sides[i] is None:
+                    sides[i], side_from[i] = side, name
+                elif side != sides[i]:
+                    given = (f"shape {side_from[i]!r} puts it {sides[i]}" if i in side_from
+                             else f"the boat's side is {sides[i]}")
+                    raise fail(where, f"shape {name!r}: boat {i}'s slot puts p {side} of the line from "
+                                      f"{m.neighbours[0]} to {m.neighbours[1]}, but {given}: a boat keeps its "
+                                      f"mirror side in every shape (swap its neighbours or move the slot)")
+            if numbers is not None:
+                there = _place_of(numbers, m, sides[i], com, where)
+                gap = math.dist(there, place)
+                if gap > SLOT_AGREEMENT_M:
+                    raise fail(where, f"shape {name!r}: boat {i}'s slot and its numbers (l, psi_deg) give places "
+                                      f"{gap:.3f} m apart (give one of them, or both agreeing)")
+            from_slot.append(i)
+        else:
+            values = numbers
+            place = _place_of(numbers, m, sides[i], com, where)
+        com[i] = place
+        out[i] = (values, (place[0] - origin[0], place[1] - origin[1]))
+    _check_apart(name, per, members, order, com, [i for i in order if i in from_slot], contact, fail)
+    return out
+
+
+def _check_apart(name, per, members, order, places, written, contact, fail) -> None:
+    """Slots a person wrote (or a template gave): none on a leader, none on another boat's place."""
+    for i in written:
+        for j, q in places.items():
+            if j == i or (j in written and order.index(j) > order.index(i)):
+                continue
+            gap = math.dist(places[i], q)
+            if gap < contact:
+                what = (f"on the leader {j}" if members[j].law in LAWS_ROOT
+                        else f"on boat {j}'s place (a duplicate place)")
+                how = " (from the template)" if per[i].get("template") else ""
+                raise fail(f"shapes.{name}.{i}", f"shape {name!r}: boat {i}'s slot{how} is {what}: centres "
+                                                 f"{gap:.2f} m apart, closer than the hulls' contact distance "
+                                                 f"{contact:g} m")
+
+
+def _numbers(v: dict, m: Member, where: str, fail) -> dict:
+    """A shape entry's numbers as the formation takes them (radians)."""
+    if m.law == "lpsi":
+        if isinstance(v["l"], list) or "psi_deg" not in v:
+            raise fail(where, "an l-psi boat takes l: DISTANCE and psi_deg: ANGLE")
+        return {"l": float(v["l"]), "psi": math.radians(v["psi_deg"])}
+    if not isinstance(v["l"], list) or "psi_deg" in v:
+        raise fail(where, "an l-l boat takes l: [DISTANCE_TO_FIRST, DISTANCE_TO_SECOND] and no psi_deg")
+    return {"l": (float(v["l"][0]), float(v["l"][1]))}
+
+
+def _place_of(values: dict, m: Member, side, com: dict, where: str) -> tuple[float, float]:
+    """The centre's place that the numbers give (``Formation.slot_places`` for one boat)."""
+    if m.law == "lpsi":
+        q = com[m.neighbours[0]]
+        px, py = q[0] + values["l"] * math.cos(values["psi"]), q[1] + values["l"] * math.sin(values["psi"])
+    else:
+        a, b = m.neighbours
+        px, py = _circle_intersection(com[a], values["l"][0], com[b], values["l"][1], side, where)
+    return px - m.d, py
 
 
 def _root_places(members, trajectories) -> dict[int, tuple[float, float]]:

@@ -159,7 +159,33 @@ BOAT = _obj({
     "reattach": {"type": "array", "items": {"type": "integer"}, "minItems": 1},
 }, ("id", "law"))
 
-SHAPE_VALUES = _obj({"l": {"oneOf": [_pos, _pair_pos]}, "psi_deg": _num})
+# a boat's place in a shape: the numbers of its law (l, psi_deg), or its slot [x, y] (formation frame: x forward
+# along the leader's heading, y to its left, the first leader's centre at [0, 0]), or both (they must agree)
+SHAPE_VALUES = _obj({"l": {"oneOf": [_pos, _pair_pos]}, "psi_deg": _num, "slot": _xy}, minProperties=1)
+
+# the slots of the fleet's followers, in file order (usvctl.core.templates: kinds and parameters)
+TEMPLATE = {
+    "type": "object",
+    "required": ["kind"],
+    "properties": {"kind": {"enum": ["line_abreast", "column", "vee", "echelon", "diamond", "grid", "circle"]}},
+    "allOf": [
+        {"if": {"properties": {"kind": {"const": kind}}, "required": ["kind"]},
+         "then": _obj(dict(props, kind={"const": kind}, spacing=_pos), required)}
+        for kind, props, required in [
+            ("line_abreast", {}, ("spacing",)),
+            ("column", {}, ("spacing",)),
+            ("vee", {"angle_deg": {"type": "number", "exclusiveMinimum": 0, "maximum": 90}}, ("spacing",)),
+            ("echelon", {"angle_deg": {"type": "number", "exclusiveMinimum": 0, "maximum": 90},
+                         "side": {"enum": ["left", "right"]}}, ("spacing",)),
+            ("diamond", {}, ("spacing",)),
+            ("grid", {"columns": {"type": "integer", "minimum": 1}}, ("spacing",)),
+            ("circle", {"radius": _pos}, ()),
+        ]
+    ],
+}
+
+SHAPE = {"type": "object", "properties": {"template": TEMPLATE}, "patternProperties": {"^[0-9]+$": SHAPE_VALUES},
+         "additionalProperties": False}
 
 SCENARIO = _obj({
     "name": _text,
@@ -173,9 +199,7 @@ SCENARIO = _obj({
     "defaults": _obj({"vessel": VESSEL, "d": _pos, "lambda": _pair_pos, "actuators": ACTUATORS,
                       "autopilot": AUTOPILOT}),
     "boats": {"type": "array", "items": BOAT, "minItems": 1},
-    "shapes": {"type": "object", "minProperties": 1,
-               "additionalProperties": {"type": "object", "patternProperties": {"^[0-9]+$": SHAPE_VALUES},
-                                        "additionalProperties": False}},
+    "shapes": {"type": "object", "minProperties": 1, "additionalProperties": SHAPE},
     "schedule": {"type": "array", "minItems": 1, "items": _obj({
         "at": _nonneg, "shape": {"type": "string"}, "over": {"oneOf": [_nonneg, {"const": "auto"}]},
         "profile": {"enum": ["step", "values", "slots"]}}, ("at", "shape"))},

@@ -339,3 +339,53 @@ def effective_speed(q, drift: tuple[float, float] = (0.0, 0.0)) -> float:
         return 1e-3
     along = (drift[0] * q.vx + drift[1] * q.vy) / speed
     return max(speed - along, 0.25 * speed, 1e-3)
+
+
+# ---- places -> values: the inverse of ``Formation.slot_places`` ----------------------------------------------
+def ll_sin(p: tuple[float, float], ca: tuple[float, float], cb: tuple[float, float]) -> float:
+    """sin(alpha2 - alpha1) of the l-l law (Eq. 32-33) for point p and neighbours' centres ca, cb: the sign
+    says the side (> 0: left of the directed line ca -> cb), its size how far from singular (0) p is."""
+    a1 = math.atan2(p[1] - ca[1], p[0] - ca[0])
+    a2 = math.atan2(p[1] - cb[1], p[0] - cb[0])
+    return math.sin(a2 - a1)
+
+
+def side_of(p: tuple[float, float], ca: tuple[float, float], cb: tuple[float, float]) -> str:
+    """"left" or "right" of the directed line ca -> cb (as ``_circle_intersection`` takes it)."""
+    cross = (cb[0] - ca[0]) * (p[1] - ca[1]) - (cb[1] - ca[1]) * (p[0] - ca[0])
+    return "left" if cross > 0 else "right"
+
+
+def values_from_place(m: Member, place: tuple[float, float], com: dict[int, tuple[float, float]],
+                      where: str) -> tuple[dict, str | None]:
+    """The desired values that put follower ``m``'s centre of mass at ``place`` (formation frame, every
+    heading 0) given its neighbours' centres ``com``: the inverse of ``Formation.slot_places``.
+
+    Returns ``({"l": L, "psi": PSI_rad}, None)`` for l-psi (p = place + (d, 0) seen from the neighbour's
+    centre) or ``({"l": (L1, L2)}, side)`` for l-l with the mirror side p is on. ``FormationError`` at
+    ``where`` when p sits on a neighbour's centre or (l-l) is nearly collinear with both
+    (|sin(alpha2 - alpha1)| < SIN_MIN_GEOMETRY, the test ``_circle_intersection`` applies)."""
+    p = (place[0] + m.d, place[1])
+    if m.law == "lpsi":
+        q = com[m.neighbours[0]]
+        l = math.hypot(p[0] - q[0], p[1] - q[1])
+        if l < 1e-6:
+            raise FormationError(where, f"boat {m.id}'s point p (d = {m.d:g} m ahead of its centre) would sit on "
+                                        f"its neighbour {m.neighbours[0]}'s centre: l-psi needs l > 0")
+        return {"l": l, "psi": math.atan2(p[1] - q[1], p[0] - q[0])}, None
+    a, b = m.neighbours
+    ca, cb = com[a], com[b]
+    ls = []
+    for j, q in ((a, ca), (b, cb)):
+        l = math.hypot(p[0] - q[0], p[1] - q[1])
+        if l < 1e-6:
+            raise FormationError(where, f"boat {m.id}'s point p would sit on its neighbour {j}'s centre")
+        ls.append(l)
+    if math.hypot(cb[0] - ca[0], cb[1] - ca[1]) < 1e-9:
+        raise FormationError(where, f"boat {m.id}'s neighbours {a} and {b} sit at the same place: l-l is undefined")
+    sin = ll_sin(p, ca, cb)
+    if abs(sin) < SIN_MIN_GEOMETRY:
+        raise FormationError(where, f"boat {m.id}'s point p would be nearly collinear with its neighbours {a} and "
+                                    f"{b} (|sin(alpha2 - alpha1)| = {abs(sin):.3f} < {SIN_MIN_GEOMETRY}): the l-l "
+                                    f"law is singular there")
+    return {"l": (ls[0], ls[1])}, side_of(p, ca, cb)
