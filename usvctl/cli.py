@@ -102,7 +102,10 @@ def _parser() -> argparse.ArgumentParser:
     fset.add_argument("--over", default="auto", type=_over,
                       help="transition time [s] or 'auto' (default: from the leader's speed)")
     fset.add_argument("--profile", default="slots", choices=("slots", "values", "step"), help="transition profile")
-    form_sub.add_parser("show", help="print each daemon's formation schedule")
+    fshow = form_sub.add_parser("show", help="print the fleet file's shapes (slots and numbers) and each daemon's "
+                                             "formation schedule")
+    fshow.add_argument("--local", action="store_true", help="only the fleet file's shapes: ask no daemon")
+    fshow.add_argument("--shape", help="only this shape")
 
     router = sub.add_parser("router", help="a Zenoh router for fleets whose members run in client mode",
                             description="Run a Zenoh router (instead of zenohd) for a fleet whose boats and ground "
@@ -338,7 +341,7 @@ def cmd_formation(args) -> int:
 
     scenario = load_scenario(args.fleet)
     if args.formation_command == "show":
-        return formation_cmd.show(scenario)
+        return formation_cmd.show(scenario, args.local, args.shape)
     return formation_cmd.set_shape(scenario, args.shape, args.at, args.over, args.profile, args.start)
 
 

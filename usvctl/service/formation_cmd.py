@@ -3,13 +3,15 @@
 ``set SHAPE [--at T] [--over S]`` publishes ``{"shape", "at", "over", "profile", "epoch"}`` on
 ``usv/<fleet>/formation``; every daemon applies the same smooth transition from fleet time ``start + T``
 (default: 3 s from now on the fleet's clock, read from the daemons' statuses). ``show`` queries each
-daemon's ``usv/<fleet>/<boat>/formation`` and prints its schedule. The tool joins the fleet's Zenoh
+daemon's ``usv/<fleet>/<boat>/formation`` and prints its schedule, after the fleet file's shapes in both
+forms (each boat's slot and its law's numbers, ``shape_lines``; ``--local`` prints only those). The tool joins the fleet's Zenoh
 network as a peer connecting to every boat's listen endpoint (or through the fleet's router).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import replace
 
@@ -71,7 +73,41 @@ def set_shape(sc: Scenario, shape: str, at: float | None, over, profile: str, st
     return 0
 
 
-def show(sc: Scenario) -> int:
+def shape_lines(sc: Scenario, only: str | None = None) -> list[str]:
+    """The file's shapes in both forms: every boat's slot (formation frame: x forward, y left, metres, the
+    first leader's centre at [0, 0]) and the numbers of its law (l, psi or l1, l2 and the side)."""
+    f = sc.formation
+    if only is not None and only not in f.shapes:
+        raise ConfigError(sc.source, "shapes", f"no shape {only!r} (shapes are {sorted(f.shapes)})")
+    first = next(i for i in f.members if f.members[i].law in ("virtual", "track"))
+    lines = []
+    for name in f.shapes if only is None else [only]:
+        places = f.slot_places(name)
+        ox, oy = places[first]
+        lines.append(f"shape {name} (slot: x forward, y left [m], boat {first}'s centre at [0, 0])")
+        for i in f.order:
+            m = f.members[i]
+            x, y = (round(places[i][0] - ox, 3) + 0.0, round(places[i][1] - oy, 3) + 0.0)   # no "-0.000"
+            slot = f"slot [{x:8.3f}, {y:8.3f}]"
+            law = m.law + (" " + ",".join(map(str, m.neighbours)) if m.neighbours else "")
+            if m.law == "lpsi":
+                v = f.shapes[name][i]
+                numbers = f"l {v['l']:.4f} m, psi {math.degrees(v['psi']):.4f} deg"
+            elif m.law == "ll":
+                v = f.shapes[name][i]
+                numbers = f"l [{v['l'][0]:.4f}, {v['l'][1]:.4f}] m, side {m.side}"
+            else:
+                numbers = "leader"
+            lines.append(f"  boat {i:>3}  {law:<10} {slot}  {numbers}")
+    return lines
+
+
+def show(sc: Scenario, local: bool = False, only: str | None = None) -> int:
+    for line in shape_lines(sc, only):
+        print(line)
+    if local:
+        return 0
+    print("the daemons' schedules:")
     with FleetLink(ground_config(sc)) as link:
         time.sleep(0.5)
         answers = link.query_formation(timeout=2.0)
