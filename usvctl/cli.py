@@ -93,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
                           description="Publish a shape change that every daemon applies with the same smooth "
                                       "transition at the same fleet time (`set`), or query the daemons' current "
                                       "formation (`show`).")
-    form.add_argument("--fleet", type=Path, required=True, help="fleet YAML (its zenoh endpoints are used)")
+    form.add_argument("--fleet", type=Path, help="fleet YAML (its zenoh endpoints are used); needed by set and show")
     form.add_argument("--start", type=float, help="fleet time of the schedule's t = 0 (default: the file's start)")
     form_sub = form.add_subparsers(dest="formation_command", required=True, metavar="ACTION")
     fset = form_sub.add_parser("set", help="change to SHAPE")
@@ -106,6 +106,28 @@ def _parser() -> argparse.ArgumentParser:
                                              "formation schedule")
     fshow.add_argument("--local", action="store_true", help="only the fleet file's shapes: ask no daemon")
     fshow.add_argument("--shape", help="only this shape")
+    fplan = form_sub.add_parser(
+        "plan", help="choose each boat's law and neighbours for the file's shapes, check the maneuver, write the file",
+        description="Plan the fleet's tree for its shapes (slots, templates, or the numbers under the file's tree): "
+                    "every follower within --max-depth links of a leader, l-l pairs well away from collinear in "
+                    "every shape and during every scheduled change, l-psi only to a leader; run usvctl check on "
+                    "the planned maneuver and write the fleet file with a comment on each choice, its shapes as "
+                    "slots. From nothing: --boats N --shapes vee,diamond --spacing S (a virtual leader East at "
+                    "1 m/s, one template shape per kind, flown in turn). Exit status 1 if the check predicts a "
+                    "failure (the file is written all the same).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  usvctl formation plan config/fleets/seed-6.yaml --out seed-6.planned.yaml\n"
+               "  usvctl formation plan --boats 10 --shapes vee,diamond --spacing 5 --out vee-diamond-10.yaml\n"
+               "template kinds: line_abreast, column, vee, echelon, diamond, grid, circle (usvctl/core/templates.py)")
+    fplan.add_argument("plan_fleet", nargs="?", type=Path, metavar="FLEET.yaml",
+                       help="the fleet or scenario file to plan (followers may omit law and neighbours)")
+    fplan.add_argument("--out", type=Path, help="write the planned file here (default: to stdout)")
+    fplan.add_argument("--boats", type=int, metavar="N", help="from nothing: N boats, boat 1 the virtual leader")
+    fplan.add_argument("--shapes", metavar="KIND,KIND", help="from nothing: template kinds, flown in this order")
+    fplan.add_argument("--spacing", type=_positive, default=5.0, help="from nothing: the templates' spacing [m] (5)")
+    fplan.add_argument("--max-depth", type=int, default=2, help="links from any follower to a leader (default 2)")
+    fplan.add_argument("--no-check", action="store_true", help="plan and write without running usvctl check")
+    form.set_defaults(parser=form)
 
     router = sub.add_parser("router", help="a Zenoh router for fleets whose members run in client mode",
                             description="Run a Zenoh router (instead of zenohd) for a fleet whose boats and ground "
@@ -339,10 +361,44 @@ def cmd_relay(args) -> int:
 def cmd_formation(args) -> int:
     from usvctl.service import formation_cmd
 
+    if args.formation_command == "plan":
+        return cmd_formation_plan(args)
+    if args.fleet is None:
+        args.parser.error(f"formation {args.formation_command} needs --fleet FLEET.yaml")
     scenario = load_scenario(args.fleet)
     if args.formation_command == "show":
         return formation_cmd.show(scenario, args.local, args.shape)
     return formation_cmd.set_shape(scenario, args.shape, args.at, args.over, args.profile, args.start)
+
+
+def cmd_formation_plan(args) -> int:
+    from usvctl.offline.planner import new_fleet, plan_doc, plan_file
+
+    source = args.plan_fleet or args.fleet
+    if source is not None and (args.boats is not None or args.shapes):
+        args.parser.error("formation plan takes a FLEET.yaml or --boats N --shapes KINDS, not both")
+    if args.max_depth < 1:
+        args.parser.error(f"--max-depth must be at least 1, got {args.max_depth}")
+    if source is not None:
+        planned = plan_file(source, args.max_depth, not args.no_check)
+    else:
+        if args.boats is None or not args.shapes:
+            args.parser.error("formation plan needs a FLEET.yaml, or --boats N and --shapes KIND[,KIND...]")
+        doc = new_fleet(args.boats, [k.strip() for k in args.shapes.split(",") if k.strip()], args.spacing)
+        planned = plan_doc(doc, f"--boats {args.boats} --shapes {args.shapes} --spacing {args.spacing:g}",
+                           args.max_depth, not args.no_check)
+    out = sys.stderr if args.out is None else sys.stdout
+    lpsi = sum(c.law == "lpsi" for c in planned.plan.choices.values())
+    print(f"planned {len(planned.plan.choices)} followers: {lpsi} l-psi, {len(planned.plan.choices) - lpsi} l-l, "
+          f"depth {planned.plan.depth()} (at most {planned.plan.max_depth})", file=out)
+    for line in planned.check_lines:
+        print(line, file=out)
+    if args.out is None:
+        sys.stdout.write(planned.text)
+    else:
+        args.out.write_text(planned.text, encoding="utf-8")
+        print(f"wrote {args.out}", file=out)
+    return 1 if planned.ok is False else 0
 
 
 def cmd_router(args) -> int:
