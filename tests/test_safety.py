@@ -190,3 +190,34 @@ def test_config_defaults_follow_the_hull():
     assert SafetyConfig.from_config({"hull_radius": 1.0, "min_separation": 4}).min_separation == 4.0
     assert SafetyConfig.from_config(None) == SafetyConfig()
     assert SafetyConfig().contact_distance == pytest.approx(1.5)
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_the_screen_changes_nothing(seed):
+    """``apply`` (screen, then the filter) gives exactly ``filter(obstacles(...))``: on random fleets around the
+    boat, near and far, fresh, stale and non-finite, giving way or not."""
+    rng = random.Random(5000 + seed)
+    own = _own(rng)
+    flt = SafetyFilter(CFG, P, D, TWIN, stands_on=frozenset({7}))
+    k = point_kinematics(own, P, D)
+    others = {}
+    for j in range(2, rng.randint(3, 9)):
+        ang, rho = rng.uniform(0, 2 * math.pi), rng.uniform(0.5, 25.0)
+        st = Obstacle(k.px + rho * math.cos(ang), k.py + rho * math.sin(ang), rng.uniform(-1.5, 1.5),
+                      rng.uniform(-1.5, 1.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))
+        if rng.random() < 0.05:
+            st = st._replace(x=math.nan)
+        others[j] = (st, rng.choice([0.0, 0.05, 0.3, 0.49, 0.8, 5.0]))
+    F, T = rng.uniform(-300, 700), rng.uniform(-250, 250)
+    assert flt.apply(own, F, T, others, (0.1, 0.0)) == flt.filter(own, F, T, flt.obstacles(others, (0.1, 0.0)))
+
+
+def test_the_screen_lets_the_usual_tick_through_without_obstacles():
+    """Hulls 10 m and more away moving with the boat: nothing to compute, the law's output as it is."""
+    own = Own(0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    others = {j: (Obstacle(-10.0 * j, 5.0, 1.0, 0.0, 0.0, 0.0), 0.05) for j in range(2, 8)}
+    calls = []
+    flt.obstacles = lambda *a: calls.append(a) or {}
+    assert flt.apply(own, 150.0, 10.0, others, (0.0, 0.0)) == (150.0, 10.0, (), False)
+    assert calls == []

@@ -257,7 +257,7 @@ class BoatController:
             self.failsafe.mode, self.failsafe.reason = NEUTRAL, "law output not finite: neutral thrust"
         F, T, safe = res.F, res.T, None
         if self.safety is not None and others:
-            safe = self.safety.filter(body, F, T, self.safety.obstacles(others, (drift.cx, drift.cy)), drift)
+            safe = self.safety.apply(body, F, T, others, (drift.cx, drift.cy), drift)
             F, T = safe.F, safe.T
         mix = self.mixer.to_commands(F, T, body.u) if self._rudder else self.mixer.to_commands(F, T)
         if not math.isfinite(th + vx + vy + r):   # a diverged boat: NaN to its followers (they go neutral)

@@ -208,6 +208,40 @@ class SafetyFilter:
             out[j] = quiet_obstacle(last, age, self.stale_after_s, self.members.get(j, self.vessel), current, self.cfg)
         return out
 
+    def apply(self, own: Own, F: float, T: float, others: Mapping[int, tuple], current: tuple[float, float],
+              drift: Drift = NO_DRIFT) -> SafetyResult:
+        """``filter`` against ``obstacles(others, current)``, with a screen first: the usual tick has every hull
+        far enough for its barrier to hold whatever the law asks, and then costs no obstacle at all.
+
+        A fresh hull at distance rho from p, closing at most W = |p' - v_j|, pushing at most A = |a_j|, cannot
+        bind when rho - R >= (W + (a_b + A + Z) / gamma)^2 / (2 a_b), Z = |z_law|: with rho' >= -W and the
+        tangential term >= 0, (C)'s beta <= -gamma room + gamma W + a_b W / room + A, and room >= W + (a_b + A
+        + Z) / gamma makes that <= -Z <= n . z_law. If every hull passes (and none is quiet) the output is the
+        law's; otherwise the full filter runs on every hull, so the result is exactly ``filter``'s."""
+        if not others or not (math.isfinite(F) and math.isfinite(T)):
+            return SafetyResult(F, T)
+        p, cfg = self.vessel, self.cfg
+        k = point_kinematics(own, p, self.d, drift)
+        g1, g2 = 1.0 / p.m11, self.d / p.m33
+        zx = k.bx + k.c * g1 * F - k.s * g2 * T
+        zy = k.by + k.s * g1 * F + k.c * g2 * T
+        slack = (cfg.brake_accel + math.hypot(zx, zy)) / cfg.gamma
+        stale, radius, two_ab = self.stale_after_s, self.radius, 2.0 * cfg.brake_accel
+        for j, (last, age) in others.items():
+            if j in self.stands_on and age <= stale or last is None:
+                continue
+            if not 0.0 <= age <= stale:
+                break
+            ox, oy = last.x + last.vx * age, last.y + last.vy * age     # the drift of a fresh state's age is
+            vx, vy = last.vx + last.ax * age, last.vy + last.ay * age   # quiet_obstacle's, to second order
+            room = math.hypot(k.pvx - vx, k.pvy - vy) + math.hypot(last.ax, last.ay) / cfg.gamma + slack
+            reach = radius + 0.5 * abs(last.ax * age * age) + 0.5 * abs(last.ay * age * age) + room * room / two_ab
+            if not (math.hypot(k.px - ox, k.py - oy) >= reach):     # NaN fails too: the full filter decides
+                break
+        else:
+            return SafetyResult(F, T)
+        return self.filter(own, F, T, self.obstacles(others, current), drift)
+
     def filter(self, own: Own, F: float, T: float, obstacles: Mapping[int, Obstacle],
                drift: Drift = NO_DRIFT) -> SafetyResult:
         """The law's (F, T) made safe against ``obstacles`` (module docstring); unchanged when no (C) binds."""
