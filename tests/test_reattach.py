@@ -93,10 +93,11 @@ def test_an_ll_boat_reattaches_to_the_lost_boats_neighbours_with_the_best_geomet
     f = seed6.formation
     ctrl = BoatController(seed6.boat(5), f, 0.0, 1.0, reattach=True)
     places = f.slots("rectangle")
-    views = {j: (_neighbour(*places[j]), "fresh") for j in (1, 2, 4)}
-    views[3] = (None, "lost")
+    views = {j: (_neighbour(*places[j]), "fresh") for j in (1, 2, 3, 4)}
     px, py = places[5][0] + 1.0, places[5][1]
     m = Measurement(places[5][0], places[5][1], 0.0, 1.0, 0.0, 0.0)
+    assert ctrl.step(4.95, m, views).mode == "none"      # flying its own law: what follows is a loss
+    views[3] = (None, "lost")
     out = ctrl.step(5.0, m, views)
     assert out.mode == REATTACHED and "l-l to" in out.reason
     sines = {}
@@ -180,3 +181,20 @@ def test_a_bad_reattach_list_is_a_named_error(bad, why):
     with pytest.raises(ConfigError) as err:
         scenario_from_dict(data, "fleet.yaml")
     assert "boats[4].reattach" in str(err.value) and why in str(err.value)
+
+
+def test_a_boat_that_starts_before_its_neighbours_are_heard_does_not_blend(seed6):
+    """Daemons start one by one: boat 3 (l-l to 1 and 2) ticking before boat 2 is heard flies l-psi to 1 at
+    its slot at once, and takes its own law at once when 2 appears; only a loss after that blends."""
+    f = seed6.formation
+    places = f.slots("rectangle")
+    ctrl = BoatController(seed6.boat(3), f, 0.0, 1.0, reattach=True)
+    m = Measurement(places[3][0], places[3][1], 0.0, 1.0, 0.0, 0.0)
+    out = ctrl.step(1.0, m, {1: (_neighbour(*places[1]), "fresh"), 2: (None, "lost")})
+    assert out.mode == REATTACHED and ctrl.attachment.neighbours == (1,) and ctrl.attachment.over == 0.0
+    both = {1: (_neighbour(*places[1]), "fresh"), 2: (_neighbour(*places[2]), "fresh")}
+    out = ctrl.step(1.05, m, both)
+    assert out.mode == "none" and ctrl.attachment is None
+    # boat 2 lost now (a loss, not a start): the stand-in is blended to
+    out = ctrl.step(1.10, m, {1: both[1], 2: (None, "lost")})
+    assert out.mode == REATTACHED and ctrl.attachment.over >= 5.0

@@ -30,8 +30,9 @@ neighbour it kept when none is. The switch blends from the outputs the boat had 
 with the quintic smoothstep of a shape change, over ``AUTO_OVER_FACTOR`` times the largest change divided
 by the leader's speed (at least ``AUTO_OVER_MIN``): mode ``reattached``. When the lost boat is back the
 boat rejoins its own neighbours through the same blend (mode ``rejoining``), then ``none``. A boat that was
-holding its heading (nobody to fly to, or a start before any neighbour is heard) holds no geometry to
-blend from: it flies its law at once, as the plain failsafe does.
+holding its heading (nobody to fly to), or a boat whose own neighbours have not all been heard yet since
+it started (the daemons start one by one), holds no geometry to blend from: it flies its law at once, as
+the plain failsafe does.
 """
 
 from __future__ import annotations
@@ -230,6 +231,7 @@ class BoatController:
         self.safety = None if self.virtual else safety
         self.reattach = reattach and boat.law in ("lpsi", "ll")
         self.attachment: Attachment | None = None
+        self._flown_own = False   # re-attachment: have all its own neighbours been usable once (no blend before)
         self.epoch = 0
 
     # ---- one tick ------------------------------------------------------------------------------------
@@ -315,7 +317,9 @@ class BoatController:
         a = self.attachment
         flying = (a.law, a.neighbours) if a is not None else ((b.law, tuple(b.neighbours)) if fs.mode != HOLD_HEADING
                                                                 else None)
-        if flying is None:   # back from holding the heading (or a start with nobody heard): the law at once
+        fresh_start = not self._flown_own      # its own neighbours not all heard yet since the start
+        self._flown_own = self._flown_own or original
+        if flying is None or fresh_start:   # from holding the heading, or a start: the law at once
             a = self.attachment = None if original else Attachment(law, nbs, side, t, (0.0, 0.0), 0.0)
         elif flying != (law, nbs):   # from one set of neighbours to another: blend from where the boat is
             y0 = measured_outputs(own, b.d, law, states)
