@@ -138,6 +138,12 @@ def _parser() -> argparse.ArgumentParser:
     router.add_argument("--name", help="fleet name (default: the fleet file's `fleet:`)")
     router.add_argument("--listen", action="append", default=[], required=True,
                         help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    router.add_argument("--credentials", type=Path, metavar="DIR",
+                        help="the folder of `usvctl keys bus` (default: the fleet file's zenoh.auth.credentials_dir): "
+                             "authenticate the members with its bus-users.txt and enforce the fleet's access control")
+    router.add_argument("--no-acl", action="store_true",
+                        help="authenticate but do not enforce the fleet's access control (any member may publish "
+                             "anything)")
 
     ev = sub.add_parser("evaluate", help="judge a networked run from a SITL or field trace.csv",
                         description="Compute metrics.json, trace.csv and figures from the trace of a real run "
@@ -171,7 +177,7 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--to", dest="t_to", type=float, metavar="S", help="end of the span used [s of the trace's t]")
     ident.add_argument("--out", type=Path, metavar="VESSEL.yaml", help="write the vessel: YAML here (default: to stdout, after the table)")
 
-    keys = sub.add_parser("keys", help="the fleet's MAVLink 2 signing keys: make them, install them on the autopilots",
+    keys = sub.add_parser("keys", help="the fleet's MAVLink 2 signing keys (make, install) and bus credentials",
                           description="MAVLink 2 signing between each daemon and its autopilot, as ArduPilot does it. "
                                       "Key files hold 32 bytes as 64 hex characters, mode 0600; one readable by "
                                       "the group or others is refused. No key is ever printed or logged.")
@@ -183,6 +189,15 @@ def _parser() -> argparse.ArgumentParser:
     ksig.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the key files (made 0700)")
     ksig.add_argument("--force", action="store_true", help="replace existing key files (the boats keyed with them "
                                                             "refuse their daemons until the new keys are installed)")
+    kbus = keys_sub.add_parser("bus", help="a username and password per member of the Zenoh bus (each boat, the "
+                                           "ground), the routers' dictionary and the fleet's access control",
+                               description="Write DIR/boat<ID>.cred for every boat of the fleet (virtual leaders "
+                                           "too), DIR/ground.cred and the routers' dictionary DIR/bus-users.txt, "
+                                           "each mode 0600, and DIR/acl.json5. No password is ever printed.")
+    kbus.add_argument("--fleet", type=Path, required=True, help="fleet YAML")
+    kbus.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the files (made 0700)")
+    kbus.add_argument("--force", action="store_true", help="replace existing files (every member and router then "
+                                                            "needs the new ones)")
     kins = keys_sub.add_parser("install", help="send a boat's key to its autopilot (SETUP_SIGNING) and check it "
                                                "signs with it",
                                description="Send the boat's key (its fleet-file mavlink_signing key file) to its "
@@ -441,7 +456,9 @@ def cmd_formation_plan(args) -> int:
 
 def cmd_router(args) -> int:
     from usvctl.config import deploy
-    from usvctl.config.bus import BusConfig
+    from usvctl.config.bus import BusConfig, router_auth
+    from usvctl.config.bus_acl import fleet_acl
+    from usvctl.config.bus_credentials import read_dictionary
     from usvctl.service.router import run_router
 
     section, base, name = {}, None, args.name
@@ -451,9 +468,20 @@ def cmd_router(args) -> int:
         base = args.fleet.parent
         name = name or deploy.fleet_name(sc)
     section.update(mode="router", listen=args.listen)
+    if args.credentials is not None:
+        section["auth"] = {"credentials_dir": str(args.credentials.resolve())}
+    section["auth"] = router_auth(section.get("auth"))
+    if section["auth"] is None:
+        section.pop("auth")
     cfg = BusConfig.from_mapping(section, str(args.fleet or "command line") + ": zenoh", fleet=name or "fleet",
                                  base_dir=base)
-    return run_router(cfg)
+    acl = None
+    if cfg.auth is not None and cfg.auth["dictionary_file"] is not None and not args.no_acl:
+        if not args.fleet:
+            raise ValueError("--credentials: the access control is generated from the fleet file: give --fleet "
+                             "(or --no-acl)")
+        acl = fleet_acl(cfg.fleet, [b.id for b in sc.boats], read_dictionary(cfg.auth["dictionary_file"]))
+    return run_router(cfg, access_control=acl)
 
 
 def cmd_identify(args) -> int:
@@ -488,6 +516,10 @@ def cmd_fleet(args) -> int:
 def cmd_keys(args) -> int:
     from usvctl.service import keys
 
+    if args.keys_command == "bus":
+        from usvctl.service.bus_keys import bus_report, make_bus_credentials
+        print(bus_report(make_bus_credentials(load_scenario(args.fleet), args.out, replace=args.force), args.fleet))
+        return 0
     if args.keys_command == "signing":
         sc = load_scenario(args.fleet) if args.fleet else None
         made = keys.make_signing_keys(args.out, keys.boats_of(sc, args.boats), replace=args.force)

@@ -73,7 +73,7 @@ def zenoh_config(config: BusConfig, mode: str | None = None) -> zenoh.Config:
     return c
 
 
-def _open(config: BusConfig, mode: str | None = None) -> zenoh.Session:
+def _open(config: BusConfig, mode: str | None = None, access_control: Mapping | None = None) -> zenoh.Session:
     global _log_ready
     with _log_once:
         if not _log_ready:
@@ -82,15 +82,19 @@ def _open(config: BusConfig, mode: str | None = None) -> zenoh.Session:
             except Exception:  # noqa: BLE001 - logging is a nicety
                 pass
             _log_ready = True
-    return zenoh.open(zenoh_config(config, mode))
+    c = zenoh_config(config, mode)
+    if access_control is not None:
+        c.insert_json5("access_control", json.dumps(dict(access_control)))
+    return zenoh.open(c)
 
 
-def open_router(config: BusConfig) -> zenoh.Session:
+def open_router(config: BusConfig, access_control: Mapping | None = None) -> zenoh.Session:
     """A Zenoh session in router mode listening on ``config.listen`` (TLS, auth and lease of the config):
-    the router for client-mode members, instead of zenohd. Close it when done (a context manager)."""
+    the router for client-mode members, instead of zenohd. ``access_control``: the Zenoh section it enforces
+    on its clients (``usvctl.config.bus_acl.fleet_acl``). Close it when done (a context manager)."""
     if not config.listen:
         raise ValueError("listen: a router needs at least one listen endpoint")
-    return _open(config, mode="router")
+    return _open(config, mode="router", access_control=access_control)
 
 
 def _drain(channel_owner) -> list:

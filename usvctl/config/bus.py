@@ -11,6 +11,11 @@
       accel_filter_s: 0.1
       tls: {root_ca: ca.pem, certificate: boat2.pem, private_key: boat2.key, mutual: true, verify_name: true}
       auth: {user: boat2, password: ..., dictionary_file: fleet-users.txt}
+      # or, from `usvctl keys bus --out keys/bus`: each member reads its own keys/bus/boat<K>.cred (the ground
+      # tools ground.cred), `usvctl router` the dictionary keys/bus/bus-users.txt and enforces the fleet's access
+      # control (usvctl.config.bus_acl)
+      auth: {credentials_dir: keys/bus}        # or credentials_file: keys/bus/boat2.cred
+      max_clock_skew_s: 5.0      # states stamped further than this from the receiver's clock are dropped
 
 The structure is checked by ``usvctl.config.schema.ZENOH``; this module adds what needs several keys
 (a client connects and does not listen, a router listens, tls endpoints need the tls section, lost
@@ -37,7 +42,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-from usvctl.config import schema
+from usvctl.config import bus_credentials, schema
 
 
 def _file(v: str, name: str, base_dir: Path | None) -> str:
@@ -61,13 +66,65 @@ def _tls(m: Mapping | None, base_dir: Path | None) -> dict | None:
     return out
 
 
-def _auth(m: Mapping | None, base_dir: Path | None) -> dict | None:
+def _path(v: str, base_dir: Path | None) -> Path:
+    p = Path(os.path.expanduser(v))
+    return base_dir / p if base_dir is not None and not p.is_absolute() else p
+
+
+def _auth(m: Mapping | None, base_dir: Path | None, member: int | None) -> dict | None:
+    """The auth section normalised: the member's credentials read from its file (``credentials_file``, or
+    ``credentials_dir``/boat<K>.cred, ground.cred for ``member`` None), files checked to exist and to be
+    reachable by their owner only (``usvctl.config.bus_credentials``)."""
     if m is None:
         return None
     out = {"user": m.get("user"), "password": m.get("password"), "dictionary_file": None}
+    cred = None
+    if m.get("credentials_file") is not None:
+        cred = ("auth.credentials_file", _path(m["credentials_file"], base_dir))
+    elif m.get("credentials_dir") is not None:
+        cred = ("auth.credentials_dir", _path(m["credentials_dir"], base_dir) / bus_credentials.credential_name(member))
+    if cred is not None:
+        if out["user"] is not None:
+            raise ValueError(f"{cred[0]}: give the credentials in a file or as user/password, not both")
+        try:
+            out["user"], out["password"] = bus_credentials.read_credentials(cred[1])
+        except bus_credentials.CredentialFileError as err:
+            raise ValueError(f"{cred[0]}: {err}") from None
     if m.get("dictionary_file") is not None:
         out["dictionary_file"] = _file(m["dictionary_file"], "auth.dictionary_file", base_dir)
+        try:
+            bus_credentials.read_dictionary(out["dictionary_file"])
+        except bus_credentials.CredentialFileError as err:
+            raise ValueError(f"auth.dictionary_file: {err}") from None
     return out
+
+
+def router_auth(m: Mapping | None) -> dict | None:
+    """A router's auth section from the fleet's: the dictionary of ``credentials_dir`` (``usvctl keys bus``'s
+    ``bus-users.txt``) or ``dictionary_file``; a router authenticates the members and is none of them."""
+    if not m:
+        return None
+    if m.get("dictionary_file") is not None:
+        return {"dictionary_file": m["dictionary_file"]}
+    if m.get("credentials_dir") is not None:
+        return {"dictionary_file": str(Path(m["credentials_dir"]) / bus_credentials.DICTIONARY_NAME)}
+    return None
+
+
+def absolute_auth_files(data, folder: str | os.PathLike) -> None:
+    """Make the credential paths of a parsed fleet file's ``zenoh: auth:`` sections (the fleet's and each
+    boat's) absolute, relative ones taken from ``folder`` (the file's), in place, as
+    ``signing.absolute_key_files`` does for the MAVLink keys."""
+    if not isinstance(data, dict):
+        return
+    sections = [data.get("zenoh")] + [b.get("zenoh") for b in data.get("boats") or [] if isinstance(b, dict)]
+    for z in sections:
+        auth = z.get("auth") if isinstance(z, dict) else None
+        if not isinstance(auth, dict):
+            continue
+        for k in ("credentials_file", "credentials_dir", "dictionary_file"):
+            if isinstance(auth.get(k), str) and auth[k]:
+                auth[k] = str(_path(auth[k], Path(folder).resolve()))
 
 
 @dataclass(frozen=True)
@@ -114,9 +171,10 @@ class BusConfig:
 
     @classmethod
     def from_mapping(cls, m: Mapping | None, where: str, *, fleet: str | None = None,
-                     base_dir: str | os.PathLike | None = None) -> BusConfig:
+                     base_dir: str | os.PathLike | None = None, member: int | None = None) -> BusConfig:
         """A config from a ``zenoh:`` section. ``fleet`` (if given) overrides the mapping's ``fleet`` key;
-        ``base_dir`` resolves relative certificate and dictionary paths. ``ValueError``
+        ``base_dir`` resolves relative certificate and dictionary paths; ``member`` is the boat whose
+        credentials ``auth.credentials_dir`` gives (None: the ground station's). ``ValueError``
         ``"<where>: <field>: <problem>"`` on bad input."""
         m = {} if m is None else m
         if not isinstance(m, Mapping):
@@ -135,7 +193,7 @@ class BusConfig:
                 raise ValueError("fleet: required")
             base = Path(base_dir) if base_dir is not None else None
             kw["tls"] = _tls(kw.get("tls"), base)
-            kw["auth"] = _auth(kw.get("auth"), base)
+            kw["auth"] = _auth(kw.get("auth"), base, member)
             return cls(**kw)
         except ValueError as e:
             raise ValueError(f"{where}: {e}") from None

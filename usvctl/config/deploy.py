@@ -91,7 +91,7 @@ def bus_config(sc: Scenario, boat_id: int | None) -> BusConfig:
         merged.update(boat_raw(sc, boat_id).get("zenoh", {}))
         where = f"boats[id={boat_id}].zenoh"
     try:
-        return BusConfig.from_mapping(merged, where=f"{sc.source}: {where}", fleet=fleet_name(sc))
+        return BusConfig.from_mapping(merged, where=f"{sc.source}: {where}", fleet=fleet_name(sc), member=boat_id)
     except ValueError as exc:
         raise ConfigError(sc.source, where, str(exc).split(": ", 2)[-1]) from None
 

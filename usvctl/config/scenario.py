@@ -14,7 +14,7 @@ from pathlib import Path
 
 import yaml
 
-from usvctl.config import schema, signing
+from usvctl.config import bus, schema, signing
 from usvctl.core.formation import (LAWS_ROOT, Formation, FormationError, Member, ShapeChange, _circle_intersection,
                                    auto_over, topological_order, values_from_place)
 from usvctl.core.environment import Environment
@@ -162,6 +162,7 @@ def load_scenario(path: str | Path) -> Scenario:
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ConfigError(str(path), where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
     signing.absolute_key_files(data, path.parent)   # key files relative to this file, wherever raw is copied to
+    bus.absolute_auth_files(data, path.parent)      # the same for the bus's credential files
     return scenario_from_dict(data, str(path))
 
 

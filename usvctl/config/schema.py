@@ -96,7 +96,10 @@ TLS = _obj({"root_ca": _text, "certificate": _text, "private_key": _text, "mutua
            ("root_ca",), dependentRequired={"certificate": ["private_key"], "private_key": ["certificate"]},
            **{"if": {"properties": {"mutual": {"const": True}}, "required": ["mutual"]},
               "then": {"required": ["certificate"]}})
-AUTH = _obj({"user": _text, "password": _text, "dictionary_file": _text}, minProperties=1,
+# user/password inline, or a member's own credential file, or the folder of ``usvctl keys bus`` (the member's file
+# by its id, and the routers' dictionary); dictionary_file: the users a node that accepts connections knows
+AUTH = _obj({"user": _text, "password": _text, "dictionary_file": _text, "credentials_file": _text,
+             "credentials_dir": _text}, minProperties=1,
             dependentRequired={"user": ["password"], "password": ["user"]})
 ZENOH = _obj({
     "fleet": FLEET_NAME, "mode": {"enum": ["peer", "client", "router"]}, "listen": _endpoints, "connect": _endpoints,
