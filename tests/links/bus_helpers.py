@@ -150,4 +150,5 @@ def make_pki(d: Path) -> Path:
     _make_ca(d, "rogue-ca")
     _make_node(d, "rogue", "rogue-ca")
     (d / "users.txt").write_text("boat1:s3cret-1\nboat2:s3cret-2\n")
+    (d / "users.txt").chmod(0o600)          # a dictionary the group or others can read is refused
     return d
