@@ -188,3 +188,66 @@ def test_the_report_names_status_age_token_seq_and_epoch():
                       "accel": "sent"}
     assert r["3"] == {"status": LOST, "age": None, "token": True, "seq": None, "epoch": None, "accel": None}
     assert t.report(math.nan)["2"]["status"] == LOST                        # no clock yet: nothing usable
+
+
+# ---- clock window (zenoh.max_clock_skew_s) ----------------------------------------------------------------
+def skewed(window=5.0, ids=(2, 3)) -> NeighbourTable:
+    t = NeighbourTable(ids, TAG, stale_after_s=STALE_S, lost_after_s=LOST_S, accel_filter_s=TAU,
+                       max_clock_skew_s=window)
+    for n in ids:
+        t.on_alive(n, True)
+    return t
+
+
+@pytest.mark.parametrize("offset, taken", [
+    (0.0, True), (5.0, True), (-5.0, True),            # the window's edges are inside
+    (5.001, False), (-5.001, False), (3600.0, False), (-86400.0, False), (math.inf, False),
+])
+def test_a_state_stamped_outside_the_window_of_the_receivers_clock_is_dropped_and_counted(offset, taken):
+    t = skewed()
+    assert t.on_state(state(seq=0, stamp=1000.0 + offset), now=1000.0) is taken
+    assert t.counters["dropped_skew"] == (0 if taken else 1)
+    assert t.counters["received"] == (1 if taken else 0)
+    assert t.counters["dropped_old"] == 0 and t.counters["seq_gaps"] == 0
+    if not taken:
+        assert "beyond the window of 5 s" in t.last_drop and t.last_state(2) is None
+        assert t.neighbour(2, 1000.0) == (None, LOST)
+
+
+def test_a_skewed_state_leaves_the_newest_and_its_sequence_alone():
+    t = skewed()
+    assert t.on_state(state(seq=10, stamp=100.0, x=1.0), now=100.0)
+    assert not t.on_state(state(seq=11, stamp=200.0, x=2.0), now=100.1)   # a clock far ahead
+    assert t.on_state(state(seq=11, stamp=100.1, x=3.0), now=100.1)
+    assert t.last_state(2).x == 3.0 and t.counters["seq_gaps"] == 0       # the skewed one was not a loss
+    assert t.counters == {**t.counters, "received": 2, "dropped_skew": 1, "dropped_old": 0}
+
+
+def test_a_recording_replayed_after_a_fresh_start_is_dropped_by_the_window():
+    """After its token goes the next state is taken whatever its stamp (a restart), but not a recorded one from
+    further back than the window; the ordering by stamp keeps out a replay while the neighbour lives."""
+    t = skewed()
+    recorded = [state(seq=i, stamp=100.0 + 0.05 * i, x=float(i)) for i in range(5)]
+    for s in recorded:
+        assert t.on_state(s, now=s.stamp)
+    assert all(not t.on_state(s, now=101.0) for s in recorded)            # replayed while it lives: old stamps
+    assert t.counters["dropped_old"] == 5 and t.counters["dropped_skew"] == 0
+    t.on_alive(2, False)
+    t.on_alive(2, True)
+    assert not t.on_state(recorded[0], now=160.0)                         # a minute later: outside the window
+    assert t.counters["dropped_skew"] == 1
+    assert t.on_state(state(seq=0, stamp=159.9, x=9.0), now=160.0)        # the restarted daemon's own
+    assert t.last_state(2).x == 9.0
+
+
+def test_without_a_clock_or_a_window_nothing_is_dropped_for_skew():
+    for t, now in ((skewed(), None), (skewed(), math.nan), (table(), 0.0)):
+        assert t.on_state(state(seq=0, stamp=1e6), now=now)
+        assert t.counters["dropped_skew"] == 0
+
+
+def test_on_payload_checks_the_window_too():
+    t = skewed(window=1.0)
+    assert not t.on_payload(2, encode(state(seq=0, stamp=50.0), TAG), now=100.0)
+    assert t.on_payload(2, encode(state(seq=1, stamp=99.5), TAG), now=100.0)
+    assert t.counters["dropped_skew"] == 1 and t.counters["received"] == 1

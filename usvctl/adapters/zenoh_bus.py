@@ -279,7 +279,8 @@ class Bus(FleetLink):
     subscribes to exactly its neighbours' states and tokens and to formation commands, answers
     formation queries. Use from one thread (the owner's loop)."""
 
-    def __init__(self, config: BusConfig, boat: int, neighbours: Iterable[int], hulls: Iterable[int] = ()):
+    def __init__(self, config: BusConfig, boat: int, neighbours: Iterable[int], hulls: Iterable[int] = (),
+                 clock: Callable[[], float] | None = None):
         if not isinstance(boat, int) or isinstance(boat, bool) or not 0 <= boat <= 255:
             raise ValueError(f"boat: must be an id 0..255, got {boat!r}")
         nbs = []
@@ -292,12 +293,13 @@ class Bus(FleetLink):
                 nbs.append(n)
         self.boat = boat
         self.neighbour_ids: tuple[int, ...] = tuple(nbs)
+        self.clock = clock      # the receiver's fleet clock: states stamped beyond max_clock_skew_s are dropped
         self.table = NeighbourTable(nbs, fleet_tag(config.fleet), config.stale_after_s, config.lost_after_s,
-                                    config.accel_filter_s)
+                                    config.accel_filter_s, config.max_clock_skew_s)
         # hulls relayed for boats whose daemons are lost (``usvctl relay --hull``): obstacles only, no token
         self.hull_ids = tuple(h for h in dict.fromkeys(hulls) if h != boat)
         self.hulls = NeighbourTable(self.hull_ids, fleet_tag(config.fleet), config.stale_after_s, config.lost_after_s,
-                                    config.accel_filter_s)
+                                    config.accel_filter_s, config.max_clock_skew_s)
         for h in self.hull_ids:
             self.hulls.on_alive(h, True)
         self._hull_subs: list[tuple[int, Any]] = []
@@ -340,12 +342,13 @@ class Bus(FleetLink):
         for n, sub in self._alive_subs:
             for sample in _drain(sub):
                 self.table.on_alive(n, sample.kind == zenoh.SampleKind.PUT)
+        now = self.clock() if self.clock is not None else None
         for n, sub in self._state_subs:
             for sample in _drain(sub):
-                self.table.on_payload(n, sample.payload.to_bytes())
+                self.table.on_payload(n, sample.payload.to_bytes(), now)
         for h, sub in self._hull_subs:
             for sample in _drain(sub):
-                self.hulls.on_payload(h, sample.payload.to_bytes())
+                self.hulls.on_payload(h, sample.payload.to_bytes(), now)
         for sample in _drain(self._formation_sub):
             try:
                 cmd = parse_formation_command(loads(sample.payload.to_bytes()))

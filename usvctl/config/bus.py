@@ -142,6 +142,7 @@ class BusConfig:
     stale_after_s: float = 0.5
     lost_after_s: float = 3.0
     accel_filter_s: float = 0.1
+    max_clock_skew_s: float = 5.0
     tls: dict | None = None
     auth: dict | None = field(default=None, repr=False)  # holds a password: kept out of repr
 

@@ -104,7 +104,8 @@ AUTH = _obj({"user": _text, "password": _text, "dictionary_file": _text, "creden
 ZENOH = _obj({
     "fleet": FLEET_NAME, "mode": {"enum": ["peer", "client", "router"]}, "listen": _endpoints, "connect": _endpoints,
     "lease_s": {"type": "number", "minimum": 0.001}, "keep_alive": {"type": "integer", "minimum": 1},
-    "stale_after_s": _pos, "lost_after_s": _pos, "accel_filter_s": _nonneg, "tls": TLS, "auth": AUTH,
+    "stale_after_s": _pos, "lost_after_s": _pos, "accel_filter_s": _nonneg, "max_clock_skew_s": _pos,
+    "tls": TLS, "auth": AUTH,
 })
 BOAT_ZENOH = _obj({"listen": _endpoints, "connect": _endpoints, "tls": TLS, "auth": AUTH})
 

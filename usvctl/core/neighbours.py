@@ -16,8 +16,15 @@ filtered with time constant ``accel_filter_s`` (0 = raw differences), restarted 
 than ``stale_after_s`` (and not from two states less than a millisecond apart). When a token goes, the next state starts afresh (a restarted daemon may restart
 its sequence and its clock).
 
+Clock window (``max_clock_skew_s``, None for none): a state handed in with the receiver's clock (``now`` of
+``on_payload`` / ``on_state``, fleet time) whose stamp is further than that from it, ahead or behind, is dropped
+(``dropped_skew``), also the first state after a fresh start: a recorded state replayed later, or a clock far
+off, is never taken. With the ordering by stamp this is the replay guard: a replayed state carries its old
+stamp (a sequence number that goes backwards is not dropped by itself: a restarted relay, which has no token,
+restarts it). Without a ``now`` (or a non-finite one) the window is not checked.
+
 Counters (``counters``): received, dropped_malformed, dropped_version, dropped_foreign, dropped_old,
-seq_gaps (states missed, from the sequence numbers), liveliness_events. ``last_drop`` holds the reason
+dropped_skew, seq_gaps (states missed, from the sequence numbers), liveliness_events. ``last_drop`` holds the reason
 of the latest drop. Nothing here raises on bad input.
 """
 
@@ -33,7 +40,7 @@ FRESH, STALE, LOST = "fresh", "stale", "lost"
 MIN_ESTIMATE_DT_S = 1e-3    # two states closer than this in time give no acceleration estimate (a divided
 #                             difference over a subnormal stamp step would overflow)
 TABLE_COUNTERS = ("received", "dropped_malformed", "dropped_version", "dropped_foreign", "dropped_old",
-                  "seq_gaps", "liveliness_events")
+                  "dropped_skew", "seq_gaps", "liveliness_events")
 
 
 class _Track:
@@ -60,8 +67,9 @@ class NeighbourTable:
     """States and tokens of the boats ``ids``, as they arrive; freshness at any ``now``."""
 
     def __init__(self, ids: Iterable[int], fleet_tag: int, stale_after_s: float = 0.5,
-                 lost_after_s: float = 3.0, accel_filter_s: float = 0.1):
+                 lost_after_s: float = 3.0, accel_filter_s: float = 0.1, max_clock_skew_s: float | None = None):
         self.ids = tuple(dict.fromkeys(ids))
+        self.max_clock_skew_s = max_clock_skew_s
         self.fleet_tag = fleet_tag
         self.stale_after_s, self.lost_after_s, self.accel_filter_s = stale_after_s, lost_after_s, accel_filter_s
         self._tracks = {n: _Track() for n in self.ids}
@@ -85,8 +93,9 @@ class NeighbourTable:
             t.est = None
         self.counters["liveliness_events"] += 1
 
-    def on_payload(self, boat: int, payload: bytes) -> bool:
-        """Decode a payload received on ``boat``'s state key and take it; True if accepted."""
+    def on_payload(self, boat: int, payload: bytes, now: float | None = None) -> bool:
+        """Decode a payload received on ``boat``'s state key and take it (``now``: the receiver's clock, for the
+        window); True if accepted."""
         try:
             s = decode(payload, self.fleet_tag)
             if s.boat != boat:
@@ -94,13 +103,19 @@ class NeighbourTable:
         except ValueError as e:
             self._drop(getattr(e, "counter", "dropped_malformed"), f"state from boat {boat}: {e}")
             return False
-        return self.on_state(s)
+        return self.on_state(s, now)
 
-    def on_state(self, s: NeighbourState) -> bool:
-        """Take a decoded state; True if accepted (not older than the newest one)."""
+    def on_state(self, s: NeighbourState, now: float | None = None) -> bool:
+        """Take a decoded state; True if accepted (within the clock window of ``now``, not older than the newest
+        one)."""
         track = self._tracks.get(s.boat)
         if track is None:
             self._drop("dropped_foreign", f"state from boat {s.boat}, which is not a neighbour")
+            return False
+        w = self.max_clock_skew_s
+        if w is not None and now is not None and math.isfinite(now) and not abs(s.stamp - now) <= w:
+            self._drop("dropped_skew", f"state from boat {s.boat}: stamp {s.stamp} is {s.stamp - now:+.3f} s from "
+                                       f"this clock, beyond the window of {w:g} s")
             return False
         prev = track.state
         if track.last_seq is not None:

@@ -125,7 +125,7 @@ class BoatDaemon:
     def run(self) -> int:
         """Run until SIGTERM / SIGINT (or ``stop`` is set); returns the exit status."""
         stop_on_signals(self.stop)
-        with Bus(self.bus_cfg, self.boat.id, self.members, self.hulls) as bus:
+        with Bus(self.bus_cfg, self.boat.id, self.members, self.hulls, clock=lambda: self.link.tm.fleet_time() if self.link else math.nan) as bus:
             self.bus = bus
             bus.serve_formation(self.controller.formation_doc)
             try:
