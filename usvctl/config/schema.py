@@ -96,12 +96,16 @@ TLS = _obj({"root_ca": _text, "certificate": _text, "private_key": _text, "mutua
            ("root_ca",), dependentRequired={"certificate": ["private_key"], "private_key": ["certificate"]},
            **{"if": {"properties": {"mutual": {"const": True}}, "required": ["mutual"]},
               "then": {"required": ["certificate"]}})
-AUTH = _obj({"user": _text, "password": _text, "dictionary_file": _text}, minProperties=1,
+# user/password inline, or a member's own credential file, or the folder of ``usvctl keys bus`` (the member's file
+# by its id, and the routers' dictionary); dictionary_file: the users a node that accepts connections knows
+AUTH = _obj({"user": _text, "password": _text, "dictionary_file": _text, "credentials_file": _text,
+             "credentials_dir": _text}, minProperties=1,
             dependentRequired={"user": ["password"], "password": ["user"]})
 ZENOH = _obj({
     "fleet": FLEET_NAME, "mode": {"enum": ["peer", "client", "router"]}, "listen": _endpoints, "connect": _endpoints,
     "lease_s": {"type": "number", "minimum": 0.001}, "keep_alive": {"type": "integer", "minimum": 1},
-    "stale_after_s": _pos, "lost_after_s": _pos, "accel_filter_s": _nonneg, "tls": TLS, "auth": AUTH,
+    "stale_after_s": _pos, "lost_after_s": _pos, "accel_filter_s": _nonneg, "max_clock_skew_s": _pos,
+    "tls": TLS, "auth": AUTH,
 })
 BOAT_ZENOH = _obj({"listen": _endpoints, "connect": _endpoints, "tls": TLS, "auth": AUTH})
 
