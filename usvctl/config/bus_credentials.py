@@ -19,8 +19,9 @@ from __future__ import annotations
 import os
 import re
 import secrets
-import stat
 from pathlib import Path
+
+from usvctl.config.secret_files import read_private, write_private
 
 GROUND = "ground"
 DICTIONARY_NAME = "bus-users.txt"
@@ -52,37 +53,15 @@ def new_password() -> str:
 def write_secret(path: str | os.PathLike, text: str, *, replace: bool = False) -> Path:
     """Write ``text`` to ``path``, mode 0600 from the moment it exists (whatever the umask); an existing file is
     refused (``FileExistsError``) unless ``replace``."""
-    p = Path(path)
-    flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if replace else os.O_EXCL) | getattr(os, "O_NOFOLLOW", 0)
-    fd = os.open(p, flags, 0o600)
-    try:
-        os.fchmod(fd, 0o600)
-        os.write(fd, text.encode("utf-8"))
-    finally:
-        os.close(fd)
-    return p
+    return write_private(path, text.encode("utf-8"), replace=replace)
 
 
 def read_secret(path: str | os.PathLike, what: str = "credential file") -> str:
     """The text of a secret file; ``CredentialFileError`` if it cannot be read, is not a regular file, or any of
     the mode bits 077 is set."""
     p = Path(path)
-    try:
-        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-    except OSError as err:
-        raise CredentialFileError(f"{p}: cannot read the bus {what}: {err.strerror or err}") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise CredentialFileError(f"{p}: the bus {what} is not a regular file")
-        mode = stat.S_IMODE(st.st_mode)
-        if mode & 0o077:
-            raise CredentialFileError(f"{p}: the bus {what} is accessible by its group or others (mode {mode:04o}); "
-                                      f"refusing to use it: chmod 600 {p} (and make new passwords if others may "
-                                      f"have read it)")
-        raw = os.read(fd, MAX_FILE_BYTES + 1)
-    finally:
-        os.close(fd)
+    raw = read_private(p, f"bus {what}", CredentialFileError, MAX_FILE_BYTES,
+                       "and make new passwords if others may have read it")
     if len(raw) > MAX_FILE_BYTES:
         raise CredentialFileError(f"{p}: the bus {what} is larger than {MAX_FILE_BYTES} bytes")
     try:

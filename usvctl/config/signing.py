@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import os
 import secrets
-import stat
 from pathlib import Path
+
+from usvctl.config.secret_files import read_private, write_private
 
 KEY_BYTES = 32
 KEY_HEX_CHARS = 2 * KEY_BYTES
@@ -52,15 +53,7 @@ def write_key(path: str | os.PathLike, key: bytes, *, replace: bool = False) -> 
     locks the boat's daemon out until the new key is installed too."""
     if len(key) != KEY_BYTES:
         raise ValueError(f"a signing key is {KEY_BYTES} bytes, got {len(key)}")
-    p = Path(path)
-    flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if replace else os.O_EXCL) | getattr(os, "O_NOFOLLOW", 0)
-    fd = os.open(p, flags, 0o600)
-    try:
-        os.fchmod(fd, 0o600)           # an existing file replaced keeps its old mode otherwise; the umask too
-        os.write(fd, key.hex().encode("ascii") + b"\n")
-    finally:
-        os.close(fd)
-    return p
+    return write_private(path, key.hex().encode("ascii") + b"\n", replace=replace)
 
 
 def read_key(path: str | os.PathLike) -> bytes:
@@ -68,21 +61,8 @@ def read_key(path: str | os.PathLike) -> bytes:
     group or others (any of the mode bits 077), or does not hold exactly 64 hex characters (surrounding
     whitespace allowed)."""
     p = Path(path)
-    try:
-        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-    except OSError as err:
-        raise KeyFileError(f"{p}: cannot read the signing key file: {err.strerror or err}") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise KeyFileError(f"{p}: the signing key file is not a regular file")
-        mode = stat.S_IMODE(st.st_mode)
-        if mode & 0o077:
-            raise KeyFileError(f"{p}: the signing key file is accessible by its group or others (mode {mode:04o}); "
-                               f"refusing to use it: chmod 600 {p} (and make a new key if others may have read it)")
-        raw = os.read(fd, 4 * KEY_HEX_CHARS + 1)
-    finally:
-        os.close(fd)
+    raw = read_private(p, "signing key file", KeyFileError, 4 * KEY_HEX_CHARS,
+                       "and make a new key if others may have read it")
     text = raw.strip()
     if len(text) != KEY_HEX_CHARS:
         raise KeyFileError(f"{p}: a signing key file holds {KEY_HEX_CHARS} hex characters, this one "

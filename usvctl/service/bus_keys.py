@@ -16,6 +16,7 @@ from pathlib import Path
 
 from usvctl.config import Scenario, deploy
 from usvctl.config.bus_acl import fleet_acl
+from usvctl.config.secret_files import private_folder
 from usvctl.config.bus_credentials import (
     DICTIONARY_NAME, credential_name, new_password, user_name, write_secret,
 )
@@ -27,13 +28,7 @@ ACL_NAME = "acl.json5"
 def make_bus_credentials(sc: Scenario, out: Path, *, replace: bool = False) -> dict:
     """The files of every member in ``out``; returns {"members": [(user, path)], "dictionary": path,
     "acl": path}. KeysError before writing any if one exists (and not ``replace``) or ``out`` cannot be made."""
-    out = Path(out)
-    try:
-        out.mkdir(mode=0o700, parents=True, exist_ok=True)
-    except OSError as err:
-        raise KeysError(f"{out}: cannot make the credentials folder: {err.strerror or err}") from None
-    if not out.is_dir():
-        raise KeysError(f"{out}: not a folder")
+    out = private_folder(out, "credentials folder", KeysError)
     boats = [b.id for b in sc.boats]
     members = [(user_name(b), out / credential_name(b)) for b in boats] + [(user_name(None), out / credential_name(None))]
     dictionary, acl = out / DICTIONARY_NAME, out / ACL_NAME

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from usvctl.adapters.mavlink import AutopilotLink, signed_with
 from usvctl.config import ConfigError, Scenario, deploy, signing
+from usvctl.config.secret_files import private_folder
 
 log = logging.getLogger("usvctl.keys")
 
@@ -52,13 +53,7 @@ def boats_of(sc: Scenario | None, boats: list[int] | None) -> list[int]:
 def make_signing_keys(out: Path, boats: list[int], *, replace: bool = False) -> list[tuple[int, Path]]:
     """A new key file per boat in ``out`` (created 0700 if missing); KeysError before writing any if one exists
     (and not ``replace``) or the folder cannot be made."""
-    out = Path(out)
-    try:
-        out.mkdir(mode=0o700, parents=True, exist_ok=True)
-    except OSError as err:
-        raise KeysError(f"{out}: cannot make the key folder: {err.strerror or err}") from None
-    if not out.is_dir():
-        raise KeysError(f"{out}: not a folder")
+    out = private_folder(out, "key folder", KeysError)
     paths = [(b, out / key_name(b)) for b in boats]
     taken = [str(p) for _, p in paths if os.path.lexists(p)]
     if taken and not replace:
