@@ -161,13 +161,15 @@ def test_a_reattach_list_is_obeyed():
     in the place 3 had in its pair; by default it would have taken one of 3's neighbours (1 or 2)."""
     sc = _silent_3(reattach_list=[4, 5])
     places = sc.formation.slots("rectangle")
-    views = {j: (_neighbour(*places[j]), "fresh") for j in (1, 2, 4, 5)}
-    views[3] = (None, "lost")
+    views = {j: (_neighbour(*places[j]), "fresh") for j in (1, 2, 3, 4, 5)}
     m = Measurement(places[6][0], places[6][1], 0.0, 1.0, 0.0, 0.0)
     listed = BoatController(sc.boat(6), sc.formation, 0.0, 1.0, reattach=True)
+    default = BoatController(_silent_3().boat(6), sc.formation, 0.0, 1.0, reattach=True)
+    for c in (listed, default):     # flying their own law first: what follows is a loss
+        assert c.step(4.95, m, views).mode == "none"
+    views[3] = (None, "lost")
     listed.step(5.0, m, views)
     assert listed.attachment.neighbours == (4, 5)
-    default = BoatController(_silent_3().boat(6), sc.formation, 0.0, 1.0, reattach=True)
     default.step(5.0, m, views)
     assert default.attachment.neighbours[0] in (1, 2) and default.attachment.neighbours[1] == 5
 
@@ -183,15 +185,16 @@ def test_a_bad_reattach_list_is_a_named_error(bad, why):
     assert "boats[4].reattach" in str(err.value) and why in str(err.value)
 
 
-def test_a_boat_that_starts_before_its_neighbours_are_heard_does_not_blend(seed6):
-    """Daemons start one by one: boat 3 (l-l to 1 and 2) ticking before boat 2 is heard flies l-psi to 1 at
-    its slot at once, and takes its own law at once when 2 appears; only a loss after that blends."""
+def test_a_boat_that_starts_before_its_neighbours_are_heard_flies_the_plain_failsafe(seed6):
+    """Daemons start one by one: boat 3 (l-l to 1 and 2) ticking before boat 2 is heard is not re-attached (a
+    stand-in's slot would place it against boats not yet where the shape puts them): it flies the plain
+    fallback, takes its own law at once when 2 appears, and only a loss after that re-attaches with a blend."""
     f = seed6.formation
     places = f.slots("rectangle")
     ctrl = BoatController(seed6.boat(3), f, 0.0, 1.0, reattach=True)
     m = Measurement(places[3][0], places[3][1], 0.0, 1.0, 0.0, 0.0)
     out = ctrl.step(1.0, m, {1: (_neighbour(*places[1]), "fresh"), 2: (None, "lost")})
-    assert out.mode == REATTACHED and ctrl.attachment.neighbours == (1,) and ctrl.attachment.over == 0.0
+    assert out.mode == "fallback_lpsi" and ctrl.attachment is None
     both = {1: (_neighbour(*places[1]), "fresh"), 2: (_neighbour(*places[2]), "fresh")}
     out = ctrl.step(1.05, m, both)
     assert out.mode == "none" and ctrl.attachment is None

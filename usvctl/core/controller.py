@@ -30,9 +30,11 @@ neighbour it kept when none is. The switch blends from the outputs the boat had 
 with the quintic smoothstep of a shape change, over ``AUTO_OVER_FACTOR`` times the largest change divided
 by the leader's speed (at least ``AUTO_OVER_MIN``): mode ``reattached``. When the lost boat is back the
 boat rejoins its own neighbours through the same blend (mode ``rejoining``), then ``none``. A boat that was
-holding its heading (nobody to fly to), or a boat whose own neighbours have not all been heard yet since
-it started (the daemons start one by one), holds no geometry to blend from: it flies its law at once, as
-the plain failsafe does.
+holding its heading (nobody to fly to) holds no geometry to blend from: it flies its law at once, as the
+plain failsafe does. Until a boat has heard all its own neighbours once it is not re-attached at all but
+flies the plain failsafe (the daemons start one by one: at a start a stand-in's slot says where the boat
+should be relative to boats that are not yet where the shape puts them, and flying there drove a compose
+fleet's boat astern during its warm-up).
 """
 
 from __future__ import annotations
@@ -278,8 +280,10 @@ class BoatController:
             res = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam, drift)
             return res, (q.x, q.y)
         usable = fs.usable(now, views)
-        if self.reattach:
+        if self.reattach and (self._flown_own or len(usable) == len(b.neighbours)):
             return self._attached(t, now, own, usable, views, drift)
+        # (a start before every own neighbour is heard: the daemons start one by one, and a stand-in's slot
+        # then says where the boat should be relative to boats that are not where the shape puts them yet)
         if len(usable) == len(b.neighbours):
             fs.all_well()
             want = self.formation.desired(b.id, t)
@@ -317,8 +321,8 @@ class BoatController:
         a = self.attachment
         flying = (a.law, a.neighbours) if a is not None else ((b.law, tuple(b.neighbours)) if fs.mode != HOLD_HEADING
                                                                 else None)
-        fresh_start = not self._flown_own      # its own neighbours not all heard yet since the start
-        self._flown_own = self._flown_own or original
+        fresh_start = not self._flown_own      # the first tick with its own neighbours all heard
+        self._flown_own = True
         if flying is None or fresh_start:   # from holding the heading, or a start: the law at once
             a = self.attachment = None if original else Attachment(law, nbs, side, t, (0.0, 0.0), 0.0)
         elif flying != (law, nbs):   # from one set of neighbours to another: blend from where the boat is
