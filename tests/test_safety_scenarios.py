@@ -134,3 +134,24 @@ def test_usvctl_sim_writes_the_contacts_it_counts(tmp_path):
     assert (int(rows[0]["boat_a"]), int(rows[0]["boat_b"])) == (2, 3)
     assert float(rows[0]["min_distance_m"]) == pytest.approx(sep["contacts"][0]["min_m"], abs=1e-4)
     assert float(rows[0]["min_distance_m"]) < 2 * 0.75
+
+
+def test_a_run_with_a_dead_daemon_is_judged_by_what_its_followers_flew(tmp_path):
+    """``fleet up``'s judgement of a trace with a death (``evaluate_trace(..., lost=)``): the trace of the
+    lost-neighbour case, judged without being told of the death, has 5 and 6 far from slots they no longer
+    fly to; told of it, their controllers are replayed and they are re-attached and converged there."""
+    from usvctl.offline.evaluate import evaluate_trace
+    from usvctl.offline.trace import write_trace
+
+    sc, res, _ = _run(seed6_lost_boat, True)
+    path = tmp_path / "trace.csv"
+    write_trace(path, res.ids, res.t, res.states, res.F, res.T)
+    plain = load_scenario(ROOT / "config" / "fleets" / "seed-6.yaml")     # no faults: fleet up's flown file
+    blind = metrics.compute(evaluate_trace(plain, path))
+    told = metrics.compute(evaluate_trace(plain, path, lost={3: 40.0}))
+    for b in ("5", "6"):
+        assert max(abs(v) for v in blind["boats"][b]["final_errors"]) > 1.0, blind["boats"][b]["final_errors"]
+        e = told["boats"][b]
+        assert "reattached" in e["failsafe"], e["failsafe"]
+        assert max(abs(v) for v in e["final_errors"]) < sc.tolerance_l, e["final_errors"]
+    assert "killed" in told["boats"]["3"]["failsafe"]

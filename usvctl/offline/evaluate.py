@@ -81,8 +81,11 @@ def _replay_after_losses(sc: Scenario, t: np.ndarray, states: np.ndarray, traces
     on the recorded states (module docstring); a dead boat's own record is marked ``killed``."""
     first = min(lost.values())
     ctrls = {b.id: BoatController(b, sc.formation, 0.0, reattach=True) for b in sc.boats if b.law in ("lpsi", "ll")}
+    # from the last instant before the first death: each controller has then flown its own neighbours, as the
+    # daemons had (a controller re-attaches only after that)
+    start = max(int(np.searchsorted(t, first)) - 1, 0)
     for i, ti in enumerate(t):
-        if ti < first:
+        if i < start:
             continue
         views = {}
         for b in sc.boats:
