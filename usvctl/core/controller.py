@@ -281,7 +281,7 @@ class BoatController:
             return res, (q.x, q.y)
         usable = fs.usable(now, views)
         if self.reattach and (self._flown_own or len(usable) == len(b.neighbours)):
-            return self._attached(t, now, own, usable, views, drift)
+            return self._attached(t, own, usable, views, drift)
         # (a start before every own neighbour is heard: the daemons start one by one, and a stand-in's slot
         # then says where the boat should be relative to boats that are not where the shape puts them yet)
         if len(usable) == len(b.neighbours):
@@ -303,7 +303,7 @@ class BoatController:
         return laws.hold_heading(own, b.vessel, theta_hold, b.lam[1], drift), (theta_hold, 0.0)
 
     # ---- re-attachment -------------------------------------------------------------------------------
-    def _attached(self, t: float, now: float, own: Own, usable: dict, views: Mapping, drift: Drift
+    def _attached(self, t: float, own: Own, usable: dict, views: Mapping, drift: Drift
                   ) -> tuple[LawResult, tuple]:
         """The law of a re-attaching follower (module docstring)."""
         b, fs = self.boat, self.failsafe

@@ -128,9 +128,6 @@ class SafetyResult(NamedTuple):
         return f"{head}: {parts}"
 
 
-PASS = ()
-
-
 def quiet_obstacle(last, age: float, stale_after_s: float, vessel: VesselParams, current: tuple[float, float],
                    cfg: SafetyConfig) -> Obstacle:
     """A member's hull ``age`` seconds after its newest state ``last`` (x, y, vx, vy, ax, ay over the
