@@ -41,7 +41,8 @@ services:
     user: ${USVCTL_USER:-10001:10001}
     command: [usv-sitl, --fleet, /fleets/seed-6-compose.yaml, --bind, 0.0.0.0, --base-port, "5760",
               --epoch, "1767225600", --duration, "106", --status-interval, "10",
-              --trace, /out/sitl-trace.csv, --out, "leader:14550", --out-boats, "0"]   # boat 0 is the leader's clock
+              --trace, /out/sitl-trace.csv, --out, "leader:14550", --out-boats, "0",   # boat 0 is the leader's clock
+              --underway-until-armed]   # each boat in its slot until its daemon's container arms it
     volumes:
       - ./config/fleets:/fleets:ro
       - ${USVCTL_OUT:-./runs/compose}:/out

@@ -55,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     tm.add_argument("--rate", type=float, metavar="HZ", help="autopilot and physics rate (default sitl.rate_hz or 50, "
                     "ArduPilot Rover's loop rate)")
     tm.add_argument("--duration", type=float, metavar="S", help="real time: stop after S simulated seconds")
+    tm.add_argument("--underway-until-armed", action="store_true",
+                    help="each boat keeps its initial motion (heading, speed through the water; the current "
+                         "carries it) until its autopilot is first armed, as if towed in its slot: a fleet "
+                         "whose daemons start one by one starts in its shape (usvctl fleet up uses it)")
     tm.add_argument("--epoch", type=float, metavar="UNIX_S", help="Unix time at t = 0 (default: now, or "
                                                                   "2026-01-01 in lockstep)")
     env = p.add_argument_group("environment and faults (override the file's environment: block)")
@@ -183,7 +187,8 @@ def configure(args: argparse.Namespace) -> tuple:
                    lockstep=args.lockstep,
                    control_port=args.control_port, speedup=args.speedup, epoch_s=args.epoch, tlog_dir=args.tlog,
                    trace_path=args.trace, trace_every=trace_every, status_interval=args.status_interval,
-                   duration=args.duration, hull_radius=args.hull_radius, contacts_path=args.contacts)
+                   duration=args.duration, hull_radius=args.hull_radius, contacts_path=args.contacts,
+                   underway_until_armed=args.underway_until_armed)
     return fleet, opts
 
 

@@ -62,6 +62,7 @@ class Options:
     duration: float | None = None  # real-time mode: stop after this much simulated time
     hull_radius: float | None = None  # hull contacts at 2 hull_radius (None: the fleet file's safety.hull_radius)
     contacts_path: str | None = None  # the contacts CSV (None: <trace>.contacts.csv if there is a trace)
+    underway_until_armed: bool = False  # a boat keeps its initial motion until its autopilot is first armed
 
 
 class Boat:
@@ -135,6 +136,8 @@ class Simulator:
                                         opts.hull_radius if opts.hull_radius is not None else fleet.hull_radius)
         self.contact_log: ContactLog | None = None
         self._k_of_id = {b.spec.id: b.k for b in self.boats}
+        # boats still on their initial motion (``Options.underway_until_armed``): released at their first arm
+        self.underway = np.full(len(self.boats), bool(opts.underway_until_armed))
         self._stop_event = threading.Event()
         self._last_status = time.monotonic()
 
@@ -235,7 +238,10 @@ class Simulator:
         for k, b in enumerate(self.boats):
             b.ap.update(now, self.dt)
             target[k] = b.ap.actuator_command()
+        before = self.plant.state.copy() if self.underway.any() else None
         self.plant.step(target, self.dt)
+        if before is not None:
+            self.carry_underway(before)
         self.tick_count += 1
         self.t_us = self.tick_count * self.dt_us
         noise = self.sensors.draw()
@@ -256,6 +262,22 @@ class Simulator:
         self.flush()
         if self.trace is not None and self.tick_count % self.opts.trace_every == 0:
             self.trace.row(self.t_us / 1e6, self.plant.state, self.plant.F, self.plant.T)
+
+    def carry_underway(self, before: np.ndarray) -> None:
+        """Boats not yet armed once keep the body velocity and heading they started with and move over the
+        ground with it plus the current (``Options.underway_until_armed``); an armed boat is released to the
+        physics for good."""
+        for k, b in enumerate(self.boats):
+            if self.underway[k] and b.ap.armed:
+                self.underway[k] = False
+        if not self.underway.any():
+            return
+        th, u, v = before[:, 2], before[:, 3], before[:, 4]
+        c, s = np.cos(th), np.sin(th)
+        ground = np.stack([u * c - v * s, u * s + v * c], axis=1) + self.plant.current
+        carried = before.copy()
+        carried[:, :2] += self.dt * ground
+        self.plant.state[self.underway] = carried[self.underway]
 
     def check_contacts(self) -> None:
         """Hull contacts at the current time: counted, logged, announced by both boats, recorded."""

@@ -269,7 +269,8 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
                              "--epoch", str(epoch), "--speedup", str(speedup), "--trace", str(sitl_trace),
                              "--out", f"127.0.0.1:{clock_port}", "--out", f"127.0.0.1:{monitor_port}",
                              "--out-boats", "0",    # one boat's telemetry is a clock; all of them cost CPU
-                             "--trace-hz", str(TRACE_HZ), "--contacts", str(contacts_csv)])
+                             "--trace-hz", str(TRACE_HZ), "--contacts", str(contacts_csv),
+                             "--underway-until-armed"])   # a daemon that starts late finds its boat in its slot
         record.started("sitl", procs.procs["sitl"].pid, "sitl")
         monitor = AutopilotLink(f"udpin:127.0.0.1:{monitor_port}")
         if any(b.law == "virtual" for b in sc.boats):
