@@ -564,18 +564,29 @@ def states_earlier(sc: Scenario, lead: float) -> dict[int, tuple]:
     """Every real boat's initial state moved back along with the leader by ``lead`` seconds: the
     leader's displacement and turn from t = -lead to t = 0 undone on the t = 0 places, so that a run
     started ``lead`` earlier (``fleet up``'s warm-up, ``sim.warmup_s``) keeps the geometry of the start and
-    no boat has to cross its neighbours to find its place."""
+    no boat has to cross its neighbours to find its place. The velocity over the ground turns with the rest
+    and scales with the leader's speed (a parabola's leader is faster away from its vertex), and in a current
+    the velocity through the water (u, v) is solved again for the turned heading: a boat whose controller
+    starts late (``usv-sitl --underway-until-armed``) then waits near its place."""
     root = next(b for b in sc.boats if b.trajectory is not None)
     q0, qw = root.trajectory.at(0.0), root.trajectory.at(-lead)
     turn = qw.heading()[0] - q0.heading()[0]
     c, s = math.cos(turn), math.sin(turn)
+    speed0 = math.hypot(q0.vx, q0.vy)
+    scale = math.hypot(qw.vx, qw.vy) / speed0 if speed0 > 0.0 else 1.0
+    (ce0, cn0), (ce, cn) = sc.environment.water.current_at(0.0), sc.environment.water.current_at(-lead)
     out = {}
     for b in sc.boats:
         if b.law == "virtual":
             continue
         x, y, th, u, v, r = b.initial
         dx, dy = x - q0.x, y - q0.y
-        out[b.id] = (qw.x + c * dx - s * dy, qw.y + s * dx + c * dy, th + turn, u, v, r)
+        ge, gn = u * math.cos(th) - v * math.sin(th) + ce0, u * math.sin(th) + v * math.cos(th) + cn0
+        we = scale * (c * ge - s * gn) - ce              # the turned, scaled ground velocity, less the current
+        wn = scale * (s * ge + c * gn) - cn
+        th2 = th + turn
+        u2, v2 = math.cos(th2) * we + math.sin(th2) * wn, -math.sin(th2) * we + math.cos(th2) * wn
+        out[b.id] = (qw.x + c * dx - s * dy, qw.y + s * dx + c * dy, th2, u2, v2, r)
     return out
 
 
