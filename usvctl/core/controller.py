@@ -35,6 +35,15 @@ plain failsafe does. Until a boat has heard all its own neighbours once it is no
 flies the plain failsafe (the daemons start one by one: at a start a stand-in's slot says where the boat
 should be relative to boats that are not yet where the shape puts them, and flying there drove a compose
 fleet's boat astern during its warm-up).
+
+The mirror side (with re-attachment): the two distances of l-l (Eq. 30) have two solutions, one on each side
+of the line from the first neighbour to the second, and the seed's law holds whichever the boat is nearer;
+a transient (a late start, a boat pushed across the line) can leave it on the mirror one, a shape the file
+did not ask for, and a later shape change then drives it across its neighbours. An l-l boat whose point p is
+on the wrong side of that line by more than ``MIRROR_BAND`` times its slot's own distance from it flies l-psi
+to its first neighbour at its slot (``Formation.desired_between``, blended as a re-attachment): mode
+``recovering_side``; once it is on its side by that margin it rejoins l-l through the same blend. In flight
+on its slot the boat is that whole distance on its side, so the recovery never acts on a converged fleet.
 """
 
 from __future__ import annotations
@@ -56,7 +65,8 @@ from usvctl.core.safety import SafetyFilter, SafetyResult
 STOPPED_SPEED = 0.2          # m/s: in hold_heading below this, neutral
 DEFAULT_NEIGHBOUR_TIMEOUT_S = 1.0
 NONE, FALLBACK_LPSI, HOLD_HEADING, NEUTRAL = "none", "fallback_lpsi", "hold_heading", "neutral"
-REATTACHED, REJOINING = "reattached", "rejoining"
+REATTACHED, REJOINING, RECOVERING_SIDE = "reattached", "rejoining", "recovering_side"
+MIRROR_BAND = 0.5            # the mirror side's hysteresis, a share of the slot's distance from its neighbours' line
 
 
 class Measurement(NamedTuple):
@@ -194,6 +204,13 @@ class Attachment:
         return out[0], out[1]
 
 
+def _signed_distance(px: float, py: float, ax: float, ay: float, cx: float, cy: float) -> float:
+    """Distance of (px, py) from the line a -> c, positive to its left (``laws.ll_side``'s convention)."""
+    dx, dy = cx - ax, cy - ay
+    n = math.hypot(dx, dy)
+    return (dx * (py - ay) - dy * (px - ax)) / n if n > 0.0 else 0.0
+
+
 def measured_outputs(own: Own, d: float, law: str, nbs: tuple) -> tuple[float, float]:
     """The two outputs of ``law`` to neighbour states ``nbs`` now: l-psi (l, psi), l-l (l1, l2)."""
     px, py = offset_point(own.x, own.y, own.theta, d)
@@ -234,6 +251,7 @@ class BoatController:
         self.reattach = reattach and boat.law in ("lpsi", "ll")
         self.attachment: Attachment | None = None
         self._flown_own = False   # re-attachment: have all its own neighbours been usable once (no blend before)
+        self._mirrored = False    # an l-l boat recovering from the mirror side (module docstring)
         self.epoch = 0
 
     # ---- one tick ------------------------------------------------------------------------------------
@@ -307,7 +325,7 @@ class BoatController:
                   ) -> tuple[LawResult, tuple]:
         """The law of a re-attaching follower (module docstring)."""
         b, fs = self.boat, self.failsafe
-        pick = self._attachment_for(t, usable, views)
+        pick = self._attachment_for(t, usable, views, own)
         if pick is None:
             self.attachment = None
             theta_hold = fs.hold(own)
@@ -323,17 +341,12 @@ class BoatController:
                                                                 else None)
         fresh_start = not self._flown_own      # the first tick with its own neighbours all heard
         self._flown_own = True
-        if flying is None or fresh_start:   # from holding the heading, or a start: the law at once
+        if self._mirrored and (a is None or (a.law, a.neighbours) != (law, nbs)):
+            a = self.attachment = self._blend_from_here(t, own, law, nbs, side, states, want)   # also at a start
+        elif flying is None or fresh_start:   # from holding the heading, or a start: the law at once
             a = self.attachment = None if original else Attachment(law, nbs, side, t, (0.0, 0.0), 0.0)
         elif flying != (law, nbs):   # from one set of neighbours to another: blend from where the boat is
-            y0 = measured_outputs(own, b.d, law, states)
-            if law == "ll":
-                gap = max(abs(want[0].value - y0[0]), abs(want[1].value - y0[1]))
-            else:
-                gap = max(abs(want[0].value - y0[0]), want[0].value * abs(wrap_pi(want[1].value - y0[1])))
-            leader = next(m for m in self.formation.order if self.formation.members[m].law in LAWS_ROOT)
-            speed = effective_speed(self.formation.trajectories[leader].at(t), self.formation.drift)
-            a = self.attachment = Attachment(law, nbs, side, t, y0, max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * gap / speed))
+            a = self.attachment = self._blend_from_here(t, own, law, nbs, side, states, want)
         if a is not None and original and t >= a.since + a.over:
             a = self.attachment = None
         if a is None:
@@ -342,22 +355,44 @@ class BoatController:
             fs.theta_hold = None
             want = a.blend(t, want)
             lost = [j for j in b.neighbours if j not in nbs]
-            fs.mode = REJOINING if original else REATTACHED
-            fs.reason = (f"rejoining {', '.join(map(str, nbs))}" if original else
-                         f"neighbour {', '.join(map(str, lost))} unusable: {'l-psi' if law == 'lpsi' else 'l-l'} to "
-                         f"{', '.join(map(str, nbs))} at its slot")
+            if self._mirrored:
+                n1, n2 = b.neighbours
+                fs.mode = RECOVERING_SIDE
+                fs.reason = f"on the mirror side of the line {n1} -> {n2} (configured {b.side}): l-psi to {n1} at its slot"
+            else:
+                fs.mode = REJOINING if original else REATTACHED
+                fs.reason = (f"rejoining {', '.join(map(str, nbs))}" if original else
+                             f"neighbour {', '.join(map(str, lost))} unusable: {'l-psi' if law == 'lpsi' else 'l-l'} "
+                             f"to {', '.join(map(str, nbs))} at its slot")
         desired = (want[0].value, want[1].value)
         if law == "lpsi":
             return laws.lpsi(own, states[0], want[0], want[1], b.vessel, b.d, b.lam, drift=drift), desired
         return laws.ll(own, states[0], states[1], want[0], want[1], b.vessel, b.d, b.lam, drift=drift), desired
 
-    def _attachment_for(self, t: float, usable: dict, views: Mapping) -> tuple[str, tuple[int, ...], str | None] | None:
-        """(law, neighbours, side) to fly with the neighbours that are usable: the boat's own when all are,
-        else replacements for the lost ones (``_replacements``); None: nobody to fly to (hold heading)."""
+    def _blend_from_here(self, t: float, own: Own, law: str, nbs: tuple, side, states: tuple,
+                         want: tuple[Desired, Desired]) -> Attachment:
+        """An attachment that blends from the outputs the boat has now to ``want`` over AUTO_OVER_FACTOR times
+        the largest change divided by the leader's speed (at least AUTO_OVER_MIN)."""
+        y0 = measured_outputs(own, self.boat.d, law, states)
+        if law == "ll":
+            gap = max(abs(want[0].value - y0[0]), abs(want[1].value - y0[1]))
+        else:
+            gap = max(abs(want[0].value - y0[0]), want[0].value * abs(wrap_pi(want[1].value - y0[1])))
+        leader = next(m for m in self.formation.order if self.formation.members[m].law in LAWS_ROOT)
+        speed = effective_speed(self.formation.trajectories[leader].at(t), self.formation.drift)
+        return Attachment(law, nbs, side, t, y0, max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * gap / speed))
+
+    def _attachment_for(self, t: float, usable: dict, views: Mapping, me: Own
+                        ) -> tuple[str, tuple[int, ...], str | None] | None:
+        """(law, neighbours, side) to fly with the neighbours that are usable: the boat's own when all are
+        (an l-l boat on the mirror side: l-psi to its first, ``_on_mirror_side``), else replacements for the
+        lost ones (``_replacements``); None: nobody to fly to (hold heading)."""
         b, f = self.boat, self.formation
         own = tuple(b.neighbours)
         if len(usable) == len(own):
-            return b.law, own, b.side
+            self._mirrored = b.law == "ll" and self._on_mirror_side(t, me, usable[own[0]], usable[own[1]])
+            return ("lpsi", own[:1], None) if self._mirrored else (b.law, own, b.side)
+        self._mirrored = False
 
         def alive(j: int) -> bool:
             return j in usable or (j in views and views[j][0] is not None and views[j][1] != LOST)
@@ -384,6 +419,21 @@ class BoatController:
         if kept:
             return "lpsi", (kept[0],), None
         return ("lpsi", (spare[0],), None) if spare else None
+
+    def _on_mirror_side(self, t: float, me: Own, n1, n2) -> bool:
+        """Is the boat's point p on the wrong side of the line n1 -> n2 (module docstring)? With hysteresis:
+        entered beyond ``MIRROR_BAND`` times the slot's distance from its neighbours' line on the wrong side,
+        left at as much on the right side."""
+        b, f = self.boat, self.formation
+        if b.side not in ("left", "right"):
+            return False
+        places = f.slots(f.active(t)[1].shape)
+        (ax, ay), (cx, cy), (mx, my) = places[b.neighbours[0]], places[b.neighbours[1]], places[b.id]
+        slot = abs(_signed_distance(mx + b.d, my, ax, ay, cx, cy))   # the formation frame: headings 0
+        px, py = offset_point(me.x, me.y, me.theta, b.d)
+        on_side = _signed_distance(px, py, n1.x, n1.y, n2.x, n2.y) * (1.0 if b.side == "left" else -1.0)
+        band = MIRROR_BAND * slot
+        return on_side < band if self._mirrored else on_side < -band
 
     def _replacements(self, lost: int, alive) -> list[int]:
         """Who stands in for a lost neighbour: the boat's ``reattach`` list, else the lost boat's own
