@@ -117,14 +117,25 @@ def test_saturating_actuators_are_reported_and_checked():
     assert "saturated" in kinds
 
 
-def test_check_flags_an_ll_boat_that_settles_on_the_mirror_side():
-    """Seed 4.2 with boat 3 started ahead of the leaders: it holds 4 m and 4 m on the wrong side."""
+def _ll_boat_started_ahead(reattach: bool):
+    """Seed 4.2 with boat 3 started ahead of the leaders, on the mirror side of its slot."""
     data = yaml.safe_load((SCENARIOS / "seed-4.2-ll-line.yaml").read_text())
     data["boats"][2]["initial"] = {"x": 6.0, "y": -2.0, "heading_deg": 0.0, "u": 1.4}
-    result = simulate(scenario_from_dict(data))
-    kinds = [p[1] for p in metrics.judge(result, 3)]
+    data["daemon"] = dict(data.get("daemon") or {}, reattach=reattach)
+    return [p[1] for p in metrics.judge(simulate(scenario_from_dict(data)), 3)]
+
+
+def test_check_flags_an_ll_boat_that_settles_on_the_mirror_side():
+    """The seed's plain law (no re-attachment, so no side recovery): it holds 4 m and 4 m on the wrong side."""
+    kinds = _ll_boat_started_ahead(reattach=False)
     assert "mirror_side" in kinds
     assert "not_converged" not in kinds  # both distances are held: only the side is wrong
+
+
+def test_the_side_recovery_brings_that_boat_to_its_own_side():
+    """With re-attachment (the default) the same start recovers its side (usvctl.core.controller)."""
+    kinds = _ll_boat_started_ahead(reattach=True)
+    assert not {"mirror_side", "not_converged", "turned_over", "astern", "spinning"} & set(kinds), kinds
 
 
 def test_a_boat_that_blows_up_under_continuous_evaluation_is_reported_not_fatal():
