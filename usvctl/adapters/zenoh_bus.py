@@ -21,6 +21,7 @@ does not keep the interpreter from exiting. The owner drains the channels from i
         link.watch_statuses(); ...; link.statuses()      # [(boat, doc)] received since the last call
         link.publish_formation({"shape": "triangle", "at": 120.0, "over": "auto", "epoch": 3})
         link.query_formation()                           # {boat: formation doc}
+        link.publish_hold_all(7, "view 127.0.0.1")        # HOLD ALL; a Bus hands it out in take_hold_commands()
 
 ``Bus.publish_state`` sets ``boat`` (the bus's own) and ``seq`` (its own counter). Drops never raise;
 they are counted in ``counters`` (the neighbour table's, see ``usvctl.core.neighbours``, plus
@@ -49,7 +50,7 @@ import zenoh
 from usvctl.config.bus import BusConfig
 from usvctl.config.formation_command import parse_formation_command
 from usvctl.core.bus_messages import (
-    alive_key, boat_of_key, dumps, formation_command_key, formation_query_key, hull_key, loads,
+    alive_key, boat_of_key, dumps, formation_command_key, formation_query_key, hold_all_key, hull_key, loads,
     state_key, status_key,
 )
 from usvctl.core.neighbours import FRESH, LOST, STALE, NeighbourTable  # noqa: F401 - re-exported names
@@ -60,7 +61,7 @@ __all__ = ["Bus", "BusConfig", "FleetLink", "open_router", "zenoh_config", "FRES
 STATE_QUEUE = 256       # newest states kept per neighbour between two polls (older ones are dropped)
 EVENT_QUEUE = 256       # tokens, commands, statuses and queries kept between two polls
 LINK_COUNTERS = ("formation_received", "formation_dropped", "status_received", "status_dropped",
-                 "queries_served", "query_errors", "published_states")
+                 "queries_served", "query_errors", "published_states", "hold_received", "hold_dropped")
 _log_once = threading.Lock()
 _log_ready = False
 
@@ -95,6 +96,19 @@ def open_router(config: BusConfig, access_control: Mapping | None = None) -> zen
     if not config.listen:
         raise ValueError("listen: a router needs at least one listen endpoint")
     return _open(config, mode="router", access_control=access_control)
+
+
+def parse_hold_command(doc) -> dict:
+    """A HOLD ALL document ``{"id": int 0..2^31-1, "origin": str}``; ``ValueError`` if it is not one."""
+    if not isinstance(doc, dict):
+        raise ValueError("hold: must be a JSON object")
+    hid = doc.get("id")
+    if not isinstance(hid, int) or isinstance(hid, bool) or not 0 <= hid < 2 ** 31:
+        raise ValueError(f"hold: id must be an integer 0..2^31-1, got {hid!r}")
+    origin = doc.get("origin", "")
+    if not isinstance(origin, str) or len(origin) > 200:
+        raise ValueError("hold: origin must be a string of at most 200 characters")
+    return {"id": hid, "origin": origin}
 
 
 def _drain(channel_owner) -> list:
@@ -180,6 +194,16 @@ class FleetLink:
         self._check_open()
         doc = parse_formation_command(dict(cmd))
         self._session.put(formation_command_key(self.fleet), dumps(doc), encoding=zenoh.Encoding.APPLICATION_JSON,
+                          congestion_control=zenoh.CongestionControl.BLOCK,
+                          priority=zenoh.Priority.INTERACTIVE_HIGH)
+        return doc
+
+    def publish_hold_all(self, hold_id: int, origin: str = "") -> dict:
+        """Publish HOLD ALL on ``usv/<fleet>/hold``: ``{"id": hold_id, "origin": origin}``; every daemon goes
+        neutral, releases its overrides, puts its autopilot in HOLD and reports ``hold.id`` in its status."""
+        self._check_open()
+        doc = parse_hold_command({"id": hold_id, "origin": origin})
+        self._session.put(hold_all_key(self.fleet), dumps(doc), encoding=zenoh.Encoding.APPLICATION_JSON,
                           congestion_control=zenoh.CongestionControl.BLOCK,
                           priority=zenoh.Priority.INTERACTIVE_HIGH)
         return doc
@@ -305,6 +329,7 @@ class Bus(FleetLink):
         self._hull_subs: list[tuple[int, Any]] = []
         self._seq = 0
         self._commands: deque[dict] = deque()
+        self._holds: deque[dict] = deque()
         self._formation_provider: Callable[[], Any] | None = None
         self._state_subs: list[tuple[int, Any]] = []
         self._alive_subs: list[tuple[int, Any]] = []
@@ -327,6 +352,8 @@ class Bus(FleetLink):
                     hull_key(fleet, h), zenoh.handlers.RingChannel(STATE_QUEUE)))))
             self._formation_sub = self._declare(s.declare_subscriber(
                 formation_command_key(fleet), zenoh.handlers.RingChannel(EVENT_QUEUE)))
+            self._hold_sub = self._declare(s.declare_subscriber(
+                hold_all_key(fleet), zenoh.handlers.RingChannel(EVENT_QUEUE)))
             self._queryable = self._declare(s.declare_queryable(
                 formation_query_key(fleet, boat), zenoh.handlers.RingChannel(EVENT_QUEUE), complete=True))
             self._token = self._declare(s.liveliness().declare_token(alive_key(fleet, boat)))
@@ -357,6 +384,14 @@ class Bus(FleetLink):
                 continue
             self._counters["formation_received"] += 1
             self._commands.append(cmd)
+        for sample in _drain(self._hold_sub):
+            try:
+                hold = parse_hold_command(loads(sample.payload.to_bytes()))
+            except (ValueError, UnicodeDecodeError) as e:
+                self._drop("hold_dropped", f"hold: {e}")
+                continue
+            self._counters["hold_received"] += 1
+            self._holds.append(hold)
         for query in _drain(self._queryable):
             self._answer(query)
         super().poll()
@@ -410,6 +445,13 @@ class Bus(FleetLink):
         self.poll()
         out = list(self._commands)
         self._commands.clear()
+        return out
+
+    def take_hold_commands(self) -> list[dict]:
+        """The valid HOLD ALL documents received since the last call, oldest first."""
+        self.poll()
+        out = list(self._holds)
+        self._holds.clear()
         return out
 
     def serve_formation(self, provider: Callable[[], Any]) -> None:

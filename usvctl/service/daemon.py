@@ -27,7 +27,11 @@ Beyond the controller's failsafes (``core.controller``), the daemon's own:
 - ``link_lost``: no autopilot heartbeat for ``heartbeat_timeout_s``: stop sending overrides (the
   autopilot's RC_OVERRIDE_TIME then makes the boat safe), report it, keep trying to reconnect;
 - on SIGTERM / Ctrl-C: neutral commands, release the overrides, disarm if the policy says so, close the
-  Zenoh session.
+  Zenoh session;
+- HOLD ALL (``usv/<fleet>/hold``, from the ground: ``usvctl view``): neutral commands, overrides released,
+  the autopilot put in HOLD (asked again every HOLD_RETRY_S until its heartbeat says HOLD, also on a new
+  link), and no more commands until the daemon is restarted; the boat's state is still published from its
+  telemetry, and the status carries ``hold`` (the command's id, when, and whether the autopilot is in HOLD).
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ import time
 
 import numpy as np
 
-from usvctl.adapters.mavlink import AutopilotLink, ParamRead
+from usvctl.adapters.mavlink import ROVER_MODES, AutopilotLink, ParamRead
 from usvctl.adapters.zenoh_bus import Bus
 from usvctl.config import Scenario, deploy
 from usvctl.core.ardupilot_rc import SETTING_NAMES, AutopilotSettings, OutputShaper
@@ -52,6 +56,7 @@ from usvctl.service.signals import stop_on_signals
 log = logging.getLogger("usvctl.run")
 OPEN_RETRY_LOG_EVERY = 30      # a link that cannot be opened is logged at the first attempt, then every 30th
 REFUSED_RETRY_S = 5.0          # a refused autopilot's parameters are read again this often (wall time)
+HOLD_RETRY_S = 0.5             # HOLD ALL: the mode change is asked again this often until the autopilot reports it
 
 
 class TickClock:
@@ -120,6 +125,8 @@ class BoatDaemon:
         self._open_failures = 0   # consecutive failures to open the autopilot link (for the log)
         self._next_beat = self._next_status = 0.0   # wall times of the next heartbeat and status off the control loop
         self._sent_at = math.nan  # fleet time of the tick whose override was sent last (how long it was in force)
+        self.hold: dict | None = None   # HOLD ALL received: {"id", "origin", "since"}; latched until restart
+        self._hold_asked = -math.inf    # wall time the HOLD mode was last asked for
 
     # ---- lifecycle --------------------------------------------------------------------------------------
     def run(self) -> int:
@@ -173,9 +180,9 @@ class BoatDaemon:
         try:
             if self._configure():
                 self.link.request_streams(self.policy.rate_hz)
-                if self.policy.take_manual:
+                if self.hold is None and self.policy.take_manual:
                     self.link.set_mode("MANUAL")
-                if self.policy.arm:
+                if self.hold is None and self.policy.arm:
                     self.link.arm(True)
                 self.mode, self.link_lost = "running", False
                 self.estimator = self._new_estimator()     # a new link: the boat is estimated afresh
@@ -269,7 +276,9 @@ class BoatDaemon:
             now = tm.fleet_time()
             if not tm.complete() or not math.isfinite(now):   # a position, an attitude and the clock
                 continue
-            if tm.pos_boot_s >= tm.boot_s - 1e-6 and ticks.due(now):  # tick on a fresh position
+            if self.hold is not None:
+                self._keep_holding(now, ticks)
+            elif tm.pos_boot_s >= tm.boot_s - 1e-6 and ticks.due(now):  # tick on a fresh position
                 self._tick(now)
             if wall >= next_log:
                 next_log = wall + 1.0
@@ -277,7 +286,9 @@ class BoatDaemon:
                 log.info(self._log_line(now))
 
     def _bus_io(self) -> None:
-        """Formation commands from the bus to the controller; formation queries answered (same thread)."""
+        """Formation commands from the bus to the controller, HOLD ALL; formation queries answered (same thread)."""
+        for hold in self.bus.take_hold_commands():
+            self._start_hold(hold)
         for cmd in self.bus.take_formation_commands():
             try:
                 change = self.controller.command(cmd)
@@ -285,6 +296,53 @@ class BoatDaemon:
                 log.warning("boat %d: formation command ignored: %s", self.boat.id, exc)
                 continue
             log.info("boat %d: shape %s at t = %.1f s over %.1f s", self.boat.id, change.shape, change.at, change.over)
+
+    # ---- HOLD ALL -----------------------------------------------------------------------------------------
+    def _start_hold(self, hold: dict) -> None:
+        """HOLD ALL received: neutral, overrides released, autopilot to HOLD now (if linked), status at once."""
+        first = self.hold is None
+        since = self.hold["since"] if not first else (self.link.tm.fleet_time() if self.link else math.nan)
+        self.hold = {"id": hold["id"], "origin": hold["origin"], "since": since}
+        if first:
+            log.warning("boat %d: HOLD ALL (id %d from %s): neutral, overrides released, autopilot to HOLD",
+                        self.boat.id, hold["id"], hold["origin"] or "the ground")
+        if self.link is not None and self.mode == "running" and self.link.target_system is not None:
+            try:
+                self._send(0.0, 0.0, neutral=True)
+                self.link.release_overrides()
+                self.link.set_mode("HOLD")
+                self._hold_asked = time.monotonic()
+            except OSError as exc:
+                log.warning("boat %d: HOLD ALL did not reach the autopilot yet: %s", self.boat.id, exc)
+        if self.bus is not None:
+            self._publish_status(self.link.tm.fleet_time() if self.link else math.nan)
+
+    def _holding(self) -> bool:
+        """The autopilot reports HOLD in its heartbeat."""
+        return self.link is not None and self.link.tm.custom_mode == ROVER_MODES["HOLD"]
+
+    def _keep_holding(self, now: float, ticks: TickClock) -> None:
+        """While held: no commands; HOLD asked again until the autopilot reports it; the state published from
+        the telemetry (no commanded acceleration) so that the others and the view still see the boat."""
+        wall = time.monotonic()
+        if not self._holding() and wall - self._hold_asked >= HOLD_RETRY_S:
+            self.link.release_overrides()
+            self.link.set_mode("HOLD")
+            self._hold_asked = wall
+        tm = self.link.tm
+        if tm.pos_boot_s >= tm.boot_s - 1e-6 and ticks.due(now):
+            z = tm.measurement(self.origin)
+            try:
+                self.bus.publish_state(NeighbourState(self.boat.id, self.controller.epoch, 0, now, z.x, z.y, z.theta,
+                                                      z.vx, z.vy, z.r, 0.0, 0.0, 0.0, False))
+            except ValueError:
+                self.unpublishable += 1
+            self.tick_time = now
+
+    def _hold_doc(self) -> dict | None:
+        if self.hold is None:
+            return None
+        return {**self.hold, "autopilot_hold": self._holding()}
 
     def _new_estimator(self) -> FleetEstimator | None:
         """The current and disturbance estimator of ``compensation: on`` (None: the seed's plain laws)."""
@@ -393,7 +451,7 @@ class BoatDaemon:
                "tick_time": self.tick_time, "failsafe_since": self.failsafe_since, "unpublishable": self.unpublishable,
                "neighbours": self.bus.neighbour_report(now, self._flown_to()) if math.isfinite(now) else {},
                "autopilot": dict(self.link.counters) if self.link else {}, "bus": self.bus.counters,
-               "water": self._water(), "safety": self._safety_doc(out)}
+               "water": self._water(), "safety": self._safety_doc(out), "hold": self._hold_doc()}
         self.bus.publish_status(doc)
 
     def _flown_to(self) -> list[int]:
