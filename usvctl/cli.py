@@ -17,6 +17,7 @@ EPILOG = """examples:
   usvctl check config/scenarios/seed-4.3b-triangle-to-rect.yaml
   usvctl identify runs/4.3a/trace.csv --boat 3 --from 10 --out boat3.yaml
   usvctl keys signing --fleet config/fleets/seed-6.yaml --out /etc/usvctl/keys
+  usvctl view --fleet config/fleets/seed-6.yaml
 """
 
 
@@ -213,6 +214,31 @@ def _parser() -> argparse.ArgumentParser:
     kins.add_argument("--timeout", type=_positive, default=10.0, help="seconds to wait for the autopilot (default 10)")
     _log_flag(kins)
 
+    view = sub.add_parser(
+        "view", help="the operator's view in a browser: a live fleet on its bus, or a finished run",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Serve one web page (aiohttp, no external request) that shows the fleet in its local frame "
+                    "(East/North metres): each boat's hull, heading, trail and id, virtual leaders dashed, each "
+                    "follower's desired slot as a ghost, the neighbour links coloured fresh / stale / lost, a panel "
+                    "per boat (law, errors, failsafe and reason, link ages, saturation, F and T against their "
+                    "limits), the schedule on a timeline and alerts. Live (--fleet): the server joins the fleet's "
+                    "Zenoh bus as a ground member, like `usvctl formation`, and the page can change the shape "
+                    "(confirmed first) and send HOLD ALL (every daemon: neutral, overrides released, autopilot to "
+                    "HOLD; the page says when every boat has acknowledged). Replay (--run): a folder written by "
+                    "`usvctl sim` or `usvctl fleet up`, with a time slider and play / pause.",
+        epilog=VIEW_EPILOG)
+    src = view.add_mutually_exclusive_group(required=True)
+    src.add_argument("--fleet", type=Path, help="fleet YAML of a live fleet (its zenoh endpoints are joined)")
+    src.add_argument("--run", type=Path, metavar="DIR", help="a finished run's folder (trace.csv, metrics.json, "
+                                                             "scenario.resolved.yaml)")
+    view.add_argument("--listen", default="127.0.0.1:8080", metavar="HOST:PORT",
+                      help="where the page is served (default 127.0.0.1:8080; port 0: any free port)")
+    view.add_argument("--token-file", type=Path, metavar="FILE",
+                      help="a file (mode 600) holding the token that commands need; required beyond loopback")
+    view.add_argument("--start", type=float, help="fleet (Unix) time of the schedule's t = 0; default: `start:`")
+    _log_flag(view)
+    view.set_defaults(parser=view)
+
     fleet = sub.add_parser("fleet", help="run a whole fleet locally: SITL + one daemon per boat + virtual leader")
     fleet_sub = fleet.add_subparsers(dest="fleet_command", required=True, metavar="ACTION")
     up = fleet_sub.add_parser("up", help="start the fleet, fly its schedule, stop it, judge the run",
@@ -239,6 +265,18 @@ def _parser() -> argparse.ArgumentParser:
     up.set_defaults(parser=up)
     return ap
 
+
+VIEW_EPILOG = """security:
+  It listens on 127.0.0.1 unless --listen says otherwise; any other address needs --token-file. With a
+  token, only a page opened as http://HOST:PORT/?token=TOKEN may command; others are read-only. Without
+  one (loopback only), any page of this machine may. Every command, sent or refused, is logged on stderr
+  with its origin.
+
+examples:
+  usvctl view --fleet config/fleets/seed-6.yaml
+  usvctl view --run runs/4.3a --listen 127.0.0.1:8090
+  usvctl view --fleet fleet.yaml --listen 0.0.0.0:8080 --token-file ~/.usvctl/view.token
+"""
 
 FAULT_EPILOG = """faults (--fault, repeatable):
   3:kill@20        SIGKILL to boat 3's daemon at t = 20 s: its autopilot holds the last override for
@@ -513,6 +551,19 @@ def cmd_fleet(args) -> int:
                     faults=args.fault)
 
 
+def cmd_view(args) -> int:
+    from usvctl.service.view.app import check_listen, run_view
+
+    _logging(args.log_level)
+    try:
+        check_listen(args.listen, args.token_file)
+    except ValueError as exc:
+        args.parser.error(str(exc))          # exit status 2, with the usage
+    if args.run is not None:
+        return run_view(args.listen, args.token_file, run_dir=args.run)
+    return run_view(args.listen, args.token_file, load_scenario(args.fleet), start=args.start)
+
+
 def cmd_keys(args) -> int:
     from usvctl.service import keys
 
@@ -536,7 +587,7 @@ def main(argv: list[str] | None = None) -> int:
         return {"sim": cmd_sim, "check": cmd_check, "run": cmd_run, "leader": cmd_leader,
                 "fleet": cmd_fleet, "evaluate": cmd_evaluate, "identify": cmd_identify,
                 "formation": cmd_formation, "relay": cmd_relay, "router": cmd_router,
-                "keys": cmd_keys}[args.command](args)
+                "keys": cmd_keys, "view": cmd_view}[args.command](args)
     except ValueError as exc:  # ConfigError and the daemon's own refusals
         print(f"usvctl: error: {exc}", file=sys.stderr)
         return 2

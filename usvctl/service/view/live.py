@@ -1,0 +1,85 @@
+"""The view's link to a live fleet: a ground member of its Zenoh bus, like ``usvctl formation``.
+
+It hears every boat's state (``usv/<fleet>/*/state``), liveliness token and status, asks the daemons for
+their formation, and sends the two commands of the page: a shape change (the command of ``usvctl formation
+set``) and HOLD ALL. ``poll()`` never blocks (Zenoh ring channels drained); ``query_formation`` does (up to
+its timeout): call it off the event loop.
+"""
+
+from __future__ import annotations
+
+import time
+
+import zenoh
+
+from usvctl.adapters.zenoh_bus import EVENT_QUEUE, STATE_QUEUE, FleetLink
+from usvctl.config import Scenario
+from usvctl.core.bus_messages import alive_key, boat_of_key, state_key
+from usvctl.service.formation_cmd import LEAD_S, ground_config
+from usvctl.service.view.picture import FleetPicture
+
+
+class LiveFeed:
+    def __init__(self, sc: Scenario, picture: FleetPicture):
+        self.sc, self.picture = sc, picture
+        self.link = FleetLink(ground_config(sc))
+        try:
+            self.link.watch_statuses()
+            s, fleet = self.link.session, self.link.fleet
+            self._states = s.declare_subscriber(state_key(fleet, "*"), zenoh.handlers.RingChannel(STATE_QUEUE * 4))
+            self._alive = s.liveliness().declare_subscriber(alive_key(fleet, "*"),
+                                                            zenoh.handlers.RingChannel(EVENT_QUEUE), history=True)
+        except BaseException:
+            self.link.close()
+            raise
+
+    def poll(self) -> int:
+        """Everything that arrived into the picture; returns how many samples."""
+        n = 0
+        while (sample := self._alive.try_recv()) is not None:
+            boat = boat_of_key(str(sample.key_expr))
+            if boat is not None:
+                self.picture.on_alive(boat, sample.kind == zenoh.SampleKind.PUT)
+            n += 1
+        while (sample := self._states.try_recv()) is not None:
+            boat = boat_of_key(str(sample.key_expr))
+            if boat is not None:
+                self.picture.on_payload(boat, sample.payload.to_bytes())
+            n += 1
+        wall = time.monotonic()
+        for boat, doc in self.link.statuses():
+            self.picture.on_status(boat, doc, wall)
+            n += 1
+        return n
+
+    def query_formation(self, timeout: float = 1.5) -> dict[int, dict]:
+        """The daemons' formations (blocking up to ``timeout``), also handed to the picture."""
+        answers = self.link.query_formation(timeout=timeout)
+        self.picture.on_formation(answers)
+        return answers
+
+    def set_shape(self, shape: str, at: float | None, over, profile: str) -> dict:
+        """Publish the shape change ``usvctl formation set`` would: at schedule time ``at`` (default: LEAD_S
+        after the fleet's now), epoch one above the newest the daemons reported. ``ValueError`` if invalid."""
+        pic = self.picture
+        if shape not in self.sc.formation.shapes:
+            raise ValueError(f"no shape {shape!r} (shapes are {sorted(self.sc.formation.shapes)})")
+        if at is None:
+            if pic.now != pic.now:
+                raise ValueError("no boat heard yet: the fleet's time is unknown (give at)")
+            when = pic.now + LEAD_S
+        else:
+            when = pic.start + float(at)
+        return self.link.publish_formation({"shape": shape, "at": when, "over": over, "profile": profile,
+                                            "epoch": (pic.epoch + 1) % 65536})
+
+    def hold_all(self, hold_id: int, origin: str) -> dict:
+        return self.link.publish_hold_all(hold_id, origin)
+
+    def close(self) -> None:
+        for ent in (self._states, self._alive):
+            try:
+                ent.undeclare()
+            except Exception:  # noqa: BLE001 - the session may be gone
+                pass
+        self.link.close()

@@ -1,0 +1,170 @@
+"""What the page shows of a live fleet, kept from the bus: boats, ghosts, links, statuses, schedule, alerts.
+
+Fed by ``live.LiveFeed`` (states, liveliness tokens, statuses, the daemons' formation answers); read with
+``snapshot()``, a JSON-ready document sent to every page. Fleet time "now" is the newest state stamp heard
+(the fleet's own clock, which a SITL may run faster than the wall's). Statuses are judged recent by the wall
+clock of their arrival (they come once a second).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+from usvctl.config import Scenario, deploy
+from usvctl.core.formation import ShapeChange
+from usvctl.core.neighbours import FRESH, LOST, STALE, NeighbourTable
+from usvctl.core.state_codec import NeighbourState, fleet_tag
+from usvctl.service.view.slots import ghost
+
+STATUS_RECENT_S = 3.0      # a status older than this (wall) no longer tells how its boat sees its links
+ALERTS_KEPT = 100
+RANK = {FRESH: 0, STALE: 1, LOST: 2}
+
+
+def limits(boat) -> dict | None:
+    """F and T limits of a twin-thruster boat (its feasible parallelogram's extremes), None otherwise."""
+    act = boat.actuators or {}
+    th = act.get("thruster")
+    if act.get("frame", "skid") != "skid" or not isinstance(th, dict):
+        return None
+    hi, lo, b = float(th.get("max_forward", 0)), float(th.get("max_reverse", 0)), float(act.get("separation", 1))
+    return {"F": [-2.0 * lo, 2.0 * hi], "T": [-0.5 * b * (hi + lo), 0.5 * b * (hi + lo)]}
+
+
+def fleet_info(sc: Scenario, mode: str) -> dict:
+    """The page's static description of the fleet: boats, laws, neighbours, shapes, origin, start."""
+    return {"type": "hello", "mode": mode, "fleet": deploy.fleet_name(sc) if mode == "live" else sc.name,
+            "name": sc.name, "origin": list(sc.origin), "start": deploy.start_time(sc, None) if mode == "live" else 0.0,
+            "duration": sc.duration, "shapes": sorted(sc.formation.shapes),
+            "boats": [{"id": b.id, "law": b.law, "neighbours": list(b.neighbours), "d": b.d, "side": b.side,
+                       "limits": limits(b)} for b in sc.boats]}
+
+
+@dataclass
+class Alert:
+    id: int
+    wall: float
+    boat: int
+    kind: str
+    text: str
+
+
+@dataclass
+class FleetPicture:
+    sc: Scenario
+    start: float
+    status_recent_s: float = STATUS_RECENT_S
+    statuses: dict[int, tuple[float, dict]] = field(default_factory=dict)   # boat -> (wall, doc)
+    alerts: deque = field(default_factory=lambda: deque(maxlen=ALERTS_KEPT))
+    epoch: int = 0
+
+    def __post_init__(self) -> None:
+        cfg = deploy.bus_config(self.sc, None)
+        self.ids = [b.id for b in self.sc.boats]
+        self.boats = {b.id: b for b in self.sc.boats}
+        self.table = NeighbourTable(self.ids, fleet_tag(cfg.fleet), cfg.stale_after_s, cfg.lost_after_s,
+                                    cfg.accel_filter_s, None)
+        self.formation = copy.deepcopy(self.sc.formation)
+        self.now = math.nan            # fleet time: the newest stamp heard
+        self._alert_id = 0
+        self._seen: dict[tuple[int, str], object] = {}   # (boat, what) -> last value, for alerts on changes
+
+    # ---- what comes in
+    def on_payload(self, boat: int, payload: bytes) -> None:
+        if boat in self.boats and self.table.on_payload(boat, payload):
+            s = self.table.last_state(boat)
+            if s is not None and (not math.isfinite(self.now) or s.stamp > self.now):
+                self.now = s.stamp
+
+    def on_alive(self, boat: int, alive: bool) -> None:
+        if boat in self.boats:
+            self.table.on_alive(boat, alive)
+
+    def on_status(self, boat: int, doc: dict, wall: float) -> None:
+        if boat not in self.boats:
+            return
+        self.statuses[boat] = (wall, doc)
+        fs = doc.get("failsafe")
+        self._change(wall, boat, "failsafe", fs, lambda: None if fs in (None, "none") else
+                     f"boat {boat}: failsafe {fs}" + (f": {doc.get('reason')}" if doc.get("reason") else ""))
+        sat = bool(doc.get("saturated"))
+        self._change(wall, boat, "saturated", sat, lambda: f"boat {boat}: actuators saturated" if sat else None)
+        for j, rep in (doc.get("neighbours") or {}).items():
+            st = rep.get("status") if isinstance(rep, dict) else None
+            self._change(wall, boat, f"nb{j}", st, lambda: f"boat {boat}: neighbour {j} {st}" if st == LOST else None)
+
+    def on_formation(self, answers: dict[int, dict]) -> None:
+        """The daemons' formation answers: the newest epoch's schedule becomes the picture's."""
+        best = max(answers.values(), key=lambda d: int(d.get("epoch", 0)), default=None)
+        if best is None or not best.get("schedule"):
+            return
+        try:
+            sched = [ShapeChange(float(c["at"]) - self.start, str(c["shape"]), float(c["over"]), str(c["profile"]))
+                     for c in best["schedule"] if c["shape"] in self.formation.shapes]
+        except (KeyError, TypeError, ValueError):
+            return
+        if sched:
+            self.formation.schedule = sorted(sched, key=lambda c: c.at)
+            self.epoch = int(best.get("epoch", 0))
+
+    def _change(self, wall: float, boat: int, what: str, value, text) -> None:
+        key = (boat, what)
+        if key in self._seen and self._seen[key] == value:
+            return
+        self._seen[key] = value
+        message = text()
+        if message:
+            self._alert_id += 1
+            self.alerts.append(Alert(self._alert_id, wall, boat, what, message))
+
+    # ---- what goes out
+    def freshness(self, boat: int) -> tuple[NeighbourState | None, str, float | None]:
+        """(newest state, freshness, age [s of fleet time]) of a boat as the ground hears it."""
+        s = self.table.last_state(boat)
+        if not math.isfinite(self.now):
+            return s, LOST, None
+        _, status = self.table.neighbour(boat, self.now)
+        return s, status, (self.now - s.stamp) if s is not None else None
+
+    def snapshot(self, wall: float) -> dict:
+        t = self.now - self.start if math.isfinite(self.now) else math.nan
+        seen = {b: self.freshness(b) for b in self.ids}
+        poses = {b: (s.x, s.y, s.theta) for b, (s, st, _) in seen.items() if s is not None and st != LOST}
+        boats, links = [], []
+        for b in self.ids:
+            s, st, age = seen[b]
+            m = self.formation.members[b]
+            wall_doc = self.statuses.get(b)
+            doc = wall_doc[1] if wall_doc else None
+            recent = wall_doc is not None and wall - wall_doc[0] <= self.status_recent_s
+            g = ghost(m, self.formation, t, s.theta, poses) if s is not None and math.isfinite(t) else None
+            boats.append({
+                "id": b, "law": m.law, "seen": st, "age": age,
+                "x": s.x if s else None, "y": s.y if s else None, "theta": s.theta if s else None,
+                "vx": s.vx if s else None, "vy": s.vy if s else None, "stamp": s.stamp if s else None,
+                "epoch": s.epoch if s else None,
+                "ghost": list(g) if g else None,
+                "status": _status_view(doc) if doc else None,
+                "status_age": (wall - wall_doc[0]) if wall_doc else None, "status_recent": recent})
+            for j in m.neighbours:
+                worst = max(st, seen[j][1], key=RANK.__getitem__)
+                reported = ((doc or {}).get("neighbours") or {}).get(str(j)) if recent else None
+                if isinstance(reported, dict) and reported.get("status") in RANK:
+                    worst = max(worst, reported["status"], key=RANK.__getitem__)
+                links.append({"from": b, "to": j, "status": worst,
+                              "age": reported.get("age") if isinstance(reported, dict) else None})
+        return {"type": "snapshot", "time": self.now, "t": t, "epoch": self.epoch,
+                "schedule": [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile}
+                             for c in self.formation.schedule],
+                "boats": boats, "links": links,
+                "alerts": [{"id": a.id, "boat": a.boat, "kind": a.kind, "text": a.text} for a in self.alerts]}
+
+
+def _status_view(doc: dict) -> dict:
+    """The fields of a daemon's status that the page shows."""
+    keys = ("mode", "law", "failsafe", "reason", "warning", "errors", "guard", "saturated", "F", "T", "ticks",
+            "time", "failsafe_since", "neighbours", "hold", "safety")
+    return {k: doc.get(k) for k in keys}

@@ -1,0 +1,333 @@
+"""The view's web server (aiohttp): the page, its websocket feed, its commands.
+
+Routes: ``/`` the page, ``/static/*`` its files, ``/api/hello`` the fleet's description (with a replay's
+frames), ``/ws`` the feed: a live view sends every page a snapshot (``picture.FleetPicture.snapshot``) FEED_HZ
+times a second and takes its commands; ``{"type": "where", "x", "y"}`` asks for the geodetic position of a
+point of the local plane (``core.frames``), for the cursor.
+
+Security: the server listens on 127.0.0.1 unless told otherwise, and any other address needs a token
+(``--token-file``). With a token, a page that does not present it (``/?token=...``, passed on to the
+websocket) is read-only; without one (loopback only) every local page may command. Every command, sent or
+refused, is logged with its origin (the peer's address, its websocket number, the User-Agent). A websocket
+must come from the server's own page (its Origin header, when sent, must be this server: no other site
+open in the operator's browser may drive the fleet). Bad input never stops the feed: a frame that is not a
+JSON command is answered with an error, one larger than MAX_MESSAGE_BYTES closes that socket, a client
+that does not read its feed for SEND_TIMEOUT_S (or lets more than MAX_BUFFER_BYTES pile up) is dropped.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import ipaddress
+import json
+import logging
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from aiohttp import WSMsgType, web
+
+from usvctl.core.bus_messages import jsonable
+from usvctl.core.frames import geodetic_from_local
+
+log = logging.getLogger("usvctl.view")
+STATIC = Path(__file__).resolve().parent / "static"
+FEED_HZ = 10.0
+FORMATION_QUERY_S = 2.0       # the daemons' schedules are asked for this often
+MAX_MESSAGE_BYTES = 16 * 1024
+SEND_TIMEOUT_S = 2.0
+MAX_BUFFER_BYTES = 1 << 20
+COMMANDS_PER_S = 5.0          # per page: more are refused (a stuck key or a script must not flood the bus)
+CSP = ("default-src 'self'; connect-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'; "
+       "object-src 'none'; frame-ancestors 'none'")    # inline styles: the F and T bars' widths
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def parse_listen(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` (IPv6 as ``[::1]:8080``); ``ValueError`` naming the problem."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"--listen {text!r}: expected HOST:PORT, e.g. 127.0.0.1:8080")
+    host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+    try:
+        p = int(port)
+    except ValueError:
+        raise ValueError(f"--listen {text!r}: port {port!r} is not a number") from None
+    if not 0 <= p <= 65535:
+        raise ValueError(f"--listen {text!r}: port must be 0..65535")
+    return host, p
+
+
+@dataclass
+class Client:
+    number: int
+    ws: web.WebSocketResponse
+    origin: str
+    may_command: bool
+    pending: str | None = None                    # the newest snapshot not yet sent (older ones are skipped)
+    replies: deque = field(default_factory=lambda: deque(maxlen=64))   # answers to its messages, in order
+    wake: asyncio.Event = field(default_factory=asyncio.Event)
+    sent_at: deque = field(default_factory=lambda: deque(maxlen=int(COMMANDS_PER_S)))
+    dropped: str | None = None
+
+
+class ViewServer:
+    """One view: ``hello`` (the fleet's description, with the frames of a replay) and, live, a ``feed``
+    (``live.LiveFeed``) polled FEED_HZ times a second."""
+
+    def __init__(self, hello: dict, feed=None, token: str | None = None, loopback_only: bool = True):
+        self.hello, self.feed, self.token = hello, feed, token
+        self.loopback_only = loopback_only
+        self.clients: dict[int, Client] = {}
+        self.command_log: deque = deque(maxlen=1000)
+        self.drops: list[tuple[int, str]] = []      # (client number, why) of the clients dropped
+        self.hold: dict | None = None              # the last HOLD ALL sent: {"id", "origin", "sent_at"}
+        self._numbers = 0
+        self._hello_text = json.dumps(jsonable(hello), allow_nan=False, separators=(",", ":"))
+        self._tasks: list[asyncio.Task] = []
+        self.app = web.Application(client_max_size=MAX_MESSAGE_BYTES)
+        self.app.add_routes([web.get("/", self._index), web.get("/api/hello", self._api_hello),
+                             web.get("/ws", self._ws),
+                             web.get("/favicon.ico", lambda r: web.Response(status=204)), web.static("/static", STATIC, follow_symlinks=False)])
+        self.app.on_response_prepare.append(self._headers)
+        self.app.on_startup.append(self._start)
+        self.app.on_cleanup.append(self._stop)
+
+    # ---- who may command
+    def _may_command(self, request: web.Request) -> bool:
+        if self.hello.get("mode") != "live":
+            return False
+        if self.token is None:
+            return self.loopback_only
+        given = request.query.get("token", "")
+        return hmac.compare_digest(given.encode(), self.token.encode())
+
+    @staticmethod
+    def _same_origin(request: web.Request) -> bool:
+        origin = request.headers.get("Origin")
+        return origin is None or origin in (f"http://{request.host}", f"https://{request.host}")
+
+    # ---- HTTP
+    async def _headers(self, request: web.Request, response: web.StreamResponse) -> None:
+        response.headers["Content-Security-Policy"] = CSP
+        response.headers["X-Content-Type-Options"] = "nosniff"
+        response.headers["Referrer-Policy"] = "no-referrer"
+        response.headers["Cache-Control"] = "no-store"
+
+    async def _index(self, request: web.Request) -> web.Response:
+        return web.FileResponse(STATIC / "index.html")
+
+    async def _api_hello(self, request: web.Request) -> web.Response:
+        return web.Response(text=self._hello_text, content_type="application/json")
+
+    # ---- the feed
+    async def _start(self, app) -> None:
+        if self.feed is not None:
+            self._tasks.append(asyncio.create_task(self._broadcast(), name="view-feed"))
+            self._tasks.append(asyncio.create_task(self._ask_formation(), name="view-formation"))
+
+    async def _stop(self, app) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            try:
+                await t
+            except (asyncio.CancelledError, Exception):  # noqa: BLE001 - stopping
+                pass
+        for c in list(self.clients.values()):
+            await c.ws.close()
+
+    async def _broadcast(self) -> None:
+        period = 1.0 / FEED_HZ
+        while True:
+            try:
+                self.feed.poll()
+                snap = self.feed.picture.snapshot(time.monotonic())
+                snap["hold"] = self._hold_view(snap)
+                text = json.dumps(jsonable(snap), allow_nan=False, separators=(",", ":"))
+                for c in list(self.clients.values()):
+                    c.pending = text
+                    c.wake.set()
+            except Exception:  # noqa: BLE001 - the feed must go on; the error is logged
+                log.exception("view: snapshot failed")
+            await asyncio.sleep(period)
+
+    async def _ask_formation(self) -> None:
+        loop = asyncio.get_running_loop()
+        while True:
+            try:
+                await loop.run_in_executor(None, self.feed.query_formation)
+            except Exception as exc:  # noqa: BLE001 - asked again later
+                log.warning("view: formation query failed: %s", exc)
+            await asyncio.sleep(FORMATION_QUERY_S)
+
+    def _hold_view(self, snap: dict) -> dict | None:
+        """HOLD ALL's progress: which real boats report this hold's id with their autopilot in HOLD."""
+        if self.hold is None:
+            return None
+        real = [b["id"] for b in snap["boats"] if b["law"] not in ("virtual", "track")]
+        acked = []
+        for b in snap["boats"]:
+            h = (b.get("status") or {}).get("hold") if b["id"] in real else None
+            if isinstance(h, dict) and h.get("id") == self.hold["id"] and h.get("autopilot_hold"):
+                acked.append(b["id"])
+        return {**self.hold, "acked": acked, "waiting": [b for b in real if b not in acked],
+                "all": len(acked) == len(real)}
+
+    async def _ws(self, request: web.Request) -> web.StreamResponse:
+        if not self._same_origin(request):
+            log.warning("view: websocket refused: Origin %s is not this server (%s) [%s]",
+                        request.headers.get("Origin"), request.host, request.remote)
+            raise web.HTTPForbidden(text="websocket from another origin")
+        ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE_BYTES, heartbeat=None, compress=False)
+        await ws.prepare(request)
+        self._numbers += 1
+        origin = f"{request.remote} ws#{self._numbers} ({request.headers.get('User-Agent', '?')[:80]})"
+        client = Client(self._numbers, ws, origin, self._may_command(request))
+        self.clients[client.number] = client
+        self._reply(client, {"type": "welcome", "may_command": client.may_command,
+                             "token_required": self.token is not None})
+        sender = asyncio.create_task(self._send_loop(client, request))
+        try:
+            async for msg in ws:
+                if msg.type == WSMsgType.TEXT:
+                    self._reply(client, await self._handle(client, msg.data))
+                elif msg.type == WSMsgType.BINARY:
+                    self._reply(client, {"type": "error", "error": "binary frames are not accepted: send JSON text"})
+                elif msg.type == WSMsgType.ERROR:
+                    log.warning("view: %s: websocket error %s", origin, ws.exception())
+                    break
+                if client.dropped:
+                    break
+            if ws.close_code not in (None, 1000, 1001):
+                log.warning("view: %s closed with code %s (%s)", origin, ws.close_code, ws.exception())
+        except ConnectionError:
+            pass
+        finally:
+            self.clients.pop(client.number, None)
+            sender.cancel()
+            try:
+                await sender
+            except (asyncio.CancelledError, Exception):  # noqa: BLE001
+                pass
+        return ws
+
+    def _reply(self, client: Client, doc: dict | None) -> None:
+        if doc is not None:
+            client.replies.append(json.dumps(jsonable(doc), allow_nan=False))
+            client.wake.set()
+
+    async def _send_loop(self, client: Client, request: web.Request) -> None:
+        """The only writer of a client's socket: its replies in order, then the newest snapshot."""
+        ws = client.ws
+        client.wake.set()
+        while not ws.closed:
+            await client.wake.wait()
+            client.wake.clear()
+            out = list(client.replies)
+            client.replies.clear()
+            if client.pending is not None:
+                out.append(client.pending)
+                client.pending = None
+            for text in out:
+                transport = request.transport
+                if transport is not None and transport.get_write_buffer_size() > MAX_BUFFER_BYTES:
+                    self._drop(client, request, f"more than {MAX_BUFFER_BYTES} bytes not read")
+                    return
+                try:
+                    await asyncio.wait_for(ws.send_str(text), SEND_TIMEOUT_S)
+                except asyncio.TimeoutError:
+                    self._drop(client, request, f"feed not read for {SEND_TIMEOUT_S:g} s")
+                    return
+                except (ConnectionError, RuntimeError):
+                    return
+
+    def _drop(self, client: Client, request: web.Request, why: str) -> None:
+        if client.dropped is not None:
+            return
+        client.dropped = why
+        self.drops.append((client.number, why))
+        log.warning("view: dropped %s: %s", client.origin, why)
+        self.clients.pop(client.number, None)
+        if request.transport is not None:
+            request.transport.abort()
+
+    # ---- commands
+    async def _handle(self, client: Client, text: str) -> dict | None:
+        try:
+            cmd = json.loads(text)
+        except ValueError:
+            return {"type": "error", "error": "not JSON"}
+        if not isinstance(cmd, dict) or not isinstance(cmd.get("type"), str):
+            return {"type": "error", "error": "a message is a JSON object with a \"type\""}
+        kind = cmd["type"]
+        if kind == "ping":
+            return {"type": "pong"}
+        if kind == "where":
+            x, y = cmd.get("x"), cmd.get("y")
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) and abs(v) < 1e7 for v in (x, y)):
+                return {"type": "error", "error": "where: x and y must be finite numbers of metres"}
+            lat, lon, _ = geodetic_from_local(float(x), float(y), 0.0, tuple(self.hello["origin"]))
+            return {"type": "where", "x": x, "y": y, "lat": lat, "lon": lon}
+        if kind not in ("set_shape", "hold_all"):
+            return {"type": "error", "error": f"unknown message type {kind[:40]!r}"}
+        now = time.monotonic()
+        if not client.may_command:
+            why = ("a replay is read-only" if self.hello.get("mode") != "live"
+                   else "no valid token: this page is read-only")
+            return self._logged(client, cmd, False, why)
+        if len(client.sent_at) == client.sent_at.maxlen and now - client.sent_at[0] < 1.0:
+            return self._logged(client, cmd, False, f"more than {COMMANDS_PER_S:g} commands a second")
+        client.sent_at.append(now)
+        loop = asyncio.get_running_loop()
+        try:
+            if kind == "hold_all":
+                hold_id = (self.hold["id"] + 1) if self.hold else int(time.time()) % (2 ** 31 - 1000)
+                doc = await loop.run_in_executor(None, self.feed.hold_all, hold_id, client.origin[:200])
+                self.hold = {"id": doc["id"], "origin": client.origin, "sent_wall": time.time()}
+            else:
+                over = cmd.get("over", "auto")
+                profile = cmd.get("profile", "slots")
+                at = cmd.get("at")
+                if at is not None and not (isinstance(at, (int, float)) and math.isfinite(at)):
+                    raise ValueError("at: a number of seconds after the fleet's start, or null")
+                doc = await loop.run_in_executor(None, self.feed.set_shape, cmd.get("shape"), at, over, profile)
+        except (ValueError, TypeError) as exc:
+            return self._logged(client, cmd, False, str(exc))
+        return self._logged(client, cmd, True, "sent", doc)
+
+    def _logged(self, client: Client, cmd: dict, ok: bool, result: str, sent: dict | None = None) -> dict:
+        entry = {"wall": time.time(), "origin": client.origin, "command": {k: cmd.get(k) for k in
+                 ("type", "shape", "over", "profile", "at")}, "ok": ok, "result": result}
+        self.command_log.append(entry)
+        (log.warning if ok else log.error)("view: command %s from %s: %s%s", cmd.get("type"), client.origin,
+                                           "sent" if ok else "REFUSED: " + result,
+                                           f" {json.dumps(sent)}" if sent else "")
+        return {"type": "result", "command": cmd.get("type"), "ok": ok, "result": result, "sent": sent}
+
+
+async def serve(server: ViewServer, host: str, port: int, ready=None) -> None:
+    """Run ``server`` on host:port until cancelled; ``ready(url)`` once it listens."""
+    runner = web.AppRunner(server.app, access_log=None, handle_signals=False)
+    await runner.setup()
+    site = web.TCPSite(runner, host, port)
+    await site.start()
+    try:
+        sock = site._server.sockets[0].getsockname()     # the port, when 0 was asked for
+        url = f"http://{'[' + host + ']' if ':' in host else host}:{sock[1]}/"
+        if ready is not None:
+            ready(url)
+        await asyncio.Event().wait()
+    finally:
+        await runner.cleanup()
