@@ -136,6 +136,10 @@ class FleetPicture:
         boats, links = [], []
         for b in self.ids:
             s, st, age = seen[b]
+            if s is not None:   # alerts on what the ground hears (a boat never heard is no news)
+                self._change(wall, b, "seen", st, lambda: f"boat {b}: lost on the bus (no state for "
+                             f"{age:.1f} s or its token gone)" if st == LOST and age is not None else
+                             (f"boat {b}: lost on the bus" if st == LOST else None))
             m = self.formation.members[b]
             wall_doc = self.statuses.get(b)
             doc = wall_doc[1] if wall_doc else None

@@ -23,6 +23,7 @@ import ipaddress
 import json
 import logging
 import math
+import socket
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -40,6 +41,7 @@ FORMATION_QUERY_S = 2.0       # the daemons' schedules are asked for this often
 MAX_MESSAGE_BYTES = 16 * 1024
 SEND_TIMEOUT_S = 2.0
 MAX_BUFFER_BYTES = 1 << 20
+SOCKET_SEND_BUFFER = 256 * 1024   # per page: the kernel's share of what a slow page has not read yet
 COMMANDS_PER_S = 5.0          # per page: more are refused (a stuck key or a script must not flood the bus)
 CSP = ("default-src 'self'; connect-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'; "
        "object-src 'none'; frame-ancestors 'none'")    # inline styles: the F and T bars' widths
@@ -86,9 +88,12 @@ class ViewServer:
     """One view: ``hello`` (the fleet's description, with the frames of a replay) and, live, a ``feed``
     (``live.LiveFeed``) polled FEED_HZ times a second."""
 
-    def __init__(self, hello: dict, feed=None, token: str | None = None, loopback_only: bool = True):
+    def __init__(self, hello: dict, feed=None, token: str | None = None, loopback_only: bool = True,
+                 feed_hz: float = FEED_HZ, send_timeout_s: float = SEND_TIMEOUT_S,
+                 max_buffer_bytes: int = MAX_BUFFER_BYTES):
         self.hello, self.feed, self.token = hello, feed, token
         self.loopback_only = loopback_only
+        self.feed_hz, self.send_timeout_s, self.max_buffer_bytes = feed_hz, send_timeout_s, max_buffer_bytes
         self.clients: dict[int, Client] = {}
         self.command_log: deque = deque(maxlen=1000)
         self.drops: list[tuple[int, str]] = []      # (client number, why) of the clients dropped
@@ -99,7 +104,7 @@ class ViewServer:
         self.app = web.Application(client_max_size=MAX_MESSAGE_BYTES)
         self.app.add_routes([web.get("/", self._index), web.get("/api/hello", self._api_hello),
                              web.get("/ws", self._ws),
-                             web.get("/favicon.ico", lambda r: web.Response(status=204)), web.static("/static", STATIC, follow_symlinks=False)])
+                             web.get("/favicon.ico", self._no_icon), web.static("/static", STATIC, follow_symlinks=False)])
         self.app.on_response_prepare.append(self._headers)
         self.app.on_startup.append(self._start)
         self.app.on_cleanup.append(self._stop)
@@ -128,6 +133,9 @@ class ViewServer:
     async def _index(self, request: web.Request) -> web.Response:
         return web.FileResponse(STATIC / "index.html")
 
+    async def _no_icon(self, request: web.Request) -> web.Response:
+        return web.Response(status=204)
+
     async def _api_hello(self, request: web.Request) -> web.Response:
         return web.Response(text=self._hello_text, content_type="application/json")
 
@@ -149,7 +157,7 @@ class ViewServer:
             await c.ws.close()
 
     async def _broadcast(self) -> None:
-        period = 1.0 / FEED_HZ
+        period = 1.0 / self.feed_hz
         while True:
             try:
                 self.feed.poll()
@@ -192,6 +200,9 @@ class ViewServer:
             raise web.HTTPForbidden(text="websocket from another origin")
         ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE_BYTES, heartbeat=None, compress=False)
         await ws.prepare(request)
+        sock = request.transport.get_extra_info("socket") if request.transport is not None else None
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SOCKET_SEND_BUFFER)
         self._numbers += 1
         origin = f"{request.remote} ws#{self._numbers} ({request.headers.get('User-Agent', '?')[:80]})"
         client = Client(self._numbers, ws, origin, self._may_command(request))
@@ -242,13 +253,13 @@ class ViewServer:
                 client.pending = None
             for text in out:
                 transport = request.transport
-                if transport is not None and transport.get_write_buffer_size() > MAX_BUFFER_BYTES:
-                    self._drop(client, request, f"more than {MAX_BUFFER_BYTES} bytes not read")
+                if transport is not None and transport.get_write_buffer_size() > self.max_buffer_bytes:
+                    self._drop(client, request, f"more than {self.max_buffer_bytes} bytes not read")
                     return
                 try:
-                    await asyncio.wait_for(ws.send_str(text), SEND_TIMEOUT_S)
+                    await asyncio.wait_for(ws.send_str(text), self.send_timeout_s)
                 except asyncio.TimeoutError:
-                    self._drop(client, request, f"feed not read for {SEND_TIMEOUT_S:g} s")
+                    self._drop(client, request, f"feed not read for {self.send_timeout_s:g} s")
                     return
                 except (ConnectionError, RuntimeError):
                     return

@@ -174,6 +174,7 @@ function renderSide() {
     html.push(`<div class="panel ${alert ? "alert" : ""}" data-boat="${info.id}">
       <div class="title">boat ${info.id} <span class="kv">${esc(info.law)}${info.neighbours.length ? " &rarr; " + info.neighbours.join(",") : ""}</span>
         <span class="${esc(b.seen)}">${esc(b.seen)}</span> ${b.age !== undefined && b.age !== null ? fmt(b.age, 2) + " s" : ""}</div>
+      ${b.replay || !b.status || b.status_recent ? "" : `<div class="kv stale">status ${fmt(b.status_age, 1)} s old</div>`}
       ${b.replay ? "" : `<div class="kv">mode ${esc(s.mode || "-")} failsafe ${esc(s.failsafe || "-")}${s.reason ? ": " + esc(s.reason) : ""}</div>
       <div class="kv">errors ${(s.errors || []).map((e) => fmt(e, 3)).join(", ") || "-"} ${s.saturated ? "<b class='lost'>SAT</b>" : ""}${s.hold ? " <b>HOLD " + esc(s.hold.id) + (s.hold.autopilot_hold ? " (autopilot HOLD)" : "") + "</b>" : ""}</div>
       <div class="kv">links ${nb || "-"}</div>`}
@@ -282,9 +283,14 @@ function draw() {
 }
 
 function drawTimeline() {
-  const w = tl.width, h = tl.height, dur = V.hello ? Math.max(V.hello.duration, V.t || 0) : 1;
+  // a replay: the whole run; live: from 40 s before now to 80 s after (a long run's changes stay apart)
+  const w = tl.width, h = tl.height, now = (V.t !== null && isFinite(V.t)) ? V.t : 0;
+  const t0 = V.mode === "replay" ? V.hello.run.t[0] : Math.max(0, now - 40);
+  const t1 = V.mode === "replay" ? V.hello.run.t[V.hello.run.t.length - 1] : t0 + 120;
   tctx.fillStyle = "#10202d"; tctx.fillRect(0, 0, w, h);
-  const X = (t) => 8 + (w - 16) * Math.max(0, t) / dur;
+  const X = (t) => 8 + (w - 16) * (Math.min(t1, Math.max(t0, t)) - t0) / Math.max(1e-9, t1 - t0);
+  tctx.fillStyle = "#7f97aa"; tctx.font = "10px DejaVu Sans, sans-serif";
+  tctx.fillText(`${fmt(t0, 0)} s`, 8, h - 2); tctx.fillText(`${fmt(t1, 0)} s`, w - 40, h - 2);
   tctx.font = "11px DejaVu Sans, sans-serif";
   (V.schedule || []).forEach((c) => {
     tctx.fillStyle = "#2f5878"; tctx.fillRect(X(c.at), 6, Math.max(2, X(c.at + (c.over || 0)) - X(c.at)), 14);
