@@ -215,3 +215,27 @@ def test_a_websocket_from_another_site_is_refused(fleet_file):
         asyncio.run(run())
     finally:
         feed.close()
+
+
+def test_hold_all_documents_on_the_bus_are_checked_and_counted(fleet_file):
+    """A boat's Bus hands out valid HOLD ALL documents only; anything else on the key is dropped and counted."""
+    sc = load_scenario(fleet_file)
+    boat = Bus(deploy.bus_config(sc, 2), 2, [1])
+    feed = LiveFeed(sc, FleetPicture(sc, 0.0))
+    try:
+        key = f"usv/{feed.link.fleet}/hold"
+        wait_for(lambda: any(True for _ in feed.link.session.liveliness().get(f"usv/{feed.link.fleet}/2/alive",
+                                                                              timeout=1.0)),
+                 "boat 2's token seen from the ground", 0.1)
+        for bad in (b"not json", b"[]", b'{"id": -1}', b'{"id": true}', b'{"id": 3, "origin": 7}'):
+            feed.link.session.put(key, bad)
+        sent = feed.hold_all(41, "test")
+        got = wait_for(lambda: boat.take_hold_commands(), "the valid HOLD ALL", 0.05)
+        assert got == [sent] == [{"id": 41, "origin": "test"}]
+        wait_for(lambda: boat.counters["hold_dropped"] == 5 or None, "five malformed holds counted", 0.05)
+        assert boat.counters["hold_received"] == 1 and boat.last_drop.startswith("hold:"), boat.last_drop
+        with pytest.raises(ValueError):
+            feed.hold_all(-2, "test")
+    finally:
+        feed.close()
+        boat.close()

@@ -53,10 +53,9 @@ class LiveFeed:
         return n
 
     def query_formation(self, timeout: float = 1.5) -> dict[int, dict]:
-        """The daemons' formations (blocking up to ``timeout``), also handed to the picture."""
-        answers = self.link.query_formation(timeout=timeout)
-        self.picture.on_formation(answers)
-        return answers
+        """The daemons' formations (blocking up to ``timeout``: call it off the loop, then hand the answers to
+        ``picture.on_formation`` on the loop's thread, the picture's only one)."""
+        return self.link.query_formation(timeout=timeout)
 
     def set_shape(self, shape: str, at: float | None, over, profile: str) -> dict:
         """Publish the shape change ``usvctl formation set`` would: at schedule time ``at`` (default: LEAD_S

@@ -175,7 +175,8 @@ class ViewServer:
         loop = asyncio.get_running_loop()
         while True:
             try:
-                await loop.run_in_executor(None, self.feed.query_formation)
+                answers = await loop.run_in_executor(None, self.feed.query_formation)
+                self.feed.picture.on_formation(answers)
             except Exception as exc:  # noqa: BLE001 - asked again later
                 log.warning("view: formation query failed: %s", exc)
             await asyncio.sleep(FORMATION_QUERY_S)
