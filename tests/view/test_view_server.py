@@ -204,6 +204,11 @@ def test_a_websocket_from_another_site_is_refused(fleet_file):
                 with pytest.raises(aiohttp.WSServerHandshakeError) as err:
                     await http.ws_connect(ts.make_url("/ws"), headers={"Origin": "http://evil.example"})
                 assert err.value.status == 403
+                rebound = f"evil.example:{ts.port}"     # a name re-bound to 127.0.0.1, its page's own origin
+                with pytest.raises(aiohttp.WSServerHandshakeError) as err:
+                    await http.ws_connect(ts.make_url("/ws"), headers={"Host": rebound, "Origin": f"http://{rebound}"})
+                assert err.value.status == 421
+                assert (await http.get(ts.make_url("/"), headers={"Host": rebound})).status == 421
                 ok = await http.ws_connect(ts.make_url("/ws"), headers={"Origin": f"http://127.0.0.1:{ts.port}"})
                 assert (await _next(ok, "welcome"))["may_command"] is True
                 await ok.close()

@@ -10,7 +10,8 @@ Security: the server listens on 127.0.0.1 unless told otherwise, and any other a
 websocket) is read-only; without one (loopback only) every local page may command. Every command, sent or
 refused, is logged with its origin (the peer's address, its websocket number, the User-Agent). A websocket
 must come from the server's own page (its Origin header, when sent, must be this server: no other site
-open in the operator's browser may drive the fleet). Bad input never stops the feed: a frame that is not a
+open in the operator's browser may drive the fleet), and a loopback server answers only requests whose Host is a
+loopback name (a site re-bound to 127.0.0.1 by its DNS would otherwise count as this server's own origin). Bad input never stops the feed: a frame that is not a
 JSON command is answered with an error, one larger than MAX_MESSAGE_BYTES closes that socket, a client
 that does not read its feed for SEND_TIMEOUT_S (or lets more than MAX_BUFFER_BYTES pile up) is dropped.
 """
@@ -118,6 +119,14 @@ class ViewServer:
         given = request.query.get("token", "")
         return hmac.compare_digest(given.encode(), self.token.encode())
 
+    def _host_allowed(self, request: web.Request) -> bool:
+        """On loopback, the Host header must name loopback too: a site whose name an attacker re-binds to
+        127.0.0.1 (DNS rebinding) would otherwise be this server's own origin in the operator's browser."""
+        if not self.loopback_only:
+            return True
+        host = request.host.rsplit(":", 1)[0] if not request.host.endswith("]") else request.host
+        return is_loopback(host.strip("[]"))
+
     @staticmethod
     def _same_origin(request: web.Request) -> bool:
         origin = request.headers.get("Origin")
@@ -131,12 +140,16 @@ class ViewServer:
         response.headers["Cache-Control"] = "no-store"
 
     async def _index(self, request: web.Request) -> web.Response:
+        if not self._host_allowed(request):
+            raise web.HTTPMisdirectedRequest(text="this server answers for 127.0.0.1 / localhost only")
         return web.FileResponse(STATIC / "index.html")
 
     async def _no_icon(self, request: web.Request) -> web.Response:
         return web.Response(status=204)
 
     async def _api_hello(self, request: web.Request) -> web.Response:
+        if not self._host_allowed(request):
+            raise web.HTTPMisdirectedRequest(text="this server answers for 127.0.0.1 / localhost only")
         return web.Response(text=self._hello_text, content_type="application/json")
 
     # ---- the feed
@@ -195,6 +208,9 @@ class ViewServer:
                 "all": len(acked) == len(real)}
 
     async def _ws(self, request: web.Request) -> web.StreamResponse:
+        if not self._host_allowed(request):
+            log.warning("view: refused a request for host %r on a loopback server [%s]", request.host, request.remote)
+            raise web.HTTPMisdirectedRequest(text="this server answers for 127.0.0.1 / localhost only")
         if not self._same_origin(request):
             log.warning("view: websocket refused: Origin %s is not this server (%s) [%s]",
                         request.headers.get("Origin"), request.host, request.remote)
