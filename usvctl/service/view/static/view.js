@@ -10,7 +10,7 @@ const HULL_MIN_PX = 16;
 
 const V = window.usvView = {
   mode: null, hello: null, boats: {}, links: [], trails: {}, t: null, time: null, schedule: [], hold: null,
-  alerts: [], may_command: false, connected: false, frames: 0, snapshots: 0, lastResult: null,
+  alerts: [], may_command: false, connected: false, frames: 0, snapshots: 0, lastResult: null, lags: [],
   view: { ox: 0, oy: 0, scale: 4, cx: 0, cy: 0, fitted: false, follow: true },
   replay: { index: 0, playing: false },
 };
@@ -68,6 +68,9 @@ function showRights(tokenRequired) {
 // ---- live snapshots
 function onSnapshot(m) {
   V.snapshots += 1;
+  // the feed's lag: the wall clock at arrival less the newest state's stamp (meaningful where fleet time is
+  // Unix time, as on real boats; a SITL run faster than real time makes it meaningless)
+  if (m.time) { V.lags.push(Date.now() / 1000 - m.time); if (V.lags.length > 300) V.lags.shift(); }
   V.t = m.t; V.time = m.time; V.schedule = m.schedule; V.links = m.links; V.hold = m.hold; V.epoch = m.epoch;
   const boats = {};
   for (const b of m.boats) {
