@@ -155,6 +155,8 @@ def test_live_view_draws_commands_and_holds_a_real_fleet(tmp_path, open_page, vi
         hold = page.evaluate("() => window.usvView.hold")
         assert sorted(hold["acked"]) == [2, 3], hold
         assert "every boat holds" in page.inner_text("#hold-state")
+        page.wait_for_function("() => [2, 3].every(i => window.usvView.boats[i].status.F === 0 && "
+                               "window.usvView.boats[i].status.T === 0)")        # held boats report neutral
         page.screenshot(path=str(tmp_path / "view-hold.png"))
 
         # 4. a killed daemon's links turn lost on the page

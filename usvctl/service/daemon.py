@@ -446,8 +446,9 @@ class BoatDaemon:
                "reason": self.refusal if self.mode == "refused" else reason,
                "warning": self.warning, "autopilot_settings": self.settings_doc,
                "errors": [None if not math.isfinite(e) else e for e in errors],
-               "guard": out.result.guard if out else None, "saturated": out.saturated if out else False,
-               "F": out.F if out else 0.0, "T": out.T if out else 0.0, "ticks": self.ticks, "time": now,
+               "guard": out.result.guard if out else None,
+               "saturated": out.saturated if out and self.hold is None else False,   # held: neutral, nothing saturates
+               "F": out.F if out and self.hold is None else 0.0, "T": out.T if out and self.hold is None else 0.0, "ticks": self.ticks, "time": now,
                "tick_time": self.tick_time, "failsafe_since": self.failsafe_since, "unpublishable": self.unpublishable,
                "neighbours": self.bus.neighbour_report(now, self._flown_to()) if math.isfinite(now) else {},
                "autopilot": dict(self.link.counters) if self.link else {}, "bus": self.bus.counters,
