@@ -24,7 +24,7 @@ from usvctl.config import load_scenario
 from usvctl.config.bus import BusConfig
 from usvctl.config.bus_acl import fleet_acl
 from usvctl.config.bus_credentials import user_name, write_secret
-from usvctl.core.bus_messages import dumps, formation_command_key, state_key
+from usvctl.core.bus_messages import dumps, formation_command_key, hold_all_key, state_key
 from usvctl.core.state_codec import NeighbourState, encode, fleet_tag
 
 REPO = Path(__file__).resolve().parents[2]
@@ -150,6 +150,29 @@ def test_only_the_ground_changes_the_formation(creds):
             sent = ground.publish_formation({"shape": "vee", "at": 100.0, "over": 10.0, "epoch": 8})
             got = wait_for(daemon.take_formation_commands, "the ground's formation command")
             assert got == [sent] and daemon.counters["formation_received"] == 1
+
+
+def test_only_the_ground_holds_the_fleet(creds):
+    """HOLD ALL (``usv/<fleet>/hold``) from a boat never reaches a daemon; the ground's does (a boat's policy
+    lets it subscribe to the key: without that, default deny keeps HOLD ALL from every daemon)."""
+    p = free_port()
+    with router_session(creds, p):
+        with Bus(member(creds, p, 1), 1, [3]) as daemon, Bus(member(creds, p, 3), 3, []) as b3, \
+                FleetLink(member(creds, p, None)) as ground:
+            wait_for(lambda: daemon.alive(3), "boat 3's token at boat 1")
+            wait_routed(b3.session, state_key(FLEET, 3), "boat 3 -> boat 1")
+            wait_routed(b3.session, hold_all_key(FLEET), "boat 3's session sees the daemon's subscription")
+            for _ in range(3):
+                b3.session.put(hold_all_key(FLEET), dumps({"id": 9, "origin": "boat 3"}), priority=CMD,
+                               congestion_control=BLOCK)
+            b3.session.put(state_key(FLEET, 3), encode(st(3, 2.0), TAG), priority=CMD, congestion_control=BLOCK)
+            wait_for(lambda: daemon.last_state(3) is not None and daemon.last_state(3).stamp == 2.0,
+                     "boat 3's probe after its HOLD ALL")
+            assert daemon.take_hold_commands() == [] and daemon.counters["hold_received"] == 0
+            wait_routed(ground.session, hold_all_key(FLEET), "ground -> boat 1")
+            sent = ground.publish_hold_all(10, "the test's ground")
+            got = wait_for(daemon.take_hold_commands, "the ground's HOLD ALL")
+            assert got == [sent] and daemon.counters["hold_received"] == 1
 
 
 def test_a_wrong_password_or_an_unknown_user_cannot_connect(creds, tmp_path):

@@ -7,14 +7,14 @@ authenticated with (``usvctl.config.bus_credentials``). Everything not allowed i
     boat K   ingress   put, delete, reply, declare_queryable, liveliness_token   usv/<fleet>/<K>/**
                        (its state, status, hull relay key, alive token, formation query answers)
              ingress   declare_subscriber, declare_liveliness_subscriber,        usv/<fleet>/*/state, */alive,
-                       liveliness_query                                          */hull, usv/<fleet>/formation
+                       liveliness_query                                          */hull, usv/<fleet>/formation, .../hold
     ground   ingress   put, delete                                               usv/<fleet>/formation, .../hold
              ingress   declare_subscriber, liveliness subscriber and query,      usv/<fleet>/**
                        query (formation queries)
     every    egress    everything (what the router delivers to a member)         usv/<fleet>/**
 
-So a boat can publish only under its own id, nobody but the ground changes the formation (or, once built,
-holds the fleet), and a member's declarations outside the fleet's keys are refused. A router keeps its access
+So a boat can publish only under its own id, nobody but the ground changes the formation or
+holds the fleet (HOLD ALL), and a member's declarations outside the fleet's keys are refused. A router keeps its access
 control for its lifetime: a new member means new credentials and a router restart.
 """
 
@@ -46,7 +46,7 @@ def fleet_acl(fleet: str, boats: Iterable[int], users: Iterable[str] | None = No
     rules = [
         _rule("deliver", (EGRESS,), EVERY_MESSAGE, [f"{root}/**"]),
         _rule("boat-watch", (INGRESS,), WATCH, [f"{root}/*/state", f"{root}/*/alive", f"{root}/*/hull",
-                                                formation_command_key(fleet)]),
+                                                formation_command_key(fleet), hold_all_key(fleet)]),
         _rule("ground-command", (INGRESS,), ("put", "delete"), [formation_command_key(fleet), hold_all_key(fleet)]),
         _rule("ground-watch", (INGRESS,), WATCH + ("query",), [f"{root}/**"]),
     ]

@@ -6,7 +6,7 @@ Key expressions (``<fleet>`` is one key chunk of ``[A-Za-z0-9_.-]``, ``<boat>`` 
     usv/<fleet>/<boat>/alive      liveliness token of the boat's daemon
     usv/<fleet>/<boat>/status     JSON object (mode, law, errors, saturation, neighbours, failsafe...)
     usv/<fleet>/formation         JSON formation command (``usvctl.config.formation_command``)
-    usv/<fleet>/hold              HOLD ALL (reserved: only the ground identity may publish it, ``config.bus_acl``)
+    usv/<fleet>/hold              HOLD ALL (``usvctl view``; only the ground identity may publish it, ``config.bus_acl``)
     usv/<fleet>/<boat>/formation  queryable: the boat's current formation, JSON
 
 JSON documents are at most ``MAX_JSON_BYTES``; non-finite floats become ``null`` on the way out.
@@ -44,7 +44,8 @@ def formation_command_key(fleet: str) -> str:
 
 
 def hold_all_key(fleet: str) -> str:
-    """Reserved for HOLD ALL (not built yet); the bus's access control already gives it to the ground only."""
+    """HOLD ALL (every daemon to neutral and its autopilot to HOLD); the bus's access control gives it to the
+    ground only."""
     return f"usv/{fleet}/hold"
 
 
