@@ -262,6 +262,11 @@ def _parser() -> argparse.ArgumentParser:
                     help="inject a fault into boat BOAT's daemon at T s of the run's schedule (simulated seconds "
                          "from t = 0, the same at any --speedup): kill = SIGKILL (a crash); freeze = SIGSTOP, "
                          "then SIGCONT after D s if given, else frozen to the end; repeatable (see below)")
+    up.add_argument("--view", nargs="?", const="127.0.0.1:0", metavar="HOST:PORT",
+                    help="also serve the live view (`usvctl view`) of the fleet during the run and print its address "
+                         "(default 127.0.0.1 on a free port); it stops with the fleet")
+    up.add_argument("--view-token-file", type=Path, metavar="FILE",
+                    help="the view's --token-file (needed when --view listens beyond loopback)")
     up.set_defaults(parser=up)
     return ap
 
@@ -547,8 +552,15 @@ def cmd_fleet(args) -> int:
             check_faults(args.fault, {b.id: b.law for b in sc.boats}, args.duration or sc.duration)
         except ValueError as exc:
             args.parser.error(f"argument --fault: {exc}")    # exit status 2, with the usage
+    if args.view is not None or args.view_token_file is not None:
+        from usvctl.service.view.app import check_listen
+        try:
+            check_listen(args.view or "127.0.0.1:0", args.view_token_file)
+        except ValueError as exc:
+            args.parser.error(f"argument --view: {exc}")
     return fleet_up(args.fleet, args.out, args.duration, args.speedup, figures=not args.no_figures,
-                    faults=args.fault)
+                    faults=args.fault, view=None if args.view is None and args.view_token_file is None else
+                    (args.view or "127.0.0.1:0", args.view_token_file))
 
 
 def cmd_view(args) -> int:

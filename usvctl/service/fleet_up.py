@@ -54,6 +54,7 @@ REALTIME_SLACK_S = 0.25      # "real time held": the SITL's clock never fell fur
 TICK_RATIO_HELD = 0.95       # ... and every daemon ran at least this share of its control ticks
 DAEMON_NICE = 5              # the daemons yield the CPU to the SITL (see fleet_up's docstring)
 TRACE_HZ = 10.0              # rows of the SITL's trace per simulated second (the judge needs no more)
+VIEW_START_S = 15.0          # wall seconds for `fleet up --view`'s live view to say where it serves
 
 
 def warmup_wall_s(n_daemons: int) -> float:
@@ -220,15 +221,39 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
         pass
 
 
+def _start_view(procs: Processes, record: FleetRecord, py: str, fleet_file: Path, view: tuple[str, Path | None],
+                logs: Path) -> None:
+    """Start ``usvctl view`` on the laid-out fleet file and print its address from its readiness line (waiting
+    at most VIEW_START_S; a view that does not come up is reported, and the fleet flies on)."""
+    listen, token_file = view
+    argv = [py, "-m", "usvctl", "view", "--fleet", str(fleet_file), "--listen", listen]
+    if token_file is not None:
+        argv += ["--token-file", str(token_file)]
+    p = procs.start("view", argv, nice=DAEMON_NICE)      # a ground tool: the water and the boats come first
+    record.started("view", p.pid, "view")
+    log = logs / "view.log"
+    deadline = time.monotonic() + VIEW_START_S
+    while time.monotonic() < deadline and p.poll() is None:
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("usvctl view: serving") and " at http" in line:
+                print(f"usvctl fleet up: live view at {line.split(' at ', 1)[1]}", flush=True)
+                return
+        time.sleep(0.1)
+    print(f"usvctl fleet up: the live view did not come up (see {log}); the fleet flies on", file=sys.stderr)
+
+
 def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figures: bool = True,
-             progress: bool = True, boat_argv=None, extra: dict | None = None, faults: list[Fault] = ()) -> int:
+             progress: bool = True, boat_argv=None, extra: dict | None = None, faults: list[Fault] = (),
+             view: tuple[str, Path | None] | None = None) -> int:
     """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise (also when the
     SITL or the leader died: the run is not judged).
 
     ``boat_argv(fleet_file, boat_id)`` is the command line of the process that flies a boat (default
     ``usvctl run``; a benchmark flies another controller through the same SITL, leader and judgement),
     ``extra`` goes into metrics.json beside the run's figures, and ``faults`` are applied on fleet time
-    (ValueError if one names no daemon of the fleet or falls after the run)."""
+    (ValueError if one names no daemon of the fleet or falls after the run). ``view``: (listen address, token
+    file or None) of a live view (``usvctl view``) served during the run; its address is printed when it is
+    up, and its exit is reported without stopping the fleet (a ground tool, not a boat)."""
     from usvctl.offline import report
     from usvctl.offline.evaluate import evaluate_trace
     from usvctl.config.deploy import daemon_policy
@@ -289,6 +314,8 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
                 daemons.append(name)
                 boat_of[name] = b.id
         ground = FleetLink(ground_config(load_scenario(fleet_file)))  # asks the boats what they flew
+        if view is not None:
+            _start_view(procs, record, py, fleet_file, view, logs)
         bar = _bar(duration, progress)
         watch = RealTimeWatch(speedup, warmup, start, daemon_policy(sc).rate_hz)
         ground.watch_statuses()
@@ -301,6 +328,10 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
                     continue
                 dead.add(name)
                 record.died(name, sim_t - warmup, rc)
+                if name == "view":
+                    print(f"usvctl fleet up: the live view {exit_text(rc)} at t = {sim_t - warmup:.2f} s; the fleet "
+                          f"flies on (see {logs / 'view.log'})", file=sys.stderr)
+                    continue
                 starting = sim_t < warmup and not any(f.boat == boat_of.get(name) for f in faults)
                 if name not in boat_of or starting:    # the water, the leader, a daemon that could not start
                     reason = (f"{name} {exit_text(rc)} at t = {sim_t - warmup:.2f} s"
