@@ -1,0 +1,131 @@
+"""``usvctl view`` on a fleet whose bus has identities (issue 9: the server joins Zenoh with the fleet's
+credentials like any other member): a client-mode fleet on one router that enforces the access control
+generated from the fleet file (usvctl.config.bus_acl), every member with its own user and password.
+
+The view, a process with the ground's credentials, shows boat 3's state as boat 3 published it, and its HOLD
+ALL reaches boat 3's subscription through the router; with another member's password it never joins.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import aiohttp
+import pytest
+import yaml
+
+from usvctl.adapters.zenoh_bus import Bus, open_router
+from usvctl.config.bus import BusConfig
+from usvctl.config.bus_acl import fleet_acl
+from usvctl.config.bus_credentials import user_name, write_secret
+from usvctl.core.bus_messages import state_key
+from usvctl.core.state_codec import NeighbourState
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "links"))
+from bus_helpers import free_port, wait_for, wait_routed  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+FLEET = "view3"
+BOATS = (1, 2, 3)
+
+
+@pytest.fixture
+def creds(tmp_path):
+    d = tmp_path / "bus"
+    d.mkdir(mode=0o700)
+    lines = []
+    for b in (*BOATS, None):
+        line = f"{user_name(b)}:pw-{user_name(b)}-v7\n"
+        write_secret(d / f"{user_name(b)}.cred", line)
+        lines.append(line)
+    write_secret(d / "bus-users.txt", "".join(lines))
+    return d
+
+
+def fleet_file(tmp_path: Path, creds: Path, port: int) -> Path:
+    doc = yaml.safe_load((HERE / "fleet-3.yaml").read_text())
+    doc["zenoh"] = {"mode": "client", "connect": [f"tcp/127.0.0.1:{port}"], "lease_s": 2.0,
+                    "auth": {"credentials_dir": os.path.relpath(creds, tmp_path)}}
+    p = tmp_path / "fleet.yaml"
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return p
+
+
+def member(creds: Path, port: int, boat: int | None) -> BusConfig:
+    return BusConfig.from_mapping({"mode": "client", "connect": [f"tcp/127.0.0.1:{port}"],
+                                   "auth": {"credentials_dir": str(creds)}}, "test", fleet=FLEET, member=boat)
+
+
+async def _feed_until(url: str, boat: int, x: float, hold: bool) -> dict:
+    """Snapshots of the view until ``boat`` is fresh at ``x``; then HOLD ALL if asked, and its result."""
+    async with aiohttp.ClientSession() as s, s.ws_connect(url.rstrip("/") + "/ws") as ws:
+        async for msg in ws:
+            doc = json.loads(msg.data)
+            if doc.get("type") != "snapshot":
+                continue
+            seen = {b["id"]: b for b in doc["boats"]}
+            if seen[boat]["seen"] == "fresh" and seen[boat]["x"] == x:
+                if not hold:
+                    return seen[boat]
+                await ws.send_str(json.dumps({"type": "hold_all"}))
+                async for reply in ws:
+                    r = json.loads(reply.data)
+                    if r.get("type") == "result":
+                        return r
+    raise AssertionError("the feed closed")
+
+
+def test_the_view_joins_a_bus_with_identities_and_holds_through_the_router(tmp_path, creds, view_process):
+    port = free_port()
+    router = open_router(BusConfig.from_mapping({"mode": "router", "listen": [f"tcp/127.0.0.1:{port}"],
+                                                 "auth": {"dictionary_file": str(creds / "bus-users.txt")}},
+                                                "test", fleet=FLEET), fleet_acl(FLEET, BOATS))
+    try:
+        with Bus(member(creds, port, 3), 3, []) as b3:
+            view = view_process("--fleet", str(fleet_file(tmp_path, creds, port)))
+            wait_routed(b3.session, state_key(FLEET, 3), "boat 3 -> the router -> the view")
+
+            async def publish_and_watch(hold: bool):
+                task = asyncio.create_task(_feed_until(view.url, 3, 12.5, hold))
+                seq = 0
+                while not task.done():     # boat 3's state on the fleet's clock (Unix time), 10 times a second
+                    seq += 1
+                    b3.publish_state(NeighbourState(boat=3, epoch=1, seq=seq, stamp=time.time(), x=12.5, y=-3.0,
+                                                    theta=0.3, vx=1.0, vy=0.0, omega=0.0, ax=0.0, ay=0.0, alpha=0.0,
+                                                    accel_valid=True))
+                    await asyncio.sleep(0.1)
+                return task.result()
+
+            shown = asyncio.run(publish_and_watch(hold=False))
+            assert (shown["x"], shown["y"]) == (12.5, -3.0)
+            assert shown["theta"] == pytest.approx(0.3, rel=2 ** -23)    # the state codec's heading is a float32
+            result = asyncio.run(publish_and_watch(hold=True))
+            assert result["ok"], result
+            got = wait_for(b3.take_hold_commands, "the view's HOLD ALL at boat 3 through the router")
+            assert got[0]["id"] == result["sent"]["id"]
+    finally:
+        router.close()
+
+
+def test_with_another_members_password_the_view_never_joins(tmp_path, creds):
+    """The ground's file holding boat 3's password: the router refuses the view, which says so and exits
+    (status 1, no traceback: "cannot open a Zenoh session") instead of serving a page of a fleet it cannot hear."""
+    (creds / f"{user_name(None)}.cred").unlink()
+    write_secret(creds / f"{user_name(None)}.cred", f"{user_name(None)}:pw-{user_name(3)}-v7\n")
+    port = free_port()
+    router = open_router(BusConfig.from_mapping({"mode": "router", "listen": [f"tcp/127.0.0.1:{port}"],
+                                                 "auth": {"dictionary_file": str(creds / "bus-users.txt")}},
+                                                "test", fleet=FLEET), fleet_acl(FLEET, BOATS))
+    try:
+        p = subprocess.run([sys.executable, "-m", "usvctl", "view", "--fleet", str(fleet_file(tmp_path, creds, port)),
+                            "--listen", "127.0.0.1:0"], capture_output=True, text=True, timeout=120)
+    finally:
+        router.close()
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "cannot open a Zenoh session" in p.stderr and "serving" not in p.stdout, (p.stdout, p.stderr)
