@@ -93,6 +93,7 @@ class FleetEstimator:
         self._H0[0, 0, X_] = self._H0[0, 1, Y_] = self._H0[0, 2, TH] = self._H0[0, 5, R_] = 1.0
         self._H0[0, 3, CX] = self._H0[0, 4, CY] = 1.0
         self._Q = np.diag(Q_RATE)
+        self._q_key, self._q_val = None, None   # Q dt for the last dt (``_Q_dt``)
 
     # ---- life ------------------------------------------------------------------------------------------
     def start(self, k: int, z) -> None:
@@ -128,15 +129,22 @@ class FleetEstimator:
         if on.all():      # the usual case: no boolean indexing (each one copies)
             self.x[:, :6] = m.state
             if Phi is not None:
-                self.P = Phi @ self.P @ np.swapaxes(Phi, 1, 2) + self._Q * dt
+                self.P = Phi @ self.P @ np.swapaxes(Phi, 1, 2) + self._Q_dt(dt)
             return
         self.x[on, :6] = m.state[on]
         if Phi is not None:
-            self.P[on] = Phi[on] @ self.P[on] @ np.swapaxes(Phi[on], 1, 2) + self._Q * dt
+            self.P[on] = Phi[on] @ self.P[on] @ np.swapaxes(Phi[on], 1, 2) + self._Q_dt(dt)
+
+    def _Q_dt(self, dt: float) -> np.ndarray:
+        """The process noise over dt, Q dt (the same product every tick at a fixed rate: kept for the last dt)."""
+        if dt != self._q_key:
+            self._q_key, self._q_val = dt, self._Q * dt
+        return self._q_val
 
     # the entries of the Jacobian J that are not zero, in the order _transition fills them
     _J_ROWS = np.array([X_, X_, X_, X_, Y_, Y_, Y_, Y_, TH, U_, U_, U_, U_, U_, U_, V_, V_, V_, V_, V_, V_, R_, R_, R_])
     _J_COLS = np.array([TH, U_, V_, CX, TH, U_, V_, CY, R_, TH, WX, WY, U_, V_, R_, TH, WX, WY, U_, V_, R_, U_, V_, R_])
+    _J_FLAT = _J_ROWS * NX + _J_COLS   # the same entries in a boat's flattened (NX * NX) Jacobian
 
     def _transition(self, dt: float) -> np.ndarray:
         """Phi = I + J dt + J^2 dt^2 / 2 of Eq. 1 with the current and the world force, at the estimate."""
@@ -170,14 +178,15 @@ class FleetEstimator:
     def _transition_scalar(self, dt: float) -> np.ndarray:
         """``_transition`` with the Jacobian's 24 entries computed on Python floats, boat by boat: on a few
         boats the vectorised path's ~40 numpy calls on arrays of N cost far more than the arithmetic. The
-        same operations in the same order as ``_transition_vectorised`` (so the same values), and the same
+        same operations in the same order as ``_transition_vectorised`` (so the same values; the entries'
+        products with dt are taken by numpy on the whole (N, 24) block, the same IEEE products), and the same
         numpy products after them (Phi's matrix product stays numpy's)."""
         cos, sin = math.cos, math.sin
         values = []
         for (_, _, th, u, v, r, _, _, wx, wy), (m11, m22, m33, d11, d22, d33) in zip(self.x.tolist(), self._m_rows):
             c, s = cos(th), sin(th)
             md = m22 - m11
-            values.append([e * dt for e in (
+            values += (
                 -u * s - v * c, c, -s, 1.0,
                 u * c - v * s, s, c, 1.0,
                 1.0,
@@ -185,9 +194,10 @@ class FleetEstimator:
                 -d11 / m11 * 1.0, m22 * r / m11, m22 * v / m11,
                 (-wx * c - wy * s) / m22, -s / m22, c / m22,
                 -m11 * r / m22, -d22 / m22 * 1.0, -m11 * u / m22,
-                -md * v / m33, -md * u / m33, -d33 / m33 * 1.0)])
-        Jdt = np.zeros((self.n, NX, NX))
-        Jdt[:, self._J_ROWS, self._J_COLS] = values
+                -md * v / m33, -md * u / m33, -d33 / m33 * 1.0)
+        Jdt = np.zeros((self.n, NX * NX))
+        Jdt[:, self._J_FLAT] = np.array(values).reshape(self.n, len(self._J_FLAT)) * dt
+        Jdt = Jdt.reshape(self.n, NX, NX)
         return self._eye + Jdt + 0.5 * (Jdt @ Jdt)
 
     def update(self, z: np.ndarray, received: np.ndarray | None = None) -> None:
@@ -295,6 +305,16 @@ class FleetEstimator:
     def own(self, k: int) -> Own:
         x = self.x[k]
         return Own(float(x[X_]), float(x[Y_]), float(x[TH]), float(x[U_]), float(x[V_]), float(x[R_]))
+
+    def estimates(self) -> list[tuple[Own, Drift]]:
+        """``(own(k), drift(k))`` of every boat, from one conversion of the state to Python floats (the same
+        values: ``float`` of each element, and the same drift arithmetic)."""
+        cos, sin = math.cos, math.sin
+        out = []
+        for x, y, th, u, v, r, cx, cy, wx, wy in self.x.tolist():
+            c, s = cos(th), sin(th)
+            out.append((Own(x, y, th, u, v, r), Drift(cx, cy, wx * c + wy * s, -wx * s + wy * c, 0.0)))
+        return out
 
     def drift(self, k: int) -> Drift:
         """Current and force, the force in the body frame at the estimated heading."""

@@ -84,16 +84,23 @@ class Plant:
         last = self._last_cmd
         cmd = self.cmd.tolist()      # Python floats: indexing numpy element by element costs more
         u = None
+        Fs, Ts = self.F.tolist(), self.T.tolist()   # written back at once (one numpy call, not one per hull)
+        changed = False
         for k in range(self.n):
             a, b = cmd[k]
             if self.is_skid[k]:
                 if last[k] != (a, b):   # skid F, T depend on the commands only
-                    self.F[k], self.T[k] = self.mixers[k].to_forces(a, b)
+                    Fs[k], Ts[k] = self.mixers[k].to_forces(a, b)
                     last[k] = (a, b)
+                    changed = True
             else:
                 if u is None:
                     u = self.state[:, 3].tolist()
-                self.F[k], self.T[k] = self.mixers[k].to_forces(a, b, u[k])
+                Fs[k], Ts[k] = self.mixers[k].to_forces(a, b, u[k])
+                changed = True
+        if changed:
+            self.F[:] = Fs
+            self.T[:] = Ts
 
     def advance(self, dt: float, forces=None) -> None:
         """Integrate dt: with F, T held, or with ``forces(t_offset, state) -> (F, T)`` at every RK4 stage."""

@@ -176,7 +176,7 @@ class _Fleet:
         est.observe(stamp, z, received)
         now = stamp + self.sc.compensation.latency_s
         ahead = est.forecast(now) if now > stamp else est
-        owns = {k: Estimate(ahead.own(r), ahead.drift(r)) for r, k in enumerate(self.real)}
+        owns = {k: Estimate(*e) for k, e in zip(self.real, ahead.estimates())}
         return now, owns, received
 
     def _controller(self, b) -> BoatController:
@@ -259,13 +259,16 @@ class _Fleet:
         """Copy the plant's rows into the fleet's states (a hull that stopped being finite becomes all
         NaN, never an infinity, so its followers go neutral); False once every hull has diverged."""
         st = self.plant.state
-        finite = np.isfinite(st).all(axis=1)
-        if not finite.all():
-            st[~finite] = math.nan
         rows = st.tolist()
+        if not math.isfinite(sum(map(sum, rows))):   # a NaN or an infinity somewhere: find the hulls
+            finite = np.isfinite(st).all(axis=1)
+            st[~finite] = math.nan
+            rows = st.tolist()
+        else:
+            finite = None
         for r, k in enumerate(self.real):
             self.states[k] = tuple(rows[r])
-        return bool(finite.any())
+        return True if finite is None else bool(finite.any())
 
     def applied(self) -> tuple[list, list, list, list]:
         """Per boat: applied F, T (what the plant gets) and the law's F, T."""
