@@ -252,6 +252,7 @@ class BoatController:
         self.attachment: Attachment | None = None
         self._flown_own = False   # re-attachment: have all its own neighbours been usable once (no blend before)
         self._mirrored = False    # an l-l boat recovering from the mirror side (module docstring)
+        self._slot_side: dict[str, float] = {}   # per shape: the slot's distance from its neighbours' line
         self.epoch = 0
 
     # ---- one tick ------------------------------------------------------------------------------------
@@ -427,9 +428,12 @@ class BoatController:
         b, f = self.boat, self.formation
         if b.side not in ("left", "right"):
             return False
-        places = f.slots(f.active(t)[1].shape)
-        (ax, ay), (cx, cy), (mx, my) = places[b.neighbours[0]], places[b.neighbours[1]], places[b.id]
-        slot = abs(_signed_distance(mx + b.d, my, ax, ay, cx, cy))   # the formation frame: headings 0
+        shape = f.active(t)[1].shape
+        slot = self._slot_side.get(shape)
+        if slot is None:   # once per shape (its slots are fixed: ``Formation.slots``)
+            places = f.slots(shape)
+            (ax, ay), (cx, cy), (mx, my) = places[b.neighbours[0]], places[b.neighbours[1]], places[b.id]
+            slot = self._slot_side[shape] = abs(_signed_distance(mx + b.d, my, ax, ay, cx, cy))   # headings 0
         px, py = offset_point(me.x, me.y, me.theta, b.d)
         on_side = _signed_distance(px, py, n1.x, n1.y, n2.x, n2.y) * (1.0 if b.side == "left" else -1.0)
         band = MIRROR_BAND * slot

@@ -223,17 +223,20 @@ class SafetyFilter:
         zx = k.bx + k.c * g1 * F - k.s * g2 * T
         zy = k.by + k.s * g1 * F + k.c * g2 * T
         slack = (cfg.brake_accel + math.hypot(zx, zy)) / cfg.gamma
-        stale, radius, two_ab = self.stale_after_s, self.radius, 2.0 * cfg.brake_accel
+        stale, radius, two_ab, gamma = self.stale_after_s, self.radius, 2.0 * cfg.brake_accel, cfg.gamma
+        stands_on, hypot = self.stands_on, math.hypot
+        px, py, pvx, pvy = k.px, k.py, k.pvx, k.pvy
         for j, (last, age) in others.items():
-            if j in self.stands_on and age <= stale or last is None:
+            if last is None or j in stands_on and age <= stale:
                 continue
             if not 0.0 <= age <= stale:
                 break
-            ox, oy = last.x + last.vx * age, last.y + last.vy * age     # the drift of a fresh state's age is
-            vx, vy = last.vx + last.ax * age, last.vy + last.ay * age   # quiet_obstacle's, to second order
-            room = math.hypot(k.pvx - vx, k.pvy - vy) + math.hypot(last.ax, last.ay) / cfg.gamma + slack
-            reach = radius + 0.5 * abs(last.ax * age * age) + 0.5 * abs(last.ay * age * age) + room * room / two_ab
-            if not (math.hypot(k.px - ox, k.py - oy) >= reach):     # NaN fails too: the full filter decides
+            lvx, lvy, lax, lay = last.vx, last.vy, last.ax, last.ay
+            ox, oy = last.x + lvx * age, last.y + lvy * age     # the drift of a fresh state's age is
+            vx, vy = lvx + lax * age, lvy + lay * age           # quiet_obstacle's, to second order
+            room = hypot(pvx - vx, pvy - vy) + hypot(lax, lay) / gamma + slack
+            reach = radius + 0.5 * abs(lax * age * age) + 0.5 * abs(lay * age * age) + room * room / two_ab
+            if not (hypot(px - ox, py - oy) >= reach):     # NaN fails too: the full filter decides
                 break
         else:
             return SafetyResult(F, T)
