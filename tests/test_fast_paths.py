@@ -92,6 +92,14 @@ def test_estimator_jacobians_scalar_equal_vectorised(n):
         close(est._transition_scalar(dt), est._transition_vectorised(dt))
         for a, b in zip(est._measurement_scalar(est.x), est._measurement_vectorised(est.x)):
             close(a, b)
+        # the innovation of the scalar path (subtraction and heading wrap on floats) is the vectorised path's
+        z = est._measurement_vectorised(est.x)[0] + rng.normal(0, [1, 1, 4, 1, 1, 1], (n, 6))
+        h, H = est._measurement_vectorised(est.x)
+        innov = z - h
+        innov[:, 2] = (innov[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        got, got_H = est._innovation_scalar(est.x, z)
+        close(got, innov)
+        close(got_H, H)
 
 
 @pytest.mark.parametrize("n", SIZES)

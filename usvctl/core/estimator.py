@@ -214,15 +214,20 @@ class FleetEstimator:
             if not every and not on.any():
                 return
         x, P = (self.x, self.P) if every else (self.x[on], self.P[on])
-        h, H = self._measurement_scalar(x) if self._scalar else self._measurement_vectorised(x)
-        innov = (np.asarray(z, dtype=float) if every else z[on]) - h
-        innov[:, 2] = (innov[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        zs = np.asarray(z, dtype=float) if every else z[on]
+        if self._scalar:
+            innov, H = self._innovation_scalar(x, zs)
+        else:
+            h, H = self._measurement_vectorised(x)
+            innov = zs - h
+            innov[:, 2] = (innov[:, 2] + math.pi) % (2 * math.pi) - math.pi
         Ht = np.swapaxes(H, 1, 2)
         PHt = P @ Ht
+        HPt = np.swapaxes(PHt, 1, 2)
         S = H @ PHt + self.R
-        K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, 1, 2)), 1, 2)     # P H^T S^-1
+        K = np.swapaxes(np.linalg.solve(S, HPt), 1, 2)     # P H^T S^-1
         x = x + (K @ innov[:, :, None])[:, :, 0]
-        P = P - K @ np.swapaxes(PHt, 1, 2)                                      # (I - K H) P
+        P = P - K @ HPt                                      # (I - K H) P
         P = 0.5 * (P + np.swapaxes(P, 1, 2))                                     # kept symmetric
         if every:
             self.x, self.P = x, P
@@ -253,6 +258,23 @@ class FleetEstimator:
         H = np.repeat(self._H0, m, axis=0)
         H[:, 3:5, TH:V_ + 1] = Hs
         return np.array(hs, dtype=float).reshape(m, 6), H
+
+    def _innovation_scalar(self, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """z - h with the heading's innovation wrapped to [-pi, pi), and H, on Python floats boat by boat:
+        ``_measurement_scalar`` with the subtraction and the wrap in the same operations as numpy's (IEEE
+        differences; Python's float % and numpy's remainder are both fmod with the sign of the divisor)."""
+        cos, sin = math.cos, math.sin
+        pi, two_pi = math.pi, 2 * math.pi
+        innov, Hs = [], []
+        for (px, py, th, u, v, r, cx, cy, _, _), (zx, zy, zth, zvx, zvy, zr) in zip(x.tolist(), z.tolist()):
+            c, s = cos(th), sin(th)
+            innov.append((zx - px, zy - py, (zth - th + pi) % two_pi - pi, zvx - (u * c - v * s + cx),
+                          zvy - (u * s + v * c + cy), zr - r))
+            Hs.append(((-u * s - v * c, c, -s), (u * c - v * s, s, c)))
+        m = len(innov)
+        H = np.repeat(self._H0, m, axis=0)
+        H[:, 3:5, TH:V_ + 1] = Hs
+        return np.array(innov, dtype=float).reshape(m, 6), H
 
     # ---- the timeline ----------------------------------------------------------------------------------
     def _acting(self, t: float) -> np.ndarray:
