@@ -334,11 +334,11 @@ class BoatController:
                 return LawResult(0.0, 0.0, (own.theta, own.u), (0.0, 0.0), (0.0, 0.0), "stopped"), (theta_hold, 0.0)
             return laws.hold_heading(own, b.vessel, theta_hold, b.lam[1], drift), (theta_hold, 0.0)
         law, nbs, side = pick
-        states = tuple(usable[j] if j in usable else views[j][0] for j in nbs)
-        original = nbs == tuple(b.neighbours)
+        states = tuple([usable[j] if j in usable else views[j][0] for j in nbs])
+        original = nbs == fs.neighbours
         want = self.formation.desired(b.id, t) if original else self.formation.desired_between(b.id, law, nbs, t)
         a = self.attachment
-        flying = (a.law, a.neighbours) if a is not None else ((b.law, tuple(b.neighbours)) if fs.mode != HOLD_HEADING
+        flying = (a.law, a.neighbours) if a is not None else ((b.law, fs.neighbours) if fs.mode != HOLD_HEADING
                                                                 else None)
         fresh_start = not self._flown_own      # the first tick with its own neighbours all heard
         self._flown_own = True
@@ -389,7 +389,7 @@ class BoatController:
         (an l-l boat on the mirror side: l-psi to its first, ``_on_mirror_side``), else replacements for the
         lost ones (``_replacements``); None: nobody to fly to (hold heading)."""
         b, f = self.boat, self.formation
-        own = tuple(b.neighbours)
+        own = self.failsafe.neighbours   # tuple(b.neighbours)
         if len(usable) == len(own):
             self._mirrored = b.law == "ll" and self._on_mirror_side(t, me, usable[own[0]], usable[own[1]])
             return ("lpsi", own[:1], None) if self._mirrored else (b.law, own, b.side)

@@ -70,7 +70,8 @@ class BoatTrace:
             self.saturated.append(False)
             self.modes.append("none" if out is not None else "killed")
             return
-        self.safety.append(tuple(c.boat for c in out.safety.active) if out.safety is not None else ())
+        self.safety.append(tuple([c.boat for c in out.safety.active]) if out.safety is not None and out.safety.active
+                           else ())
         self.current.append((out.drift.cx, out.drift.cy))
         self.outputs.append(out.result.outputs)
         self.desired.append(out.desired)
@@ -216,7 +217,7 @@ class _Fleet:
         """Every boat's controller at its clock t, in topological order; actuator commands for the plant.
         ``owns``: each real boat's estimate or measurement (default: its exact measurement); a boat whose
         sample was lost (``received`` False) does not tick: its autopilot holds the last commands."""
-        seen: dict[int, object] = {}
+        fresh: dict[int, tuple] = {}   # without a bus, the views: what the boats so far published this tick
         bus = self.bus
         for k in self.order:
             b, ctrl = self.sc.boats[k], self.ctrls[k]
@@ -232,12 +233,12 @@ class _Fleet:
                     continue
                 own = owns[k] if owns is not None else Measurement.of_state(self.states[k], self.plant.current)
                 # the whole fleet (a re-attaching boat may need any of them); a boat later in the order is unheard
-                views = bus.table.views(t) if bus is not None else {j: (nb, "fresh") for j, nb in seen.items()}
+                views = bus.table.views(t) if bus is not None else dict(fresh)
                 out = ctrl.step(t, own, views, self._others(b.id, t) if ctrl.safety is not None else None)
                 if bus is None:
                     self.heard[b.id] = (out.published, t)
             self.outs[k] = out
-            seen[b.id] = out.published
+            fresh[b.id] = (out.published, "fresh")
             if bus is not None and not self._silent(b.id, t):
                 bus.publish(b.id, t, out.published)
         for r, k in enumerate(self.real):
