@@ -199,106 +199,52 @@ def rk4_step_scalar(state: np.ndarray, F: np.ndarray, T: np.ndarray, fp: FleetPa
     sways = None if sway is None else np.asarray(sway, dtype=float).reshape(n).tolist()
     h = 0.5 * dt
     d6 = dt / 6.0
-    wind, flowing, swayed = winds is not None, curs is not None, sways is not None
     out = []
     for k in range(n):
         x, y, th, u, v, r = rows[k]
         f, t = Fs[k], Ts[k]
         inv_m11, inv_m22, inv_m33, a_u, b_u, a_v, b_v, a_r, b_r = fp.rows[k]
-        cx, cy = curs[k] if flowing else (0.0, 0.0)
-        wx, wy = winds[k] if wind else (0.0, 0.0)
-        sw = sways[k] * inv_m22 if swayed else 0.0
-        # the four stages written out (seed Eq. 1 as in ``derivatives``, same operations in the same order;
-        # stage 1 at the state itself, stages 2 and 3 at h = dt / 2, stage 4 at dt; dtheta = r of the stage)
-        # stage 1
-        c, s = cos(th), sin(th)
-        dx = u * c - v * s
-        dy = u * s + v * c
-        fx = f * inv_m11
-        if wind:
-            fx = fx + (wx * c + wy * s) * inv_m11
-            dv = (-wx * s + wy * c) * inv_m22 - a_v * u * r - b_v * v
-        else:
-            dv = -(a_v * u * r + b_v * v)
-        if swayed:
-            dv += sw
-        du = fx + a_u * v * r - b_u * u
-        dr = t * inv_m33 - a_r * u * v - b_r * r
-        if flowing:
-            dx += cx
-            dy += cy
-        ax, ay, ath, au, av, ar = dx, dy, r, du, dv, dr
-        sth, su, sv, sr = th + h * r, u + h * du, v + h * dv, r + h * dr
-        # stage 2
-        c, s = cos(sth), sin(sth)
-        dx = su * c - sv * s
-        dy = su * s + sv * c
-        fx = f * inv_m11
-        if wind:
-            fx = fx + (wx * c + wy * s) * inv_m11
-            dv = (-wx * s + wy * c) * inv_m22 - a_v * su * sr - b_v * sv
-        else:
-            dv = -(a_v * su * sr + b_v * sv)
-        if swayed:
-            dv += sw
-        du = fx + a_u * sv * sr - b_u * su
-        dr = t * inv_m33 - a_r * su * sv - b_r * sr
-        if flowing:
-            dx += cx
-            dy += cy
-        ax += 2.0 * dx
-        ay += 2.0 * dy
-        ath += 2.0 * sr
-        au += 2.0 * du
-        av += 2.0 * dv
-        ar += 2.0 * dr
-        sth, su, sv, sr = th + h * sr, u + h * du, v + h * dv, r + h * dr
-        # stage 3
-        c, s = cos(sth), sin(sth)
-        dx = su * c - sv * s
-        dy = su * s + sv * c
-        fx = f * inv_m11
-        if wind:
-            fx = fx + (wx * c + wy * s) * inv_m11
-            dv = (-wx * s + wy * c) * inv_m22 - a_v * su * sr - b_v * sv
-        else:
-            dv = -(a_v * su * sr + b_v * sv)
-        if swayed:
-            dv += sw
-        du = fx + a_u * sv * sr - b_u * su
-        dr = t * inv_m33 - a_r * su * sv - b_r * sr
-        if flowing:
-            dx += cx
-            dy += cy
-        ax += 2.0 * dx
-        ay += 2.0 * dy
-        ath += 2.0 * sr
-        au += 2.0 * du
-        av += 2.0 * dv
-        ar += 2.0 * dr
-        sth, su, sv, sr = th + dt * sr, u + dt * du, v + dt * dv, r + dt * dr
-        # stage 4
-        c, s = cos(sth), sin(sth)
-        dx = su * c - sv * s
-        dy = su * s + sv * c
-        fx = f * inv_m11
-        if wind:
-            fx = fx + (wx * c + wy * s) * inv_m11
-            dv = (-wx * s + wy * c) * inv_m22 - a_v * su * sr - b_v * sv
-        else:
-            dv = -(a_v * su * sr + b_v * sv)
-        if swayed:
-            dv += sw
-        du = fx + a_u * sv * sr - b_u * su
-        dr = t * inv_m33 - a_r * su * sv - b_r * sr
-        if flowing:
-            dx += cx
-            dy += cy
-        ax += dx
-        ay += dy
-        ath += sr
-        au += du
-        av += dv
-        ar += dr
+        cx, cy = curs[k] if curs is not None else (0.0, 0.0)
+        wx, wy = winds[k] if winds is not None else (0.0, 0.0)
+        sw = sways[k] * inv_m22 if sways is not None else 0.0
+        sth, su, sv, sr = th, u, v, r        # the stage's state
+        for stage in range(4):
+            # seed Eq. 1 (see ``derivatives``, same operations in the same order)
+            c, s = cos(sth), sin(sth)
+            dx = su * c - sv * s
+            dy = su * s + sv * c
+            fx = f * inv_m11
+            if winds is not None:
+                fx = fx + (wx * c + wy * s) * inv_m11
+                dv = (-wx * s + wy * c) * inv_m22 - a_v * su * sr - b_v * sv
+            else:
+                dv = -(a_v * su * sr + b_v * sv)
+            if sways is not None:
+                dv += sw
+            du = fx + a_u * sv * sr - b_u * su
+            dr = t * inv_m33 - a_r * su * sv - b_r * sr
+            if curs is not None:
+                dx += cx
+                dy += cy
+            dth = sr
+            if stage == 0:
+                ax, ay, ath, au, av, ar = dx, dy, dth, du, dv, dr
+            elif stage == 3:
+                ax += dx
+                ay += dy
+                ath += dth
+                au += du
+                av += dv
+                ar += dr
+                break
+            else:
+                ax += 2.0 * dx
+                ay += 2.0 * dy
+                ath += 2.0 * dth
+                au += 2.0 * du
+                av += 2.0 * dv
+                ar += 2.0 * dr
+            g = dt if stage == 2 else h
+            sth, su, sv, sr = th + g * dth, u + g * du, v + g * dv, r + g * dr
         out.append((x + d6 * ax, y + d6 * ay, th + d6 * ath, u + d6 * au, v + d6 * av, r + d6 * ar))
     return np.array(out, dtype=float).reshape(n, 6)
