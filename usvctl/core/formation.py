@@ -236,7 +236,7 @@ class Formation:
         p = places[boat][0]
         if law == "lpsi":
             return _distance_and_angle(p, places[neighbours[0]][1])
-        return _distance(p, places[neighbours[0]][1]), _distance(p, places[neighbours[1]][1])
+        return _distance_and_angle(p, places[neighbours[0]][1])[0], _distance_and_angle(p, places[neighbours[1]][1])[0]
 
     def _static(self, m: Member, shape: str) -> tuple[Desired, Desired]:
         v = self.shapes[shape][m.id]
@@ -258,7 +258,9 @@ class Formation:
         if m.law == "lpsi":
             return places[m.id][2]
         p = places[m.id][0]
-        return _distance(p, places[m.neighbours[0]][1]), _distance(p, places[m.neighbours[1]][1])
+        l1, _ = _distance_and_angle(p, places[m.neighbours[0]][1])
+        l2, _ = _distance_and_angle(p, places[m.neighbours[1]][1])
+        return l1, l2
 
     def _moving_places(self, a: str, b: str, s: float, ds: float, dds: float) -> dict:
         """Every boat's moving place between shapes a and b at smoothstep value s (with s', s'').
@@ -301,17 +303,6 @@ class Formation:
             out[i] = (p, com, pair)
         self._cache_key, self._cache = key, out
         return out
-
-
-def _distance(p, q) -> Desired:
-    """``_distance_and_angle(p, q)[0]`` alone (the same operations): what l-l takes."""
-    rx, ry = p[0][0] - q[0][0], p[0][1] - q[0][1]
-    vx, vy = p[1][0] - q[1][0], p[1][1] - q[1][1]
-    ax, ay = p[2][0] - q[2][0], p[2][1] - q[2][1]
-    l = math.hypot(rx, ry)
-    l_dot = (rx * vx + ry * vy) / l
-    l_dd = (vx * vx + vy * vy + rx * ax + ry * ay - l_dot * l_dot) / l
-    return Desired(l, l_dot, l_dd)
 
 
 def _distance_and_angle(p, q) -> tuple[Desired, Desired]:
