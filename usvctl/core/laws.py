@@ -111,31 +111,12 @@ SIN_MIN = 0.1        # below this |sin(alpha2 - alpha1)| l-l is solved by damped
 _NAN2 = (math.nan, math.nan)
 
 
-# the last point_kinematics: (own, p, d, drift, result). A boat's tick asks for the same point twice (its law,
-# then the safety layer), with the very same immutable objects; one global tuple, read and replaced whole
-_LAST_POINT: tuple = (None, None, None, None, None)
-
-
 def point_kinematics(own: Own, p: VesselParams, d: float, drift: Drift = NO_DRIFT) -> PointKinematics:
     """Position, velocity and input-free acceleration (Eq. A above, in world axes) of p at offset d.
 
     With a drift (Eq. 1 with the body force [X, Y, N] added, u, v through the water): the current adds to
     the ground velocity only, p' = R(theta) [u, v + d r] + c (constant c: no acceleration), and the force
-    adds to (A): b_fwd += X / m11, b_left += Y / m22 + d N / m33.
-
-    The result for the last arguments is kept and returned again when the same objects come back (``own``
-    an ``Own`` and ``drift`` a ``Drift``, both immutable, ``p`` a frozen ``VesselParams``, d equal)."""
-    global _LAST_POINT
-    last = _LAST_POINT
-    if own is last[0] and drift is last[3] and p is last[1] and d == last[2]:
-        return last[4]
-    k = _point_kinematics(own, p, d, drift)
-    if type(own) is Own and type(drift) is Drift and type(p) is VesselParams:
-        _LAST_POINT = (own, p, d, drift, k)
-    return k
-
-
-def _point_kinematics(own: Own, p: VesselParams, d: float, drift: Drift) -> PointKinematics:
+    adds to (A): b_fwd += X / m11, b_left += Y / m22 + d N / m33."""
     x, y, theta, u, v, r = own
     c, s = math.cos(theta), math.sin(theta)
     m11, m22, m33 = p.m11, p.m22, p.m33
