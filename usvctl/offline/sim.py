@@ -241,12 +241,14 @@ class _Fleet:
             fresh[b.id] = (out.published, "fresh")
             if bus is not None and not self._silent(b.id, t):
                 bus.publish(b.id, t, out.published)
+        commands = self.commands.tolist()   # filled on floats, written back at once
         for r, k in enumerate(self.real):
             out = self.outs[k]
             if out is not None:
-                self.commands[r] = out.commands
+                commands[r] = out.commands
             elif self.ids[k] in self.dead_since and t - self.dead_since[self.ids[k]] >= RC_OVERRIDE_TIME_S:
-                self.commands[r] = (0.0, 0.0)   # the autopilot's override timed out: neutral
+                commands[r] = (0.0, 0.0)   # the autopilot's override timed out: neutral
+        self.commands[:] = commands
 
     def forces(self, t: float, x: np.ndarray) -> tuple[list, list]:
         """F, T of the real hulls with every controller evaluated on plant state x at time t (continuous)."""
@@ -275,8 +277,9 @@ class _Fleet:
         """Per boat: applied F, T (what the plant gets) and the law's F, T."""
         n = len(self.ids)
         F, T, Fl, Tl = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+        Fp, Tp = self.plant.F.tolist(), self.plant.T.tolist()
         for r, k in enumerate(self.real):
-            F[k], T[k] = float(self.plant.F[r]), float(self.plant.T[r])
+            F[k], T[k] = Fp[r], Tp[r]
             out = self.outs[k]
             if out is not None:
                 Fl[k], Tl[k] = out.F_law, out.T_law
