@@ -248,7 +248,8 @@ class _Fleet:
                 commands[r] = out.commands
             elif self.ids[k] in self.dead_since and t - self.dead_since[self.ids[k]] >= RC_OVERRIDE_TIME_S:
                 commands[r] = (0.0, 0.0)   # the autopilot's override timed out: neutral
-        self.commands[:] = commands
+        if commands:   # (no real hull: nothing to write, and numpy cannot broadcast [] into (0, 2))
+            self.commands[:] = commands
 
     def forces(self, t: float, x: np.ndarray) -> tuple[list, list]:
         """F, T of the real hulls with every controller evaluated on plant state x at time t (continuous)."""
@@ -271,7 +272,7 @@ class _Fleet:
             finite = None
         for r, k in enumerate(self.real):
             self.states[k] = tuple(rows[r])
-        return True if finite is None else bool(finite.any())
+        return bool(rows) if finite is None else bool(finite.any())   # no hull at all: False, as before
 
     def applied(self) -> tuple[list, list, list, list]:
         """Per boat: applied F, T (what the plant gets) and the law's F, T."""
