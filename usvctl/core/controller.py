@@ -252,6 +252,7 @@ class BoatController:
         self.attachment: Attachment | None = None
         self._flown_own = False   # re-attachment: have all its own neighbours been usable once (no blend before)
         self._mirrored = False    # an l-l boat recovering from the mirror side (module docstring)
+        self._slot_side: dict[str, float] = {}   # per shape: the slot's distance from its neighbours' line
         self.epoch = 0
 
     # ---- one tick ------------------------------------------------------------------------------------
@@ -333,11 +334,11 @@ class BoatController:
                 return LawResult(0.0, 0.0, (own.theta, own.u), (0.0, 0.0), (0.0, 0.0), "stopped"), (theta_hold, 0.0)
             return laws.hold_heading(own, b.vessel, theta_hold, b.lam[1], drift), (theta_hold, 0.0)
         law, nbs, side = pick
-        states = tuple(usable[j] if j in usable else views[j][0] for j in nbs)
-        original = nbs == tuple(b.neighbours)
+        states = tuple([usable[j] if j in usable else views[j][0] for j in nbs])
+        original = nbs == fs.neighbours
         want = self.formation.desired(b.id, t) if original else self.formation.desired_between(b.id, law, nbs, t)
         a = self.attachment
-        flying = (a.law, a.neighbours) if a is not None else ((b.law, tuple(b.neighbours)) if fs.mode != HOLD_HEADING
+        flying = (a.law, a.neighbours) if a is not None else ((b.law, fs.neighbours) if fs.mode != HOLD_HEADING
                                                                 else None)
         fresh_start = not self._flown_own      # the first tick with its own neighbours all heard
         self._flown_own = True
@@ -388,7 +389,7 @@ class BoatController:
         (an l-l boat on the mirror side: l-psi to its first, ``_on_mirror_side``), else replacements for the
         lost ones (``_replacements``); None: nobody to fly to (hold heading)."""
         b, f = self.boat, self.formation
-        own = tuple(b.neighbours)
+        own = self.failsafe.neighbours   # tuple(b.neighbours)
         if len(usable) == len(own):
             self._mirrored = b.law == "ll" and self._on_mirror_side(t, me, usable[own[0]], usable[own[1]])
             return ("lpsi", own[:1], None) if self._mirrored else (b.law, own, b.side)
@@ -427,9 +428,12 @@ class BoatController:
         b, f = self.boat, self.formation
         if b.side not in ("left", "right"):
             return False
-        places = f.slots(f.active(t)[1].shape)
-        (ax, ay), (cx, cy), (mx, my) = places[b.neighbours[0]], places[b.neighbours[1]], places[b.id]
-        slot = abs(_signed_distance(mx + b.d, my, ax, ay, cx, cy))   # the formation frame: headings 0
+        shape = f.active(t)[1].shape
+        slot = self._slot_side.get(shape)
+        if slot is None:   # once per shape (its slots are fixed: ``Formation.slots``)
+            places = f.slots(shape)
+            (ax, ay), (cx, cy), (mx, my) = places[b.neighbours[0]], places[b.neighbours[1]], places[b.id]
+            slot = self._slot_side[shape] = abs(_signed_distance(mx + b.d, my, ax, ay, cx, cy))   # headings 0
         px, py = offset_point(me.x, me.y, me.theta, b.d)
         on_side = _signed_distance(px, py, n1.x, n1.y, n2.x, n2.y) * (1.0 if b.side == "left" else -1.0)
         band = MIRROR_BAND * slot

@@ -70,7 +70,8 @@ class BoatTrace:
             self.saturated.append(False)
             self.modes.append("none" if out is not None else "killed")
             return
-        self.safety.append(tuple(c.boat for c in out.safety.active) if out.safety is not None else ())
+        self.safety.append(tuple([c.boat for c in out.safety.active]) if out.safety is not None and out.safety.active
+                           else ())
         self.current.append((out.drift.cx, out.drift.cy))
         self.outputs.append(out.result.outputs)
         self.desired.append(out.desired)
@@ -176,7 +177,7 @@ class _Fleet:
         est.observe(stamp, z, received)
         now = stamp + self.sc.compensation.latency_s
         ahead = est.forecast(now) if now > stamp else est
-        owns = {k: Estimate(ahead.own(r), ahead.drift(r)) for r, k in enumerate(self.real)}
+        owns = {k: Estimate(*e) for k, e in zip(self.real, ahead.estimates())}
         return now, owns, received
 
     def _controller(self, b) -> BoatController:
@@ -216,7 +217,7 @@ class _Fleet:
         """Every boat's controller at its clock t, in topological order; actuator commands for the plant.
         ``owns``: each real boat's estimate or measurement (default: its exact measurement); a boat whose
         sample was lost (``received`` False) does not tick: its autopilot holds the last commands."""
-        seen: dict[int, object] = {}
+        fresh: dict[int, tuple] = {}   # without a bus, the views: what the boats so far published this tick
         bus = self.bus
         for k in self.order:
             b, ctrl = self.sc.boats[k], self.ctrls[k]
@@ -232,20 +233,23 @@ class _Fleet:
                     continue
                 own = owns[k] if owns is not None else Measurement.of_state(self.states[k], self.plant.current)
                 # the whole fleet (a re-attaching boat may need any of them); a boat later in the order is unheard
-                views = bus.table.views(t) if bus is not None else {j: (nb, "fresh") for j, nb in seen.items()}
+                views = bus.table.views(t) if bus is not None else dict(fresh)
                 out = ctrl.step(t, own, views, self._others(b.id, t) if ctrl.safety is not None else None)
                 if bus is None:
                     self.heard[b.id] = (out.published, t)
             self.outs[k] = out
-            seen[b.id] = out.published
+            fresh[b.id] = (out.published, "fresh")
             if bus is not None and not self._silent(b.id, t):
                 bus.publish(b.id, t, out.published)
+        commands = self.commands.tolist()   # filled on floats, written back at once
         for r, k in enumerate(self.real):
             out = self.outs[k]
             if out is not None:
-                self.commands[r] = out.commands
+                commands[r] = out.commands
             elif self.ids[k] in self.dead_since and t - self.dead_since[self.ids[k]] >= RC_OVERRIDE_TIME_S:
-                self.commands[r] = (0.0, 0.0)   # the autopilot's override timed out: neutral
+                commands[r] = (0.0, 0.0)   # the autopilot's override timed out: neutral
+        if commands:   # (no real hull: nothing to write, and numpy cannot broadcast [] into (0, 2))
+            self.commands[:] = commands
 
     def forces(self, t: float, x: np.ndarray) -> tuple[list, list]:
         """F, T of the real hulls with every controller evaluated on plant state x at time t (continuous)."""
@@ -259,20 +263,24 @@ class _Fleet:
         """Copy the plant's rows into the fleet's states (a hull that stopped being finite becomes all
         NaN, never an infinity, so its followers go neutral); False once every hull has diverged."""
         st = self.plant.state
-        finite = np.isfinite(st).all(axis=1)
-        if not finite.all():
-            st[~finite] = math.nan
         rows = st.tolist()
+        if not math.isfinite(sum(map(sum, rows))):   # a NaN or an infinity somewhere: find the hulls
+            finite = np.isfinite(st).all(axis=1)
+            st[~finite] = math.nan
+            rows = st.tolist()
+        else:
+            finite = None
         for r, k in enumerate(self.real):
             self.states[k] = tuple(rows[r])
-        return bool(finite.any())
+        return bool(rows) if finite is None else bool(finite.any())   # no hull at all: False, as before
 
     def applied(self) -> tuple[list, list, list, list]:
         """Per boat: applied F, T (what the plant gets) and the law's F, T."""
         n = len(self.ids)
         F, T, Fl, Tl = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+        Fp, Tp = self.plant.F.tolist(), self.plant.T.tolist()
         for r, k in enumerate(self.real):
-            F[k], T[k] = float(self.plant.F[r]), float(self.plant.T[r])
+            F[k], T[k] = Fp[r], Tp[r]
             out = self.outs[k]
             if out is not None:
                 Fl[k], Tl[k] = out.F_law, out.T_law
