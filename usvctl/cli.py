@@ -16,6 +16,7 @@ EPILOG = """examples:
   usvctl sim config/scenarios/seed-4.3a-rect-to-triangle.yaml --out runs/4.3a
   usvctl check config/scenarios/seed-4.3b-triangle-to-rect.yaml
   usvctl identify runs/4.3a/trace.csv --boat 3 --from 10 --out boat3.yaml
+  usvctl identify --drive --fleet config/fleets/seed-6.yaml --boat 2 --box 40 --out runs/ident2
   usvctl keys signing --fleet config/fleets/seed-6.yaml --out /etc/usvctl/keys
   usvctl view --fleet config/fleets/seed-6.yaml
 """
@@ -159,24 +160,54 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
     ident = sub.add_parser(
-        "identify", help="estimate one boat's seed Eq. 1 parameters (m11 .. d33) from a trace.csv",
+        "identify", help="estimate one boat's seed Eq. 1 parameters (m11 .. d33) from a trace.csv, an ArduPilot "
+                         "tlog, or a maneuver it flies itself (--drive)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Fit seed Eq. 1 (m11 u' = F + m22 v r - d11 u, m22 v' = -m11 u r - d22 v, "
-                    "m33 r' = T - (m22 - m11) u v - d33 r) to one boat of a trace.csv (usvctl sim's or "
-                    "usv-sitl --trace's) by linear least squares on the equations integrated over 4 s windows "
-                    "(no differentiated velocities), and print each parameter with its 95 % interval and "
-                    "the problems found; write the estimates as a fleet file's vessel: block.",
-        epilog="assumptions: u, v are velocities through the water (the simulators write them so; a field trace must "
-               "have the current removed), F and "
-               "T are the forces really applied (they fix the scale: from PWM commands alone the masses and the "
-               "thrust gain are known only up to a common factor), the hull follows Eq. 1 (linear damping, no "
-               "wind), and the run excites it (a zig-zag in T with steps in F; a straight line at constant "
-               "thrust is reported as a problem). The intervals assume white residuals and are optimistic "
-               "otherwise. Exit status: 0 no problem, 1 estimates written with problems, 2 bad input.")
-    ident.add_argument("trace", type=Path, metavar="TRACE.csv", help="trace.csv (columns t, then x_K .. T_K per boat K)")
-    ident.add_argument("--boat", type=int, required=True, metavar="K", help="the boat id K of the trace's columns")
-    ident.add_argument("--from", dest="t_from", type=float, metavar="S", help="start of the span used [s of the trace's t]")
-    ident.add_argument("--to", dest="t_to", type=float, metavar="S", help="end of the span used [s of the trace's t]")
-    ident.add_argument("--out", type=Path, metavar="VESSEL.yaml", help="write the vessel: YAML here (default: to stdout, after the table)")
+                    "m33 r' = T - (m22 - m11) u v - d33 r) to one boat by linear least squares on the equations\n"
+                    "integrated over 4 s windows (no differentiated velocities), print each parameter with its 95 %\n"
+                    "interval and the problems found, and write the estimates as a fleet file's vessel: block.\n\n"
+                    "Three sources:\n"
+                    "  TRACE.csv --boat K              a trace.csv (usvctl sim's, usv-sitl --trace's, identify's own)\n"
+                    "  --tlog FILE --fleet F --boat K  an ArduPilot tlog: GLOBAL_POSITION_INT, ATTITUDE and\n"
+                    "                                  SERVO_OUTPUT_RAW; the PWM becomes F, T through the fleet file's\n"
+                    "                                  mixer and thrust curve (servo ranges from the log's PARAM_VALUE)\n"
+                    "  --drive --fleet F --boat K      FLY THE BOAT: see below\n\n"
+                    "--drive MOVES THE REAL BOAT. It connects to boat K's autopilot (the fleet file's mavlink URL\n"
+                    "and signing key), reads its output settings (refusing one the daemon would refuse), puts it in\n"
+                    "MANUAL, ARMS it and drives it with RC overrides for --duration seconds: speed steps (surge\n"
+                    "force for 0.5-2 m/s on the file's d11) and a zig-zag (yaw torque reversed at +-25 deg of the\n"
+                    "course), turning back towards the start before the edge of the --box around the start\n"
+                    "position. If the boat ever leaves the box it stops at once. At the end, on an error or Ctrl-C:\n"
+                    "neutral, overrides released, DISARMED. It records trace.csv into --out and identifies from it,\n"
+                    "the thruster lag too (actuators: lag_s). Run no daemon for that boat at the same time, and\n"
+                    "clear the box of water first.",
+        epilog="assumptions: u, v are velocities through the water (ground velocity less the fleet file's "
+               "environment.current; in still water ground = water; a trace.csv must already hold them), F and "
+               "T are the forces really applied (they fix the scale: from PWM and a thrust curve, the masses and "
+               "the thrust gain are known only up to a common factor, so the gain is not identified), the hull follows "
+               "Eq. 1 (linear damping, no wind), and the run excites it (a straight line at constant thrust is "
+               "reported as a problem). The intervals assume white residuals and are optimistic otherwise. "
+               "Exit status: 0 no problem, 1 estimates written with problems, 2 bad input or the drive failed.")
+    ident.add_argument("trace", type=Path, nargs="?", metavar="TRACE.csv",
+                       help="trace.csv (columns t, then x_K .. T_K per boat K)")
+    ident.add_argument("--boat", type=int, required=True, metavar="K", help="the boat id K")
+    ident.add_argument("--fleet", type=Path, metavar="F", help="fleet YAML (with --tlog and --drive)")
+    ident.add_argument("--tlog", type=Path, metavar="FILE", help="identify from this ArduPilot tlog")
+    ident.add_argument("--drive", action="store_true", help="fly the excitation maneuver on the boat (see above)")
+    ident.add_argument("--box", type=_positive, metavar="M", help="--drive: half-size of the square of water "
+                                                                 "around the start it stays in [m] (default 60)")
+    ident.add_argument("--duration", type=_positive, metavar="S", help="--drive: seconds of maneuver (default "
+                                                                      "300, autopilot time)")
+    ident.add_argument("--rate", type=_positive, metavar="HZ", help="--drive: telemetry and command rate "
+                                                                   "(default 50)")
+    ident.add_argument("--mavlink", metavar="URL", help="--drive: the autopilot's URL instead of the fleet file's")
+    ident.add_argument("--no-lag", action="store_true", help="--drive, --tlog: do not search a thruster lag")
+    ident.add_argument("--from", dest="t_from", type=float, metavar="S", help="TRACE.csv: start of the span used [s]")
+    ident.add_argument("--to", dest="t_to", type=float, metavar="S", help="TRACE.csv: end of the span used [s]")
+    ident.add_argument("--out", type=Path, metavar="PATH", help="TRACE.csv: the vessel: YAML file (default: stdout); "
+                                                                "--drive, --tlog: a folder for trace.csv and "
+                                                                "vessel.yaml (--drive: required)")
 
     keys = sub.add_parser("keys", help="the fleet's MAVLink 2 signing keys (make, install) and bus credentials",
                           description="MAVLink 2 signing between each daemon and its autopilot, as ArduPilot does it. "
@@ -528,15 +559,67 @@ def cmd_router(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    from usvctl.offline.identify import identify_trace, table_lines, vessel_yaml
+    from usvctl.offline.identify import fleet_yaml, identify_trace, table_lines, vessel_yaml
 
-    res = identify_trace(args.trace, args.boat, args.t_from, args.t_to)
+    sources = [n for n, on in (("TRACE.csv", args.trace is not None), ("--tlog", args.tlog is not None),
+                               ("--drive", args.drive)) if on]
+    if len(sources) != 1:
+        args.parser.error("identify: give exactly one of TRACE.csv, --tlog FILE or --drive"
+                          + (f" (got {', '.join(sources)})" if sources else ""))
+    if sources[0] != "TRACE.csv":
+        if args.fleet is None:
+            args.parser.error(f"identify {sources[0]}: --fleet is required (the boat's mixer and thrust curve"
+                              + (", its autopilot link" if args.drive else "") + ")")
+        if args.t_from is not None or args.t_to is not None:
+            args.parser.error("identify: --from / --to apply to a TRACE.csv only")
+    if not args.drive and any(x is not None for x in (args.box, args.duration, args.rate, args.mavlink)):
+        args.parser.error("identify: --box, --duration, --rate and --mavlink apply to --drive only")
+    if sources[0] == "TRACE.csv":
+        res = identify_trace(args.trace, args.boat, args.t_from, args.t_to)
+        for line in table_lines(res):
+            print(line)
+        text = vessel_yaml(res)
+        if args.out:
+            args.out.write_text(text)
+            print(f"wrote {args.out}")
+        else:
+            print(text, end="")
+        return 1 if res.problems else 0
+    sc = load_scenario(args.fleet)
+    if args.boat not in {b.id for b in sc.boats}:
+        raise ConfigError(str(args.fleet), "boats", f"no boat {args.boat} in the fleet")
+    if args.drive:
+        if args.out is None:
+            args.parser.error("identify --drive: --out DIR is required (the record of what it flew)")
+        from usvctl.offline.identify import identify_recorded
+        from usvctl.service.identify_drive import (DEFAULT_BOX_M, DEFAULT_DURATION_S, DEFAULT_RATE_HZ, DriveError,
+                                                   drive)
+        try:
+            rec = drive(sc, args.boat, args.out, box_m=args.box or DEFAULT_BOX_M,
+                        duration_s=args.duration or DEFAULT_DURATION_S, rate_hz=args.rate or DEFAULT_RATE_HZ,
+                        mavlink=args.mavlink)
+        except DriveError as exc:
+            print(f"usvctl identify --drive: {exc}", file=sys.stderr)
+            return 2
+        print(f"flew {rec.duration_s:.1f} s, {rec.samples} samples ({rec.servo_rows} with the servo outputs), at "
+              f"most {rec.max_excursion_m:.1f} m from the start (box {args.box or DEFAULT_BOX_M:g} m); wrote {rec.trace}")
+        w = rec.raw
+        res, tau, _, _ = identify_recorded(w["t"], w["theta"], w["r"], w["vx"], w["vy"], w["F"], w["T"],
+                                           w["current"], lag=not args.no_lag)
+    else:
+        from usvctl.service.identify_drive import identify_tlog
+        res, tau, s = identify_tlog(args.tlog, sc, args.boat, args.out, lag=not args.no_lag)
+        print(f"{args.tlog}: vehicle {s.sysid}, {len(s.t)} samples over {s.t[-1] - s.t[0]:.1f} s, "
+              f"{s.params_read} servo settings from the log")
     for line in table_lines(res):
         print(line)
-    text = vessel_yaml(res)
+    if tau is not None:
+        print(f"thruster lag {tau:.3f} s (1-D search, least squares inside)")
+    text = fleet_yaml(res, tau)
     if args.out:
-        args.out.write_text(text)
-        print(f"wrote {args.out}")
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "vessel.yaml").write_text(text)
+        print(f"wrote {args.out / 'vessel.yaml'}")
     else:
         print(text, end="")
     return 1 if res.problems else 0

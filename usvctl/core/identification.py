@@ -186,3 +186,84 @@ def identify(t, u, v, r, F, T, window_s: float = DEFAULT_WINDOW_S) -> Identifica
         problems.append(f"poorly determined: {', '.join(loose)} (95 % half-interval above "
                         f"{MAX_RELATIVE_HALF_INTERVAL:.0%} of the estimate)")
     return out
+
+
+# ---- helpers for recorded runs (``identify --drive``, ``identify --tlog``) ---------------------------------
+HEADING_WINDOW_S = 20.0   # the heading's offset from the integrated yaw rate is averaged over this window
+
+
+def smoothed_heading(t, theta, r, window_s: float = HEADING_WINDOW_S) -> np.ndarray:
+    """Heading = the integrated yaw rate (trapezoid) plus its offset from the measured heading ``theta``, that
+    offset averaged over a centred window of ``window_s``: the integration's slow drift is followed and the
+    compass / GNSS heading noise averaged out (1 deg of heading noise at 1.5 m/s is 2.6 cm/s of false sway)."""
+    t, theta, r = (np.asarray(x, dtype=float) for x in (t, theta, r))
+    integ = np.zeros_like(t)
+    integ[1:] = np.cumsum(0.5 * (r[1:] + r[:-1]) * np.diff(t))
+    off = np.angle(np.exp(1j * (theta - integ)))
+    ref = float(np.angle(np.mean(np.exp(1j * off))))
+    off = ref + np.angle(np.exp(1j * (off - ref)))      # unwrapped about its mean
+    h = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    k = max(1, int(round(window_s / h)))
+    c = np.concatenate([[0.0], np.cumsum(off)])
+    n = len(t)
+    lo = np.clip(np.arange(n) - k // 2, 0, n)
+    hi = np.clip(np.arange(n) + k // 2 + 1, 0, n)
+    return integ + (c[hi] - c[lo]) / (hi - lo)
+
+
+def body_velocities(t, theta, r, vx, vy, current=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u, v through the water, the heading used) of ground velocities vx, vy (east, north) less a uniform
+    ``current`` (east, north), rotated by ``smoothed_heading``."""
+    th = smoothed_heading(t, theta, r)
+    we, wn = np.asarray(vx, float) - current[0], np.asarray(vy, float) - current[1]
+    return np.cos(th) * we + np.sin(th) * wn, -np.sin(th) * we + np.cos(th) * wn, th
+
+
+def lagged(t, x, tau: float) -> np.ndarray:
+    """x (held between samples) through a first-order lag of time constant tau [s], starting at x[0]."""
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    if tau <= 0:
+        return x.copy()
+    out = np.empty_like(x)
+    out[0] = x[0]
+    a = np.exp(-np.diff(t) / tau)
+    for k in range(1, len(x)):
+        out[k] = a[k - 1] * out[k - 1] + (1.0 - a[k - 1]) * x[k - 1]
+    return out
+
+
+MAX_LAG_S = 1.0
+
+
+@dataclass(frozen=True)
+class LagFit:
+    tau: float                 # the thruster lag [s] that fits best (0: none found)
+    fit: Identification        # the identification at that lag
+    cost: dict                 # tau -> the cost on the grid (the sum of the squared relative residual RMS)
+
+
+def identify_with_lag(t, u, v, r, F, T, window_s: float = DEFAULT_WINDOW_S, max_lag_s: float = MAX_LAG_S,
+                      step_s: float = 0.02) -> LagFit:
+    """The thruster lag by a 1-D search over tau (a grid of ``step_s``, refined to a parabola through the best three),
+    the least squares of ``identify`` inside on F and T lagged by tau. The cost is the sum over the three
+    equations of (residual RMS / its RMS at tau = 0)^2, so that no equation's units weigh more."""
+    base = identify(t, u, v, r, F, T, window_s)
+    ref = np.maximum(np.array(base.residual_rms), 1e-12)
+    taus = np.arange(0.0, max_lag_s + 1e-9, step_s)
+    fits, costs = [], []
+    for tau in taus:
+        f = base if tau == 0 else identify(t, u, v, r, lagged(t, F, tau), lagged(t, T, tau), window_s)
+        fits.append(f)
+        costs.append(float(np.sum((np.array(f.residual_rms) / ref) ** 2)))
+    k = int(np.argmin(costs))
+    tau = float(taus[k])
+    if 0 < k < len(taus) - 1:
+        c0, c1, c2 = costs[k - 1], costs[k], costs[k + 1]
+        den = c0 - 2 * c1 + c2
+        if den > 0:
+            tau = float(taus[k] + 0.5 * step_s * (c0 - c2) / den)
+    fit = identify(t, u, v, r, lagged(t, F, tau), lagged(t, T, tau), window_s) if tau > 0 else base
+    if k == len(taus) - 1:
+        fit.problems.append(f"thruster lag: the best fit is at the search's end ({max_lag_s:g} s): the lag is "
+                            "larger or the model does not fit")
+    return LagFit(tau, fit, dict(zip(map(float, taus), costs)))

@@ -88,3 +88,27 @@ def vessel_yaml(res: Identification) -> str:
     block = {p: float(f"{res.estimate[p]:.6g}") for p in PARAM_NAMES if np.isfinite(res.estimate[p])}
     notes = "".join(f"# problem: {p}\n" for p in res.problems)
     return notes + yaml.safe_dump({"vessel": block}, sort_keys=False, default_flow_style=None)
+
+
+def identify_recorded(t, theta, r, vx, vy, F, T, current=(0.0, 0.0), lag: bool = True,
+                      window_s: float = DEFAULT_WINDOW_S):
+    """Identify from recorded telemetry (ground velocity, heading, yaw rate) and forces: u, v through the water
+    by ``body_velocities``, then ``identify_with_lag`` (or ``identify`` with ``lag`` False). Returns (fit, tau, u, v)."""
+    from usvctl.core.identification import body_velocities, identify_with_lag
+
+    u, v, _ = body_velocities(t, theta, r, vx, vy, current)
+    if lag:
+        lf = identify_with_lag(t, u, v, r, F, T, window_s)
+        return lf.fit, lf.tau, u, v
+    return identify(t, u, v, r, F, T, window_s=window_s), None, u, v
+
+
+def fleet_yaml(res: Identification, lag_s: float | None = None) -> str:
+    """``vessel_yaml`` plus, when a thruster lag was fitted, an ``actuators: {lag_s: ...}`` block (merge it into
+    the boat's actuators). The thrust gain is not written: with F, T known only from the thrust curve, Eq. 1 is
+    homogeneous in (m, d, F, T) and the gain is one with the masses (module docstring of core.identification)."""
+    text = vessel_yaml(res)
+    if lag_s is not None:
+        text += yaml.safe_dump({"actuators": {"lag_s": float(f"{lag_s:.3g}")}}, sort_keys=False,
+                               default_flow_style=None)
+    return text

@@ -1,0 +1,92 @@
+"""``usvctl identify --drive`` and ``--tlog`` against a real usv-sitl process whose hull differs from the fleet
+file's model (``truth:``, every parameter 15-25 % off), with sensor noise on (0.3 m GPS, 1 deg heading).
+
+Why the issue's 5 % is reachable: the maneuver (speed steps through 0.5-2 m/s, a zig-zag of +-25 deg with a yaw
+torque alternately full and half, U-turns at the box's edge) changes u, v and r independently of each other and
+of the damping terms, so the six columns of the integrated-Eq. 1 regressor are far from collinear: its scaled
+condition number is asserted below 100 (the identification calls > 1e3 poor excitation), and an error of the data
+reaches the estimates multiplied by at most that. The data errors are small: the ground velocity and yaw rate
+come exact up to the wire's 1 cm/s, and the heading noise is averaged out by the heading filter
+(``core.identification.smoothed_heading``). A steady turn or a straight line would give a condition of 1e4 or
+infinity and the same tolerance would fail (tests/test_identify.py shows the problems reported then).
+
+The SITL runs at --speedup (real time, faster): the assertions are on simulated quantities only, none on the
+wall clock.
+"""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from sitl_helpers import REPO, Sitl, sitl_env
+from waiting import remaining
+
+FLEET = yaml.safe_load((REPO / "config" / "fleets" / "seed-6.yaml").read_text())
+MODEL = {"m11": 200.0, "m22": 250.0, "m33": 80.0, "d11": 70.0, "d22": 100.0, "d33": 50.0}
+OFF = {"m11": 1.20, "m22": 1.15, "m33": 0.80, "d11": 1.25, "d22": 0.85, "d33": 1.20}
+TRUTH = {k: v * OFF[k] for k, v in MODEL.items()}
+
+
+def fleet_file(tmp: Path, port: int, noise: bool = True) -> Path:
+    d = copy.deepcopy(FLEET)
+    d["boats"] = [b for b in d["boats"] if b["id"] in (1, 2)]
+    d["boats"][1]["mavlink"] = f"tcp:127.0.0.1:{port}"
+    d["boats"][1].pop("zenoh", None)
+    d["boats"][0].pop("zenoh", None)
+    d["shapes"] = {k: {2: v[2]} for k, v in d["shapes"].items()}
+    d["schedule"] = [{"at": 0, "shape": "rectangle"}]
+    d.pop("zenoh", None)
+    if noise:
+        d["environment"] = {"noise": {"position_m": 0.3, "heading_deg": 1.0}, "seed": 7}
+    d["truth"] = {"vessel": TRUTH}
+    path = tmp / "ident.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False))
+    return path
+
+
+def usvctl(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "usvctl", *args], cwd=REPO, env=sitl_env(), capture_output=True,
+                          text=True, timeout=remaining())
+
+
+def estimates(path: Path) -> dict:
+    return yaml.safe_load(path.read_text())["vessel"]
+
+
+@pytest.mark.timeout(900)
+def test_drive_and_tlog_recover_the_hull_within_5_percent(tmp_path):
+    from sitl_helpers import free_base_port
+    base = free_base_port(1)
+    fleet = fleet_file(tmp_path, base)
+    tlogs = tmp_path / "tlog"
+    with Sitl("--fleet", str(fleet), "--rate", "50", "--speedup", "5", "--tlog", str(tlogs), lockstep=False,
+              base_port=base) as sim:
+        p = usvctl("identify", "--drive", "--fleet", str(fleet), "--boat", "2", "--box", "60", "--out",
+                   str(tmp_path / "drive"))
+        assert sim.alive()
+    print(p.stdout)
+    assert p.returncode in (0, 1), p.stdout + p.stderr[-3000:]
+    got = estimates(tmp_path / "drive" / "vessel.yaml")
+    errors = {k: got[k] / TRUTH[k] - 1 for k in TRUTH}
+    print("drive errors", {k: f"{e:+.2%}" for k, e in errors.items()})
+    assert all(abs(e) < 0.05 for e in errors.values()), errors
+    cond = float(p.stdout.split("condition number ")[1].split(";")[0])
+    assert cond < 100, cond
+    box = float(p.stdout.split("at most ")[1].split(" m")[0])
+    assert box < 60
+    # the tlog of the same run
+    (tlog,) = tlogs.glob("*.tlog")
+    q = usvctl("identify", "--tlog", str(tlog), "--fleet", str(fleet), "--boat", "2", "--out", str(tmp_path / "tl"))
+    print(q.stdout)
+    assert q.returncode in (0, 1), q.stdout + q.stderr[-3000:]
+    got = estimates(tmp_path / "tl" / "vessel.yaml")
+    errors = {k: got[k] / TRUTH[k] - 1 for k in TRUTH}
+    print("tlog errors", {k: f"{e:+.2%}" for k, e in errors.items()})
+    assert all(abs(e) < 0.05 for e in errors.values()), errors
+    assert (tmp_path / "tl" / "trace.csv").is_file()

@@ -1,0 +1,260 @@
+"""``usvctl identify --drive``: fly one boat through an excitation maneuver over its autopilot link, record it,
+identify its seed Eq. 1 parameters from the record.
+
+What it does to the boat (the CLI's --help says the same): it connects to the boat's autopilot as the daemon
+does (``adapters.mavlink.AutopilotLink``, sysid 255, the fleet file's URL and signing key), reads the parameters
+that shape its commands (and refuses an autopilot the daemon would refuse), asks for position, attitude and
+SERVO_OUTPUT_RAW at the control rate, puts it in MANUAL and ARMS it, then drives it with RC_CHANNELS_OVERRIDE
+through the daemon's output shaping (``core.ardupilot_rc.OutputShaper``) and mixer (``core.mixer``):
+
+- speed steps: the surge force F steps through levels d11 u for target speeds SPEEDS_MPS (the fleet file's
+  model d11), one level every STEP_S seconds;
+- a zig-zag: the yaw torque T = +-T0 (T0 = d33 R_ZIG, alternately full and half), reversed each time the
+  heading passes +-ZIG_DEG of the leg's course;
+- a box: the legs' course is turned back towards the start whenever the boat, along its course, comes within
+  a margin (two turning diameters and BOX_MARGIN_M) of the edge of the box of half-size ``box`` metres around
+  its start position. If it ever leaves the box it stops at once (neutral, released, disarmed) and fails.
+
+At the end (or on any error or Ctrl-C) it sends neutral, releases the overrides and disarms. It records, at each
+position sample, the telemetry (position, heading, ground velocity, yaw rate) and the forces F, T the ESCs got
+(SERVO_OUTPUT_RAW turned into F, T by the same inverse of ArduPilot's outputs as ``adapters.tlog``; the commanded
+F, T after the mixer before the first servo report) as a ``trace.csv`` (``offline.trace``), then identifies the
+boat from it (``core.identification``; the thruster lag by a 1-D search over tau).
+
+Velocity through the water: ground velocity minus the fleet file's ``environment.current`` at time 0 (the SITL's
+current; on real water a known, uniform current). The body velocities u, v are the ground velocity rotated by a
+heading that integrates the yaw rate, its offset to the measured heading averaged
+(``core.identification.smoothed_heading``): GNSS/compass
+heading noise would otherwise go straight into v (1 deg of noise at 1.5 m/s is 2.6 cm/s).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from usvctl.adapters.mavlink import MAV, ROVER_MODES, AutopilotLink
+from usvctl.adapters.tlog import forces_of_servos, read_tlog
+from usvctl.config import Scenario, deploy
+from usvctl.core.ardupilot_rc import SETTING_NAMES, AutopilotSettings, OutputShaper
+from usvctl.core.frames import wrap_pi
+from usvctl.core.identification import DEFAULT_WINDOW_S, body_velocities
+from usvctl.core.mixer import PropellerRudder, TwinThrusters, mixer_from_config
+from usvctl.offline.identify import identify_recorded, min_rows
+from usvctl.offline.trace import write_trace
+
+log = logging.getLogger("usvctl.identify")
+
+SPEEDS_MPS = (0.8, 1.6, 0.5, 1.2, 2.0, 1.0)   # speed steps: F = d11 u, in this order, repeated
+STEP_S = 13.0          # one speed level this long (not a multiple of the zig-zag's half-period)
+ZIG_DEG = 25.0         # zig-zag: T reversed when the heading passes +-ZIG_DEG of the course
+R_ZIG = 0.35           # rad/s: T0 = d33 R_ZIG, alternately full and half
+BOX_MARGIN_M = 5.0
+DEFAULT_DURATION_S = 300.0
+DEFAULT_BOX_M = 60.0
+DEFAULT_RATE_HZ = 50.0
+SETUP_TIMEOUT_S = 10.0
+
+
+class DriveError(RuntimeError):
+    """The drive could not be flown (no autopilot, refused, not armed, left the box)."""
+
+
+class _Link(AutopilotLink):
+    """The daemon's link, also keeping the newest SERVO_OUTPUT_RAW (time [s], the 16 outputs)."""
+
+    servo: tuple[float, tuple[int, ...]] | None = None
+
+    def _take(self, msg) -> int:
+        if msg.get_type() == "SERVO_OUTPUT_RAW" and msg.get_srcSystem() == self.target_system:
+            self.servo = (msg.time_usec * 1e-6, tuple(getattr(msg, f"servo{i}_raw") for i in range(1, 9)))
+            return 0
+        return super()._take(msg)
+
+
+@dataclass
+class Maneuver:
+    """The excitation's command law, a function of time and the boat's state only (``command``)."""
+
+    d11: float
+    d33: float
+    start: tuple[float, float]
+    box_m: float
+    course: float
+    zig_sign: float = 1.0
+    zig_count: int = 0
+
+    def margin(self) -> float:
+        u, r = max(SPEEDS_MPS), 0.5 * R_ZIG
+        return 2.0 * (2.0 * u / r) + BOX_MARGIN_M
+
+    def command(self, t: float, x: float, y: float, theta: float) -> tuple[float, float]:
+        """(F, T) at maneuver time t [s] for the boat at (x, y), heading theta."""
+        dx, dy = x - self.start[0], y - self.start[1]
+        ahead = dx * math.cos(self.course) + dy * math.sin(self.course)
+        if ahead > self.box_m - self.margin():
+            self.course = math.atan2(-dy, -dx) if math.hypot(dx, dy) > 1.0 else self.course + math.pi
+        e = wrap_pi(theta - self.course)
+        if self.zig_sign > 0 and e > math.radians(ZIG_DEG):
+            self.zig_sign, self.zig_count = -1.0, self.zig_count + 1
+        elif self.zig_sign < 0 and e < -math.radians(ZIG_DEG):
+            self.zig_sign, self.zig_count = 1.0, self.zig_count + 1
+        amp = 1.0 if (self.zig_count // 2) % 2 == 0 else 0.5
+        speed = SPEEDS_MPS[int(t // STEP_S) % len(SPEEDS_MPS)]
+        return self.d11 * speed, self.zig_sign * amp * self.d33 * R_ZIG
+
+
+@dataclass
+class DriveRecord:
+    trace: Path
+    duration_s: float       # simulated (autopilot) seconds of the maneuver
+    max_excursion_m: float  # the largest |dx|, |dy| from the start
+    samples: int
+    servo_rows: int         # rows whose F, T came from SERVO_OUTPUT_RAW
+    raw: dict               # t, theta, r, vx, vy (ground), F, T as recorded, and the current subtracted
+
+
+def drive(sc: Scenario, boat_id: int, out_dir: Path, *, box_m: float = DEFAULT_BOX_M,
+          duration_s: float = DEFAULT_DURATION_S, rate_hz: float = DEFAULT_RATE_HZ,
+          mavlink: str | None = None) -> DriveRecord:
+    """Fly the maneuver on boat ``boat_id`` of the fleet ``sc`` and write ``out_dir/trace.csv``."""
+    boat = sc.boat(boat_id)
+    if boat.law == "virtual":
+        raise DriveError(f"boat {boat_id} is a virtual leader: it has no autopilot to drive")
+    mixer = mixer_from_config(boat.actuators)
+    frame = "skid" if isinstance(mixer, TwinThrusters) else "rudder"
+    url = deploy.mavlink_url(sc, boat_id, mavlink)
+    current = sc.environment.water.current_at(0.0)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        link = _Link(url, signing_key=deploy.signing_key(sc, boat_id))
+    except OSError as exc:
+        raise DriveError(f"cannot open the autopilot link {url}: {exc}") from None
+    rows: list[tuple] = []
+    armed = False
+    shaper = None
+    try:
+        if not link.wait_heartbeat(SETUP_TIMEOUT_S):
+            raise DriveError(f"no autopilot heartbeat at {url} within {SETUP_TIMEOUT_S:g} s")
+        read = link.read_params(list(SETTING_NAMES))
+        settings = AutopilotSettings.from_params(read.values, frame)
+        problems = settings.problems(frame, rate_hz)
+        if problems:
+            raise DriveError("the autopilot is set up in a way this drive cannot fly: " + "; ".join(problems))
+        if read.missing:
+            log.warning("boat %d: no answer for %s: ArduPilot's defaults assumed", boat_id, ", ".join(read.missing))
+        curves = (mixer.thruster, mixer.thruster) if frame == "skid" else (mixer.propeller, None)
+        shaper = OutputShaper(frame, settings, curves)
+        link.request_streams(rate_hz)
+        link._command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, int(round(1e6 / rate_hz)))
+        link.set_mode("MANUAL")
+        link.arm(True)
+        armed = True
+        deadline = time.monotonic() + SETUP_TIMEOUT_S
+        while not (link.tm.armed and link.tm.custom_mode == ROVER_MODES["MANUAL"] and link.tm.complete()):
+            if time.monotonic() > deadline:
+                raise DriveError(f"the autopilot did not arm in MANUAL within {SETUP_TIMEOUT_S:g} s "
+                                 f"(mode {link.tm.custom_mode}, armed {link.tm.armed})")
+            link.wait_readable(0.05)
+            link.poll()
+            link.send_heartbeat()
+        rows = _fly(link, shaper, mixer, frame, settings, boat, box_m, duration_s, rate_hz, sc.origin)
+    finally:
+        if shaper is not None:
+            try:
+                shaper.reset()
+                ch1, ch3 = shaper.override(0.0, 0.0)
+                link.send_rc_override(ch1, ch3)
+                link.release_overrides()
+                if armed:
+                    link.arm(False)
+            except OSError as exc:
+                log.warning("boat %d: the final neutral / release / disarm did not reach the autopilot: %s",
+                            boat_id, exc)
+        link.close()
+    if len(rows) < 3:
+        raise DriveError(f"only {len(rows)} telemetry samples recorded")
+    arr = np.array([r[:-1] for r in rows])
+    t, x, y, th_meas, ve, vn, r, F, T = arr.T
+    u, v, _ = body_velocities(t, th_meas, r, ve, vn, current)
+    states = np.stack([x, y, th_meas, u, v, r], axis=1)[:, None, :]
+    path = out_dir / "trace.csv"
+    write_trace(path, [boat_id], t - t[0], states, F[:, None], T[:, None])
+    exc = float(np.max(np.maximum(np.abs(x - x[0]), np.abs(y - y[0]))))
+    raw = {"t": t - t[0], "theta": th_meas, "r": r, "vx": ve, "vy": vn, "F": F, "T": T, "current": current}
+    return DriveRecord(path, float(t[-1] - t[0]), exc, len(rows), sum(1 for r in rows if r[-1]), raw)
+
+
+def _fly(link, shaper, mixer, frame, settings, boat, box_m, duration_s, rate_hz, origin) -> list[tuple]:
+    rows: list[tuple] = []
+    man: Maneuver | None = None
+    t0 = math.nan
+    last_pos = -math.inf
+    next_beat = 0.0
+    rudder = isinstance(mixer, PropellerRudder)
+    cmd_F = cmd_T = 0.0
+    while True:
+        link.wait_readable(0.02)
+        link.poll()
+        wall = time.monotonic()
+        if wall >= next_beat:
+            link.send_heartbeat()
+            next_beat = wall + 1.0
+        if not link.alive():
+            raise DriveError("the autopilot link was lost during the maneuver")
+        tm = link.tm
+        if not (tm.pos_boot_s > last_pos and tm.att_boot_s >= tm.pos_boot_s - 1e-6):
+            continue
+        last_pos = tm.pos_boot_s
+        z = tm.measurement(origin)
+        t = tm.pos_boot_s
+        if man is None:
+            t0 = t
+            man = Maneuver(boat.vessel.d11, boat.vessel.d33, (z.x, z.y), box_m, z.theta)
+        if max(abs(z.x - man.start[0]), abs(z.y - man.start[1])) > box_m:
+            raise DriveError(f"the boat left the {box_m:g} m box around its start at t = {t - t0:.1f} s: stopped")
+        # the forces in force at this sample: what the ESCs got (SERVO_OUTPUT_RAW of this instant or before)
+        from_servo = link.servo is not None and link.servo[0] <= t + 1e-6
+        if from_servo:
+            F, T = forces_of_servos(link.servo[1], mixer, settings, frame, u=_u(z))
+        else:
+            F, T = cmd_F, cmd_T
+        rows.append((t, z.x, z.y, z.theta, z.vx, z.vy, z.r, F, T, from_servo))
+        if t - t0 >= duration_s:
+            return rows
+        Fd, Td = man.command(t - t0, z.x, z.y, z.theta)
+        mix = mixer.to_commands(Fd, Td, _u(z)) if rudder else mixer.to_commands(Fd, Td)
+        ch1, ch3 = shaper.override(*mix.commands)
+        link.send_rc_override(ch1, ch3)
+        out = shaper.output
+        cmd_F, cmd_T = (mixer.to_forces(*out, _u(z)) if rudder else mixer.to_forces(*out))
+
+
+def _u(z) -> float:
+    return math.cos(z.theta) * z.vx + math.sin(z.theta) * z.vy
+
+
+def identify_tlog(path: Path, sc, boat: int, out_dir: Path | None = None, lag: bool = True):
+    """Identify boat ``boat`` of fleet ``sc`` from an ArduPilot tlog (``adapters.tlog``); with ``out_dir``, the
+    samples are also written as out_dir/trace.csv. Returns (fit, tau, samples)."""
+    b = sc.boat(boat)
+    if b.law == "virtual":
+        raise ValueError(f"boat {boat} is a virtual leader: it has no autopilot log")
+    mixer = mixer_from_config(b.actuators)
+    frame = "skid" if isinstance(mixer, TwinThrusters) else "rudder"
+    s = read_tlog(path, mixer, frame, sc.origin)
+    need = min_rows(window_s=DEFAULT_WINDOW_S, dt=float(np.median(np.diff(s.t)))) if len(s.t) > 2 else 3
+    if len(s.t) < need:
+        raise ValueError(f"{path}: too few samples: {len(s.t)}; identification needs at least {need}")
+    fit, tau, u, v = identify_recorded(s.t, s.theta, s.r, s.vx, s.vy, s.F, s.T,
+                                       sc.environment.water.current_at(0.0), lag)
+    if out_dir is not None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        states = np.stack([s.x, s.y, s.theta, u, v, s.r], axis=1)[:, None, :]
+        write_trace(Path(out_dir) / "trace.csv", [boat], s.t - s.t[0], states, s.F[:, None], s.T[:, None])
+    return fit, tau, s
