@@ -208,6 +208,7 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--out", type=Path, metavar="PATH", help="TRACE.csv: the vessel: YAML file (default: stdout); "
                                                                 "--drive, --tlog: a folder for trace.csv and "
                                                                 "vessel.yaml (--drive: required)")
+    ident.set_defaults(parser=ident)
 
     keys = sub.add_parser("keys", help="the fleet's MAVLink 2 signing keys (make, install) and bus credentials",
                           description="MAVLink 2 signing between each daemon and its autopilot, as ArduPilot does it. "
