@@ -1,5 +1,5 @@
 """``usvctl identify --drive`` and ``--tlog`` against a real usv-sitl process whose hull differs from the fleet
-file's model (``truth:``, every parameter 15-25 % off), with sensor noise on (0.3 m GPS, 1 deg heading).
+file's model (``truth:``, every parameter 15-25 % off), with sensor noise on (0.3 m GPS, 1 deg heading) and a 0.2 s thruster lag.
 
 Why the issue's 5 % is reachable: the maneuver (speed steps through 0.5-2 m/s, a zig-zag of +-25 deg with a yaw
 torque alternately full and half, U-turns at the box's edge) changes u, v and r independently of each other and
@@ -10,6 +10,10 @@ come exact up to the wire's 1 cm/s, and the heading noise is averaged out by the
 (``core.identification.smoothed_heading``). A steady turn or a straight line would give a condition of 1e4 or
 infinity and the same tolerance would fail (tests/test_identify.py shows the problems reported then).
 
+Then the point of it: seed-6 in ``usvctl sim`` on that true hull with the plain law (``compensation: off``, no
+integral action to hide a wrong model) ends 0.27 m off with the fleet file's model, more than the 5 cm
+tolerance, and within it with the identified ``vessel:``.
+
 The SITL runs at --speedup (real time, faster): the assertions are on simulated quantities only, none on the
 wall clock.
 """
@@ -17,6 +21,7 @@ wall clock.
 from __future__ import annotations
 
 import copy
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -31,6 +36,7 @@ FLEET = yaml.safe_load((REPO / "config" / "fleets" / "seed-6.yaml").read_text())
 MODEL = {"m11": 200.0, "m22": 250.0, "m33": 80.0, "d11": 70.0, "d22": 100.0, "d33": 50.0}
 OFF = {"m11": 1.20, "m22": 1.15, "m33": 0.80, "d11": 1.25, "d22": 0.85, "d33": 1.20}
 TRUTH = {k: v * OFF[k] for k, v in MODEL.items()}
+LAG_S = 0.2   # the SITL's thruster lag (its plant's exact discretisation per 20 ms step: measured 0.19-0.2 s)
 
 
 def fleet_file(tmp: Path, port: int, noise: bool = True) -> Path:
@@ -43,7 +49,7 @@ def fleet_file(tmp: Path, port: int, noise: bool = True) -> Path:
     d["schedule"] = [{"at": 0, "shape": "rectangle"}]
     d.pop("zenoh", None)
     if noise:
-        d["environment"] = {"noise": {"position_m": 0.3, "heading_deg": 1.0}, "seed": 7}
+        d["environment"] = {"noise": {"position_m": 0.3, "heading_deg": 1.0}, "seed": 7, "thruster_tau_s": LAG_S}
     d["truth"] = {"vessel": TRUTH}
     path = tmp / "ident.yaml"
     path.write_text(yaml.safe_dump(d, sort_keys=False))
@@ -78,6 +84,9 @@ def test_drive_and_tlog_recover_the_hull_within_5_percent(tmp_path):
     assert all(abs(e) < 0.05 for e in errors.values()), errors
     cond = float(p.stdout.split("condition number ")[1].split(";")[0])
     assert cond < 100, cond
+    tau = float(p.stdout.split("thruster lag ")[1].split(" s")[0])
+    assert abs(tau - LAG_S) < 0.03, tau
+    assert yaml.safe_load((tmp_path / "drive" / "vessel.yaml").read_text())["actuators"]["lag_s"] == pytest.approx(tau, abs=1e-3)
     box = float(p.stdout.split("at most ")[1].split(" m")[0])
     assert box < 60
     # the tlog of the same run
@@ -90,3 +99,27 @@ def test_drive_and_tlog_recover_the_hull_within_5_percent(tmp_path):
     print("tlog errors", {k: f"{e:+.2%}" for k, e in errors.items()})
     assert all(abs(e) < 0.05 for e in errors.values()), errors
     assert (tmp_path / "tl" / "trace.csv").is_file()
+    # the fleet flown with the identified hull converges where the fleet file's model did not
+    wrong = seed6_sim(tmp_path, "wrong", None)
+    right = seed6_sim(tmp_path, "identified", estimates(tmp_path / "drive" / "vessel.yaml"))
+    print(f"seed-6, plain law, true hull: final error {wrong:.3f} m with the model, {right:.4f} m identified")
+    assert wrong > 0.05 and right < 0.05, (wrong, right)
+
+
+def seed6_sim(tmp: Path, name: str, vessel: dict | None) -> float:
+    """``usvctl sim`` of seed-6 on the true hull, plain law; the worst follower's final distance error [m]."""
+    d = copy.deepcopy(FLEET)
+    d["truth"] = {"vessel": TRUTH}
+    d["compensation"] = "off"
+    d.setdefault("sim", {})["warmup_s"] = 30.0
+    if vessel is not None:
+        d["defaults"]["vessel"] = vessel
+    path = tmp / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False))
+    p = usvctl("sim", str(path), "--out", str(tmp / name), "--no-figures", "--quiet")
+    assert p.returncode == 0, p.stderr[-2000:]
+    doc = json.loads((tmp / name / "metrics.json").read_text())
+    followers = [m for m in doc["boats"].values() if m["law"] in ("lpsi", "ll")]
+    assert not any(m.get("diverged") for m in followers)
+    return max(max(abs(m["final_errors"][0]), abs(m["final_errors"][1]) if m["law"] == "ll" else 0.0)
+               for m in followers)

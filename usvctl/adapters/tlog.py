@@ -6,7 +6,8 @@ velocity (NED cm/s), ATTITUDE the heading and yaw rate, SERVO_OUTPUT_RAW the PWM
 frames in the log (a daemon or ``identify --drive`` reads them at connect) give the servo ranges, else
 ArduPilot's defaults. The PWM is turned into F and T as the hull's ESCs and thrusters do it: ``esc_command`` on
 the output's SERVOn range, then the fleet file's mixer and thrust curve (``forces_of_servos``). Each
-GLOBAL_POSITION_INT is one sample, with the newest ATTITUDE and SERVO_OUTPUT_RAW at or before its time_boot_ms.
+GLOBAL_POSITION_INT is one sample, with the newest ATTITUDE at or before its time_boot_ms and the
+servo outputs in force from it on (``samples_of``).
 """
 
 from __future__ import annotations
@@ -72,11 +73,7 @@ def read_tlog(path: Path, mixer, frame: str, origin: tuple[float, float, float],
     except Exception as exc:  # noqa: BLE001 - pymavlink raises whatever it likes on a bad file
         raise ValueError(f"{path}: cannot be read as a tlog ({exc})") from None
     params: dict[str, float] = {}
-    att = None
-    servo = None
-    rows: list[tuple] = []
-    seen = {"GLOBAL_POSITION_INT": 0, "ATTITUDE": 0, "SERVO_OUTPUT_RAW": 0}
-    pending = []   # positions waiting for an attitude or servo frame of the same instant
+    streams: dict[str, list] = {"GLOBAL_POSITION_INT": [], "ATTITUDE": [], "SERVO_OUTPUT_RAW": []}
     try:
         while True:
             msg = conn.recv_match(type=["GLOBAL_POSITION_INT", "ATTITUDE", "SERVO_OUTPUT_RAW", "PARAM_VALUE"])
@@ -92,37 +89,57 @@ def read_tlog(path: Path, mixer, frame: str, origin: tuple[float, float, float],
                 name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode("ascii", "replace")
                 params[name.split("\x00", 1)[0]] = float(msg.param_value)
                 continue
-            seen[kind] += 1
-            if kind == "ATTITUDE":
-                att = (msg.time_boot_ms * 1e-3, msg.yaw, msg.yawspeed)
-            elif kind == "SERVO_OUTPUT_RAW":
-                servo = (msg.time_usec * 1e-6, tuple(getattr(msg, f"servo{i}_raw") for i in range(1, 9)))
-            else:
-                pending.append(msg)
-            # a position is taken once the attitude and the servo outputs of its instant (or later) have come
-            while pending and att is not None and servo is not None:
-                p = pending[0]
-                tp = p.time_boot_ms * 1e-3
-                if att[0] < tp - 1e-6 or servo[0] < tp - 1e-6:
-                    break
-                pending.pop(0)
-                rows.append((tp, p.lat * 1e-7, p.lon * 1e-7, p.alt * 1e-3, p.vx * 0.01, p.vy * 0.01, att, servo))
+            streams[kind].append(stream_row(msg))
     finally:
         conn.close()
+    seen = {k: len(v) for k, v in streams.items()}
     missing = [k for k, n in seen.items() if n == 0]
     if missing:
         raise ValueError(f"{path}: the log holds no {', '.join(missing)} of vehicle {sysid} (the identification "
                          "needs all three, at the control rate)")
     settings = AutopilotSettings.from_params({k: v for k, v in params.items() if k in SETTING_NAMES}, frame)
+    return samples_of(streams, mixer, settings, frame, origin, int(sysid),
+                      sum(1 for k in params if k in SETTING_NAMES))
+
+
+def stream_row(msg) -> tuple:
+    """The part of a GLOBAL_POSITION_INT (t, lat, lon, alt, vn, ve), ATTITUDE (t, yaw, yawspeed) or
+    SERVO_OUTPUT_RAW (t, the 8 PWMs) that ``samples_of`` uses; t in seconds of the vehicle's boot."""
+    kind = msg.get_type()
+    if kind == "GLOBAL_POSITION_INT":
+        return (msg.time_boot_ms * 1e-3, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, msg.vx * 0.01, msg.vy * 0.01)
+    if kind == "ATTITUDE":
+        return (msg.time_boot_ms * 1e-3, msg.yaw, msg.yawspeed)
+    return (msg.time_usec * 1e-6, tuple(getattr(msg, f"servo{i}_raw") for i in range(1, 9)))
+
+
+def samples_of(streams: dict, mixer, settings: AutopilotSettings, frame: str, origin, sysid: int,
+               params_read: int = 0) -> TlogSamples:
+    """One sample per GLOBAL_POSITION_INT that has an ATTITUDE at or before it and a SERVO_OUTPUT_RAW after it: the
+    attitude the newest at or before its time, the servo outputs the first stamped after it. The forces of a
+    sample are those in force from its time on (the convention of the trapezoid windows and of
+    ``identification.lagged``), and a SERVO_OUTPUT_RAW reports the outputs in force up to its stamp: usv-sitl
+    stamps the outputs set at t, flown over [t, t + dt], at t + dt (its tick: outputs, physics, then the messages);
+    on ArduPilot, whose motors run at 400 Hz, the difference is one motor cycle."""
+    pos = sorted(streams["GLOBAL_POSITION_INT"], key=lambda x: x[0])
+    att = sorted(streams["ATTITUDE"], key=lambda x: x[0])
+    srv = sorted(streams["SERVO_OUTPUT_RAW"], key=lambda x: x[0])
+    ta = np.array([a[0] for a in att])
+    ts = np.array([x[0] for x in srv])
     out = {k: [] for k in ("t", "x", "y", "theta", "vx", "vy", "r", "F", "T")}
-    for tp, lat, lon, alt, vn, ve, (_, yaw, yawspeed), (_, pwm) in rows:
+    last = -math.inf
+    for tp, lat, lon, alt, vn, ve in pos:
+        ia = int(np.searchsorted(ta, tp + 1e-6)) - 1
+        js = int(np.searchsorted(ts, tp + 1e-6))
+        if ia < 0 or js >= len(srv) or tp <= last:
+            continue
+        last = tp
+        _, yaw, yawspeed = att[ia]
         east, north, _ = local_from_geodetic(lat, lon, alt, origin)
         theta, vx, vy, r = core_from_nav(yaw, vn, ve, yawspeed)
         u = math.cos(theta) * vx + math.sin(theta) * vy
-        F, T = forces_of_servos(pwm, mixer, settings, frame, u)
+        F, T = forces_of_servos(srv[js][1], mixer, settings, frame, u)
         for k, val in zip(out, (tp, east, north, theta, vx, vy, r, F, T)):
             out[k].append(val)
-    arrays = {k: np.asarray(v, dtype=float) for k, v in out.items()}
-    keep = np.concatenate([[True], np.diff(arrays["t"]) > 0]) if len(arrays["t"]) else np.zeros(0, bool)
-    return TlogSamples(**{k: v[keep] for k, v in arrays.items()}, sysid=int(sysid),
-                       params_read=sum(1 for k in params if k in SETTING_NAMES))
+    return TlogSamples(**{k: np.asarray(v, dtype=float) for k, v in out.items()}, sysid=sysid,
+                       params_read=params_read)

@@ -17,9 +17,11 @@ through the daemon's output shaping (``core.ardupilot_rc.OutputShaper``) and mix
 
 At the end (or on any error or Ctrl-C) it sends neutral, releases the overrides and disarms. It records, at each
 position sample, the telemetry (position, heading, ground velocity, yaw rate) and the forces F, T the ESCs got
-(SERVO_OUTPUT_RAW turned into F, T by the same inverse of ArduPilot's outputs as ``adapters.tlog``; the commanded
-F, T after the mixer before the first servo report) as a ``trace.csv`` (``offline.trace``), then identifies the
-boat from it (``core.identification``; the thruster lag by a 1-D search over tau).
+(every SERVO_OUTPUT_RAW turned into F, T through the fleet file's mixer, aligned with the positions exactly as a
+tlog is: ``adapters.tlog.samples_of``, so both routes see the same samples) as a ``trace.csv``
+(``offline.trace``), then identifies the boat from it (``core.identification``; the thruster lag by a 1-D
+search over tau). The commands are the mixer's (F, T) through the daemon's shaper; what the ESCs got differs
+from them by ArduPilot's roundings only, and it is what the hull felt.
 
 Velocity through the water: ground velocity minus the fleet file's ``environment.current`` at time 0 (the SITL's
 current; on real water a known, uniform current). The body velocities u, v are the ground velocity rotated by a
@@ -38,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from usvctl.adapters.mavlink import MAV, ROVER_MODES, AutopilotLink
-from usvctl.adapters.tlog import forces_of_servos, read_tlog
+from usvctl.adapters.mavlink import MAV, ROVER_MODES, AutopilotLink, implausible
+from usvctl.adapters.tlog import read_tlog, samples_of, stream_row
 from usvctl.config import Scenario, deploy
 from usvctl.core.ardupilot_rc import SETTING_NAMES, AutopilotSettings, OutputShaper
 from usvctl.core.frames import wrap_pi
@@ -66,14 +68,21 @@ class DriveError(RuntimeError):
 
 
 class _Link(AutopilotLink):
-    """The daemon's link, also keeping the newest SERVO_OUTPUT_RAW (time [s], the 16 outputs)."""
+    """The daemon's link, also keeping every position, attitude and SERVO_OUTPUT_RAW of its autopilot as it came
+    (``adapters.tlog.stream_row``), while ``recording``."""
 
-    servo: tuple[float, tuple[int, ...]] | None = None
+    recording = False
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.streams: dict[str, list] = {"GLOBAL_POSITION_INT": [], "ATTITUDE": [], "SERVO_OUTPUT_RAW": []}
 
     def _take(self, msg) -> int:
-        if msg.get_type() == "SERVO_OUTPUT_RAW" and msg.get_srcSystem() == self.target_system:
-            self.servo = (msg.time_usec * 1e-6, tuple(getattr(msg, f"servo{i}_raw") for i in range(1, 9)))
-            return 0
+        kind = msg.get_type()
+        if (self.recording and kind in self.streams and msg.get_srcSystem() == self.target_system
+                and msg.get_srcComponent() == self.target_component):
+            if kind == "SERVO_OUTPUT_RAW" or not implausible(msg, self.tm):
+                self.streams[kind].append(stream_row(msg))
         return super()._take(msg)
 
 
@@ -115,7 +124,7 @@ class DriveRecord:
     duration_s: float       # simulated (autopilot) seconds of the maneuver
     max_excursion_m: float  # the largest |dx|, |dy| from the start
     samples: int
-    servo_rows: int         # rows whose F, T came from SERVO_OUTPUT_RAW
+    servo_rows: int         # rows whose F, T came from SERVO_OUTPUT_RAW (all: a drive without them fails)
     raw: dict               # t, theta, r, vx, vy (ground), F, T as recorded, and the current subtracted
 
 
@@ -135,9 +144,9 @@ def drive(sc: Scenario, boat_id: int, out_dir: Path, *, box_m: float = DEFAULT_B
         link = _Link(url, signing_key=deploy.signing_key(sc, boat_id))
     except OSError as exc:
         raise DriveError(f"cannot open the autopilot link {url}: {exc}") from None
-    rows: list[tuple] = []
     armed = False
     shaper = None
+    span = (math.nan, math.nan, 0.0)
     try:
         if not link.wait_heartbeat(SETUP_TIMEOUT_S):
             raise DriveError(f"no autopilot heartbeat at {url} within {SETUP_TIMEOUT_S:g} s")
@@ -163,8 +172,10 @@ def drive(sc: Scenario, boat_id: int, out_dir: Path, *, box_m: float = DEFAULT_B
             link.wait_readable(0.05)
             link.poll()
             link.send_heartbeat()
-        rows = _fly(link, shaper, mixer, frame, settings, boat, box_m, duration_s, rate_hz, sc.origin)
+        link.recording = True
+        span = _fly(link, shaper, mixer, boat, box_m, duration_s, sc.origin)
     finally:
+        link.recording = False
         if shaper is not None:
             try:
                 shaper.reset()
@@ -177,27 +188,31 @@ def drive(sc: Scenario, boat_id: int, out_dir: Path, *, box_m: float = DEFAULT_B
                 log.warning("boat %d: the final neutral / release / disarm did not reach the autopilot: %s",
                             boat_id, exc)
         link.close()
-    if len(rows) < 3:
-        raise DriveError(f"only {len(rows)} telemetry samples recorded")
-    arr = np.array([r[:-1] for r in rows])
-    t, x, y, th_meas, ve, vn, r, F, T = arr.T
-    u, v, _ = body_velocities(t, th_meas, r, ve, vn, current)
-    states = np.stack([x, y, th_meas, u, v, r], axis=1)[:, None, :]
+    t0, t1, excursion = span
+    if not link.streams["SERVO_OUTPUT_RAW"]:
+        raise DriveError("the autopilot sent no SERVO_OUTPUT_RAW: the forces applied are not known")
+    s = samples_of(link.streams, mixer, settings, frame, sc.origin, int(link.target_system), len(read.values))
+    keep = (s.t >= t0 - 1e-6) & (s.t <= t1 + 1e-6)
+    if keep.sum() < 3:
+        raise DriveError(f"only {int(keep.sum())} telemetry samples recorded")
+    t, x, y, th, vx, vy, r, F, T = (getattr(s, k)[keep] for k in ("t", "x", "y", "theta", "vx", "vy", "r", "F", "T"))
+    u, v, _ = body_velocities(t, th, r, vx, vy, current)
+    states = np.stack([x, y, th, u, v, r], axis=1)[:, None, :]
     path = out_dir / "trace.csv"
     write_trace(path, [boat_id], t - t[0], states, F[:, None], T[:, None])
-    exc = float(np.max(np.maximum(np.abs(x - x[0]), np.abs(y - y[0]))))
-    raw = {"t": t - t[0], "theta": th_meas, "r": r, "vx": ve, "vy": vn, "F": F, "T": T, "current": current}
-    return DriveRecord(path, float(t[-1] - t[0]), exc, len(rows), sum(1 for r in rows if r[-1]), raw)
+    raw = {"t": t - t[0], "theta": th, "r": r, "vx": vx, "vy": vy, "F": F, "T": T, "current": current}
+    return DriveRecord(path, float(t[-1] - t[0]), excursion, len(t), len(t), raw)
 
 
-def _fly(link, shaper, mixer, frame, settings, boat, box_m, duration_s, rate_hz, origin) -> list[tuple]:
-    rows: list[tuple] = []
+def _fly(link, shaper, mixer, boat, box_m, duration_s, origin) -> tuple[float, float, float]:
+    """The maneuver, one command per fresh position; (start, end [s of the autopilot's clock], the largest
+    excursion from the start [m, the larger of |dx|, |dy|])."""
     man: Maneuver | None = None
     t0 = math.nan
     last_pos = -math.inf
     next_beat = 0.0
+    excursion = 0.0
     rudder = isinstance(mixer, PropellerRudder)
-    cmd_F = cmd_T = 0.0
     while True:
         link.wait_readable(0.02)
         link.poll()
@@ -216,23 +231,15 @@ def _fly(link, shaper, mixer, frame, settings, boat, box_m, duration_s, rate_hz,
         if man is None:
             t0 = t
             man = Maneuver(boat.vessel.d11, boat.vessel.d33, (z.x, z.y), box_m, z.theta)
-        if max(abs(z.x - man.start[0]), abs(z.y - man.start[1])) > box_m:
+        excursion = max(excursion, abs(z.x - man.start[0]), abs(z.y - man.start[1]))
+        if excursion > box_m:
             raise DriveError(f"the boat left the {box_m:g} m box around its start at t = {t - t0:.1f} s: stopped")
-        # the forces in force at this sample: what the ESCs got (SERVO_OUTPUT_RAW of this instant or before)
-        from_servo = link.servo is not None and link.servo[0] <= t + 1e-6
-        if from_servo:
-            F, T = forces_of_servos(link.servo[1], mixer, settings, frame, u=_u(z))
-        else:
-            F, T = cmd_F, cmd_T
-        rows.append((t, z.x, z.y, z.theta, z.vx, z.vy, z.r, F, T, from_servo))
         if t - t0 >= duration_s:
-            return rows
+            return t0, t, excursion
         Fd, Td = man.command(t - t0, z.x, z.y, z.theta)
         mix = mixer.to_commands(Fd, Td, _u(z)) if rudder else mixer.to_commands(Fd, Td)
         ch1, ch3 = shaper.override(*mix.commands)
         link.send_rc_override(ch1, ch3)
-        out = shaper.output
-        cmd_F, cmd_T = (mixer.to_forces(*out, _u(z)) if rudder else mixer.to_forces(*out))
 
 
 def _u(z) -> float:
