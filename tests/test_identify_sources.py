@@ -52,6 +52,12 @@ def test_drive_without_an_autopilot_fails_cleanly(tmp_path):
     assert p.returncode == 2 and "cannot open the autopilot link" in p.stderr, p.stdout + p.stderr
 
 
+def test_a_box_too_small_is_refused_before_connecting(tmp_path):
+    p = usvctl("--drive", "--fleet", str(SEED6), "--boat", "2", "--box", "10", "--mavlink",
+               f"tcp:127.0.0.1:{closed_port()}", "--out", str(tmp_path / "d"))
+    assert p.returncode == 2 and "too small for the maneuver" in p.stderr, p.stdout + p.stderr
+
+
 def test_not_a_tlog(tmp_path):
     bad = tmp_path / "x.tlog"
     bad.write_bytes(b"\x00" * 1000)

@@ -196,7 +196,7 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--tlog", type=Path, metavar="FILE", help="identify from this ArduPilot tlog")
     ident.add_argument("--drive", action="store_true", help="fly the excitation maneuver on the boat (see above)")
     ident.add_argument("--box", type=_positive, metavar="M", help="--drive: half-size of the square of water "
-                                                                 "around the start it stays in [m] (default 60)")
+                                                                 "around the start it stays in [m] (default 60, at least 38)")
     ident.add_argument("--duration", type=_positive, metavar="S", help="--drive: seconds of maneuver (default "
                                                                       "300, autopilot time)")
     ident.add_argument("--rate", type=_positive, metavar="HZ", help="--drive: telemetry and command rate "

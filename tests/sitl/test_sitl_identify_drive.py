@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -36,6 +38,7 @@ FLEET = yaml.safe_load((REPO / "config" / "fleets" / "seed-6.yaml").read_text())
 MODEL = {"m11": 200.0, "m22": 250.0, "m33": 80.0, "d11": 70.0, "d22": 100.0, "d33": 50.0}
 OFF = {"m11": 1.20, "m22": 1.15, "m33": 0.80, "d11": 1.25, "d22": 0.85, "d33": 1.20}
 TRUTH = {k: v * OFF[k] for k, v in MODEL.items()}
+BOX_M = 40.0
 LAG_S = 0.2   # the SITL's thruster lag (its plant's exact discretisation per 20 ms step: measured 0.19-0.2 s)
 
 
@@ -73,9 +76,10 @@ def test_drive_and_tlog_recover_the_hull_within_5_percent(tmp_path):
     tlogs = tmp_path / "tlog"
     with Sitl("--fleet", str(fleet), "--rate", "50", "--speedup", "5", "--tlog", str(tlogs), lockstep=False,
               base_port=base) as sim:
-        p = usvctl("identify", "--drive", "--fleet", str(fleet), "--boat", "2", "--box", "60", "--out",
+        p = usvctl("identify", "--drive", "--fleet", str(fleet), "--boat", "2", "--box", str(BOX_M), "--out",
                    str(tmp_path / "drive"))
         assert sim.alive()
+        time.sleep(1.0)   # the SITL's heartbeats after the drive, into its tlog
     print(p.stdout)
     assert p.returncode in (0, 1), p.stdout + p.stderr[-3000:]
     got = estimates(tmp_path / "drive" / "vessel.yaml")
@@ -88,9 +92,13 @@ def test_drive_and_tlog_recover_the_hull_within_5_percent(tmp_path):
     assert abs(tau - LAG_S) < 0.03, tau
     assert yaml.safe_load((tmp_path / "drive" / "vessel.yaml").read_text())["actuators"]["lag_s"] == pytest.approx(tau, abs=1e-3)
     box = float(p.stdout.split("at most ")[1].split(" m")[0])
-    assert box < 60
-    # the tlog of the same run
+    assert box < BOX_M
     (tlog,) = tlogs.glob("*.tlog")
+    beats, servos = after_drive(tlog)
+    assert any(armed and mode == 0 for armed, mode in beats), "never armed in MANUAL"
+    assert not beats[-1][0], "still armed after the drive"
+    assert servos[-1][0] in (0, 1500) and servos[-1][2] in (0, 1500), servos[-1]   # neutral (or no pulse)
+    # the tlog of the same run
     q = usvctl("identify", "--tlog", str(tlog), "--fleet", str(fleet), "--boat", "2", "--out", str(tmp_path / "tl"))
     print(q.stdout)
     assert q.returncode in (0, 1), q.stdout + q.stderr[-3000:]
@@ -123,3 +131,18 @@ def seed6_sim(tmp: Path, name: str, vessel: dict | None) -> float:
     assert not any(m.get("diverged") for m in followers)
     return max(max(abs(m["final_errors"][0]), abs(m["final_errors"][1]) if m["law"] == "ll" else 0.0)
                for m in followers)
+
+
+def after_drive(tlog: Path) -> tuple[list, list]:
+    """The boat's heartbeats (armed, custom mode) and SERVO_OUTPUT_RAW (servo1..3) in the tlog, in order."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+    conn = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    beats, servos = [], []
+    while (m := conn.recv_match(type=["HEARTBEAT", "SERVO_OUTPUT_RAW"])) is not None:
+        if m.get_type() == "HEARTBEAT":
+            beats.append((bool(m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED), m.custom_mode))
+        else:
+            servos.append((m.servo1_raw, m.servo2_raw, m.servo3_raw))
+    conn.close()
+    return beats, servos

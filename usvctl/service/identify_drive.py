@@ -12,7 +12,8 @@ through the daemon's output shaping (``core.ardupilot_rc.OutputShaper``) and mix
 - a zig-zag: the yaw torque T = +-T0 (T0 = d33 R_ZIG, alternately full and half), reversed each time the
   heading passes +-ZIG_DEG of the leg's course;
 - a box: the legs' course is turned back towards the start whenever the boat, along its course, comes within
-  a margin (two turning diameters and BOX_MARGIN_M) of the edge of the box of half-size ``box`` metres around
+  a margin (one turning diameter and BOX_MARGIN_M, ``turn_back_margin``; the box must be at least MIN_BOX_M) of
+  the edge of the box of half-size ``box`` metres around
   its start position. If it ever leaves the box it stops at once (neutral, released, disarmed) and fails.
 
 At the end (or on any error or Ctrl-C) it sends neutral, releases the overrides and disarms. It records, at each
@@ -63,6 +64,15 @@ DEFAULT_RATE_HZ = 50.0
 SETUP_TIMEOUT_S = 10.0
 
 
+def turn_back_margin() -> float:
+    """How far before the box's edge (along the course) a leg turns back: one turning diameter at the fastest
+    speed step and the half zig-zag torque's steady yaw rate, plus BOX_MARGIN_M."""
+    return 2.0 * max(SPEEDS_MPS) / (0.5 * R_ZIG) + BOX_MARGIN_M
+
+
+MIN_BOX_M = turn_back_margin() + 10.0   # a box smaller than this leaves the legs no length
+
+
 class DriveError(RuntimeError):
     """The drive could not be flown (no autopilot, refused, not armed, left the box)."""
 
@@ -99,8 +109,7 @@ class Maneuver:
     zig_count: int = 0
 
     def margin(self) -> float:
-        u, r = max(SPEEDS_MPS), 0.5 * R_ZIG
-        return 2.0 * (2.0 * u / r) + BOX_MARGIN_M
+        return turn_back_margin()
 
     def command(self, t: float, x: float, y: float, theta: float) -> tuple[float, float]:
         """(F, T) at maneuver time t [s] for the boat at (x, y), heading theta."""
@@ -132,6 +141,9 @@ def drive(sc: Scenario, boat_id: int, out_dir: Path, *, box_m: float = DEFAULT_B
           duration_s: float = DEFAULT_DURATION_S, rate_hz: float = DEFAULT_RATE_HZ,
           mavlink: str | None = None) -> DriveRecord:
     """Fly the maneuver on boat ``boat_id`` of the fleet ``sc`` and write ``out_dir/trace.csv``."""
+    if not box_m >= MIN_BOX_M:
+        raise DriveError(f"--box {box_m:g} m is too small for the maneuver: at least {MIN_BOX_M:.0f} m (half-size; "
+                         f"the legs turn back {turn_back_margin():.0f} m before the edge)")
     boat = sc.boat(boat_id)
     if boat.law == "virtual":
         raise DriveError(f"boat {boat_id} is a virtual leader: it has no autopilot to drive")
