@@ -181,7 +181,7 @@ def _parser() -> argparse.ArgumentParser:
                     "position. If the boat ever leaves the box it stops at once. At the end, on an error or Ctrl-C:\n"
                     "neutral, overrides released, DISARMED. It records trace.csv into --out and identifies from it,\n"
                     "the thruster lag too (actuators: lag_s). Run no daemon for that boat at the same time, and\n"
-                    "clear the box of water first.",
+                    "clear the box of water first. SIGTERM acts as Ctrl-C (exit status 130).",
         epilog="assumptions: u, v are velocities through the water (ground velocity less the fleet file's "
                "environment.current; in still water ground = water; a trace.csv must already hold them), F and "
                "T are the forces really applied (they fix the scale: from PWM and a thrust curve, the masses and "
@@ -595,6 +595,11 @@ def cmd_identify(args) -> int:
         from usvctl.offline.identify import identify_recorded
         from usvctl.service.identify_drive import (DEFAULT_BOX_M, DEFAULT_DURATION_S, DEFAULT_RATE_HZ, DriveError,
                                                    drive)
+        import signal
+
+        def _interrupt(signum, frame):
+            raise KeyboardInterrupt
+        signal.signal(signal.SIGTERM, _interrupt)   # SIGTERM too goes through the drive's neutral / release / disarm
         try:
             rec = drive(sc, args.boat, args.out, box_m=args.box or DEFAULT_BOX_M,
                         duration_s=args.duration or DEFAULT_DURATION_S, rate_hz=args.rate or DEFAULT_RATE_HZ,
@@ -602,6 +607,10 @@ def cmd_identify(args) -> int:
         except DriveError as exc:
             print(f"usvctl identify --drive: {exc}", file=sys.stderr)
             return 2
+        except KeyboardInterrupt:
+            print("usvctl identify --drive: interrupted: neutral, overrides released, disarmed; nothing identified",
+                  file=sys.stderr)
+            return 130
         print(f"flew {rec.duration_s:.1f} s, {rec.samples} samples ({rec.servo_rows} with the servo outputs), at "
               f"most {rec.max_excursion_m:.1f} m from the start (box {args.box or DEFAULT_BOX_M:g} m); wrote {rec.trace}")
         w = rec.raw

@@ -146,3 +146,29 @@ def after_drive(tlog: Path) -> tuple[list, list]:
             servos.append((m.servo1_raw, m.servo2_raw, m.servo3_raw))
     conn.close()
     return beats, servos
+
+
+@pytest.mark.timeout(300)
+def test_sigterm_mid_drive_leaves_the_boat_neutral_and_disarmed(tmp_path):
+    """SIGTERM during the maneuver: the drive stops, sends neutral, releases the overrides and disarms (exit 130);
+    the SITL's tlog shows the boat armed in MANUAL during it and disarmed and neutral after."""
+    from sitl_helpers import free_base_port
+    base = free_base_port(1)
+    fleet = fleet_file(tmp_path, base, noise=False)
+    tlogs = tmp_path / "tlog"
+    with Sitl("--fleet", str(fleet), "--rate", "50", "--speedup", "5", "--tlog", str(tlogs), lockstep=False,
+              base_port=base):
+        p = subprocess.Popen([sys.executable, "-m", "usvctl", "identify", "--drive", "--fleet", str(fleet), "--boat",
+                              "2", "--out", str(tmp_path / "drive")], cwd=REPO, env=sitl_env(),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(8.0)    # well into the maneuver (setup takes about a second); not an assertion
+        p.terminate()
+        out, err = p.communicate(timeout=remaining())
+        time.sleep(1.0)    # the SITL's heartbeats after it, into the tlog
+    assert p.returncode == 130 and "interrupted" in err, out + err[-2000:]
+    (tlog,) = tlogs.glob("*.tlog")
+    beats, servos = after_drive(tlog)
+    assert any(armed and mode == 0 for armed, mode in beats), "never armed in MANUAL"
+    assert any(s[0] not in (0, 1500) for s in servos), "never driven"
+    assert not beats[-1][0], "still armed after SIGTERM"
+    assert servos[-1][0] in (0, 1500) and servos[-1][2] in (0, 1500), servos[-1]
