@@ -1,5 +1,5 @@
 """What a run leaves in its output folder: trace.csv (``usvctl.offline.trace``), metrics.json, the
-resolved configuration and the figures."""
+resolved configuration, run.mcap (``usvctl.offline.mcap_export``) and the figures."""
 
 from __future__ import annotations
 
@@ -9,12 +9,14 @@ from pathlib import Path
 import yaml
 
 from usvctl.offline import metrics
+from usvctl.offline.mcap_export import write_mcap
 from usvctl.offline.sim import SimResult
 from usvctl.offline.trace import CONTACT_COLUMNS, contact_row, write_trace
 
 def write_run(result: SimResult, out_dir: Path, figures: bool = True, extra: dict | None = None,
               contacts: bool = True) -> dict:
-    """Write trace.csv, metrics.json, scenario.resolved.yaml, contacts.csv (and the PNGs); returns the metrics.
+    """Write trace.csv, metrics.json, scenario.resolved.yaml, contacts.csv, run.mcap (and the PNGs); returns the
+    metrics.
 
     ``extra`` adds top-level keys to metrics.json (``fleet up`` adds ``realtime``); ``contacts`` False leaves
     contacts.csv to whoever saw them happen (``fleet up``: the SITL, at its physics rate)."""
@@ -30,6 +32,7 @@ def write_run(result: SimResult, out_dir: Path, figures: bool = True, extra: dic
     (out_dir / "scenario.resolved.yaml").write_text(
         "# the configuration this run used, defaults filled in and `over: auto` resolved\n"
         + yaml.safe_dump(result.scenario.raw, sort_keys=False))
+    write_mcap(result, out_dir / "run.mcap")
     if figures:
         from usvctl.offline.figures import write_figures
         write_figures(result, out_dir)
