@@ -1,8 +1,9 @@
 """The view's web server (aiohttp): the page, its websocket feed, its commands.
 
 Routes: ``/`` the page, ``/static/*`` its files, ``/api/hello`` the fleet's description (with a replay's
-frames), ``/ws`` the feed: a live view sends every page a snapshot (``picture.FleetPicture.snapshot``) FEED_HZ
-times a second and takes its commands; ``{"type": "where", "x", "y"}`` asks for the geodetic position of a
+frames), ``/ws`` the feed: a live view sends every page a snapshot (``picture.FleetPicture.snapshot``) as soon as
+new states arrive, at most FEED_HZ times a second (the newest one to each page: a slow page skips the older),
+and takes its commands; ``{"type": "where", "x", "y"}`` asks for the geodetic position of a
 point of the local plane (``core.frames``), for the cursor.
 
 Security: the server listens on 127.0.0.1 unless told otherwise, and any other address needs a token
@@ -37,7 +38,9 @@ from usvctl.core.frames import geodetic_from_local
 
 log = logging.getLogger("usvctl.view")
 STATIC = Path(__file__).resolve().parent / "static"
-FEED_HZ = 10.0
+FEED_HZ = 10.0                # at most this many snapshots a second (sent as soon as new states arrive)
+POLL_S = 0.005                # the bus is polled this often
+BURST_S = 0.001               # after new samples, one more drain this much later (a burst's tail)
 FORMATION_QUERY_S = 2.0       # the daemons' schedules are asked for this often
 MAX_MESSAGE_BYTES = 16 * 1024
 SEND_TIMEOUT_S = 2.0
@@ -87,18 +90,20 @@ class Client:
 
 class ViewServer:
     """One view: ``hello`` (the fleet's description, with the frames of a replay) and, live, a ``feed``
-    (``live.LiveFeed``) polled FEED_HZ times a second."""
+    (``live.LiveFeed``) polled every POLL_S, its snapshots at most ``feed_hz`` a second."""
 
     def __init__(self, hello: dict, feed=None, token: str | None = None, loopback_only: bool = True,
                  feed_hz: float = FEED_HZ, send_timeout_s: float = SEND_TIMEOUT_S,
-                 max_buffer_bytes: int = MAX_BUFFER_BYTES):
+                 max_buffer_bytes: int = MAX_BUFFER_BYTES, idle_s: float | None = None):
         self.hello, self.feed, self.token = hello, feed, token
         self.loopback_only = loopback_only
         self.feed_hz, self.send_timeout_s, self.max_buffer_bytes = feed_hz, send_timeout_s, max_buffer_bytes
+        self.idle_s = 2.0 / feed_hz if idle_s is None else idle_s    # a snapshot this often with nothing new
         self.clients: dict[int, Client] = {}
         self.command_log: deque = deque(maxlen=1000)
         self.drops: list[tuple[int, str]] = []      # (client number, why) of the clients dropped
         self.hold: dict | None = None              # the last HOLD ALL sent: {"id", "origin", "sent_at"}
+        self.snapshots = 0                         # snapshots built (each sent to every page then connected)
         self._numbers = 0
         self._hello_text = json.dumps(jsonable(hello), allow_nan=False, separators=(",", ":"))
         self._tasks: list[asyncio.Task] = []
@@ -170,19 +175,34 @@ class ViewServer:
             await c.ws.close()
 
     async def _broadcast(self) -> None:
-        period = 1.0 / self.feed_hz
+        """Snapshots as soon as new samples arrive, coalesced to at most ``feed_hz`` a second (every page gets
+        the newest one when it can take it: ``Client.pending``); with nothing new, one every ``idle_s``
+        (default 2 / feed_hz: statuses age, links go stale). The bus is polled every ``POLL_S`` (ring channels: never blocks)."""
+        gap = 1.0 / self.feed_hz
+        idle = self.idle_s
+        last = -math.inf
+        fresh = 0                         # samples taken in since the last snapshot
         while True:
             try:
-                self.feed.poll()
-                snap = self.feed.picture.snapshot(time.monotonic())
-                snap["hold"] = self._hold_view(snap)
-                text = json.dumps(jsonable(snap), allow_nan=False, separators=(",", ":"))
-                for c in list(self.clients.values()):
-                    c.pending = text
-                    c.wake.set()
+                fresh += self.feed.poll()
+                now = time.monotonic()
+                if (fresh and now - last >= gap) or now - last >= idle:
+                    if fresh:             # the tail of a burst (boats publishing together): one more drain
+                        await asyncio.sleep(BURST_S)
+                        self.feed.poll()
+                    fresh = 0
+                    last = time.monotonic()
+                    snap = self.feed.picture.snapshot(last)
+                    snap["hold"] = self._hold_view(snap)
+                    text = json.dumps(jsonable(snap), allow_nan=False, separators=(",", ":"))
+                    self.snapshots += 1
+                    for c in list(self.clients.values()):
+                        c.pending = text
+                        c.wake.set()
             except Exception:  # noqa: BLE001 - the feed must go on; the error is logged
                 log.exception("view: snapshot failed")
-            await asyncio.sleep(period)
+                last = time.monotonic()
+            await asyncio.sleep(POLL_S)
 
     async def _ask_formation(self) -> None:
         loop = asyncio.get_running_loop()

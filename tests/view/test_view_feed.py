@@ -1,0 +1,107 @@
+"""The live feed's timing, through a real Zenoh bus and the server on a real socket: a snapshot goes out as
+soon as a state arrives (not at the next tick of a clock: with no idle snapshots, the snapshot after each
+state carries it, though the test waits between states longer than the old 10 Hz tick), and states arriving
+faster than ``feed_hz`` are coalesced (at most feed_hz snapshots a second, the newest state in the last)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+
+import aiohttp
+from aiohttp import WSMsgType
+
+from usvctl.adapters.zenoh_bus import Bus
+from usvctl.config import deploy, load_scenario
+from usvctl.core.state_codec import NeighbourState
+from test_view_server import _next, _server, _serving, fleet_file  # noqa: F401 - the fixture
+
+from waiting import remaining
+
+
+def _state(k: int, stamp: float) -> NeighbourState:
+    return NeighbourState(boat=2, epoch=0, seq=k, stamp=stamp, x=10.0 + k, y=-5.0, theta=0.3, vx=1.0, vy=0.0,
+                          omega=0.0, ax=0.0, ay=0.0, alpha=0.0, accel_valid=True)
+
+
+async def _snapshot_with(ws, stamp: float) -> dict:
+    while True:
+        doc = await _next(ws, "snapshot", limit=10_000)
+        if doc["time"] == stamp:
+            return doc
+
+
+def test_a_state_is_sent_as_soon_as_it_arrives(fleet_file):  # noqa: F811
+    sc = load_scenario(fleet_file)
+    boat = Bus(deploy.bus_config(sc, 2), 2, [1])
+    server, feed = _server(fleet_file, feed_hz=50.0, idle_s=3600.0)
+    base = time.time()
+
+    async def run():
+        ts = await _serving(server)
+        try:
+            async with aiohttp.ClientSession() as http:
+                ws = await http.ws_connect(ts.make_url("/ws"))
+                await _next(ws, "welcome")
+                boat.publish_state(_state(0, base))
+                await asyncio.wait_for(_snapshot_with(ws, base), remaining())   # the bus is up both ways
+                for k in range(1, 6):
+                    await asyncio.sleep(0.3)          # three ticks of a 10 Hz feed: none here (idle_s)
+                    boat.publish_state(_state(k, base + k))
+                    doc = await asyncio.wait_for(_next(ws, "snapshot"), remaining())
+                    assert doc["time"] == base + k, (k, doc["time"] - base)
+                    assert [b["x"] for b in doc["boats"] if b["id"] == 2] == [10.0 + k]
+                await ws.close()
+        finally:
+            await ts.close()
+    try:
+        asyncio.run(run())
+    finally:
+        feed.close()
+        boat.close()
+
+
+def test_states_faster_than_the_feed_are_coalesced(fleet_file):  # noqa: F811
+    sc = load_scenario(fleet_file)
+    boat = Bus(deploy.bus_config(sc, 2), 2, [1])
+    hz = 4.0
+    server, feed = _server(fleet_file, feed_hz=hz, idle_s=3600.0)
+    base = time.time()
+
+    async def run():
+        ts = await _serving(server)
+        try:
+            async with aiohttp.ClientSession() as http:
+                ws = await http.ws_connect(ts.make_url("/ws"))
+                await _next(ws, "welcome")
+                boat.publish_state(_state(0, base))
+                await asyncio.wait_for(_snapshot_with(ws, base), remaining())
+                got: list[float] = []
+
+                async def read():
+                    async for msg in ws:
+                        if msg.type == WSMsgType.TEXT and json.loads(msg.data).get("type") == "snapshot":
+                            got.append(json.loads(msg.data)["time"])
+                reader = asyncio.create_task(read())
+                n = 60
+                t0 = time.monotonic()
+                for k in range(1, n + 1):             # 100 states a second for 0.6 s
+                    boat.publish_state(_state(k, base + k))
+                    await asyncio.sleep(0.01)
+                last = base + n
+                while not got or got[-1] != last:
+                    await asyncio.wait_for(asyncio.sleep(0.01), remaining())
+                elapsed = time.monotonic() - t0
+                reader.cancel()
+                # at most feed_hz a second (+1: the first may go at once), the newest state in the last
+                assert 1 <= len(got) <= elapsed * hz + 1, (len(got), elapsed)
+                assert len(got) < n
+                await ws.close()
+        finally:
+            await ts.close()
+    try:
+        asyncio.run(run())
+    finally:
+        feed.close()
+        boat.close()
