@@ -13,7 +13,9 @@ headless Chromium (/usr/bin/chromium, driven by Playwright, the flags of tests/v
   page's own draws (usvView.frames: it draws when a snapshot or the user changes something) and snapshots;
 - the server's CPU: (utime + stime) of the view's process from /proc over the window, as a share of one core;
 - the feed's lag bus -> page: ``usvView.lags`` (the wall clock at a snapshot's arrival less the newest state's
-  stamp, the publisher stamping with time.time(); same machine, same clock): p50, p99, max over the window.
+  stamp, the publisher stamping with time.time(); same machine, same clock): p50, p99, max over the window;
+  and the same lag at a plain websocket client (aiohttp, in this process, parsing each snapshot) over the same
+  window: the server's share of the lag, without the browser's.
 
 Targets of issue 9: 30 fps, server < 10 % of a core, lag p99 < 50 ms, load < 1 s.
 --view-path DIR runs the view from another checkout (PYTHONPATH), to compare a feed before and after a change.
@@ -120,6 +122,35 @@ def pct(values: list[float], q: float) -> float:
     return v[min(len(v) - 1, int(round(q * (len(v) - 1))))]
 
 
+class WsLag:
+    """A plain websocket client of the feed in a thread: (arrival wall time - snapshot's newest stamp) [ms]."""
+
+    def __init__(self, url: str):
+        import threading
+        self.lags: list[float] = []
+        self.on = False
+        self.stop = False
+        self.thread = threading.Thread(target=self._run, args=(url,), daemon=True)
+        self.thread.start()
+
+    def _run(self, url: str) -> None:
+        import asyncio
+
+        import aiohttp
+
+        async def go():
+            async with aiohttp.ClientSession() as s, s.ws_connect(url.rstrip("/") + "/ws", max_msg_size=0) as ws:
+                while not self.stop:
+                    msg = await ws.receive()
+                    if msg.type != aiohttp.WSMsgType.TEXT:
+                        return
+                    now = time.time()
+                    doc = json.loads(msg.data)
+                    if self.on and doc.get("type") == "snapshot" and doc.get("time"):
+                        self.lags.append(1000.0 * (now - doc["time"]))
+        asyncio.run(go())
+
+
 def measure(args) -> None:
     from playwright.sync_api import sync_playwright
 
@@ -180,10 +211,14 @@ def measure(args) -> None:
             time.sleep(1.0)
             read = "() => ({raf: window.__raf, frames: usvView.frames, snaps: usvView.snapshots, now: performance.now()})"
             page.evaluate("() => { usvView.lags.length = 0; }")
+            client = WsLag(url)
+            time.sleep(0.5)
+            client.on = True
             a, c0, w0 = page.evaluate(read), cpu_s(view.pid), time.monotonic()
             time.sleep(args.seconds)
             b, c1, w1 = page.evaluate(read), cpu_s(view.pid), time.monotonic()
             lags = [1000.0 * v for v in page.evaluate("usvView.lags")]
+            client.on, client.stop = False, True
             boats = page.evaluate("Object.values(usvView.boats).filter((b) => b.seen === 'fresh').length")
             foreign += [u for u in requests if not (u.startswith(origin + "/") or u.startswith(origin.replace("http", "ws", 1) + "/"))]
             ctx.close()
@@ -207,6 +242,11 @@ def measure(args) -> None:
             print(f"    ({len(lags)} snapshots; {boats} of {args.boats} boats fresh on the page at the end)")
         else:
             print("feed lag: no snapshot in the window")
+        if client.lags:
+            cl = client.lags
+            print(f"{'feed lag bus -> websocket client [ms]':<44} {'':>10} "
+                  f"{'%.1f / %.1f / %.1f' % (pct(cl, 0.5), pct(cl, 0.99), max(cl)):>22}")
+            print(f"    ({len(cl)} snapshots at the client)")
     finally:
         for proc in (view, pub):
             if proc.poll() is None:
