@@ -38,9 +38,11 @@ from usvctl.core.frames import geodetic_from_local
 
 log = logging.getLogger("usvctl.view")
 STATIC = Path(__file__).resolve().parent / "static"
-FEED_HZ = 10.0                # at most this many snapshots a second (sent as soon as new states arrive)
+FEED_HZ = 15.0                # snapshots a second at most (sent as soon as new states arrive) ...
+FEED_BURST = 1.5              # ... on average: up to this many at once (a token bucket)
 POLL_S = 0.005                # the bus is polled this often
-BURST_S = 0.001               # after new samples, one more drain this much later (a burst's tail)
+BURST_S = 0.001               # after new samples, drained again this often until a drain finds none ...
+BURST_MAX_S = 0.010           # ... or this long
 FORMATION_QUERY_S = 2.0       # the daemons' schedules are asked for this often
 MAX_MESSAGE_BYTES = 16 * 1024
 SEND_TIMEOUT_S = 2.0
@@ -175,22 +177,31 @@ class ViewServer:
             await c.ws.close()
 
     async def _broadcast(self) -> None:
-        """Snapshots as soon as new samples arrive, coalesced to at most ``feed_hz`` a second (every page gets
-        the newest one when it can take it: ``Client.pending``); with nothing new, one every ``idle_s``
-        (default 2 / feed_hz: statuses age, links go stale). The bus is polled every ``POLL_S`` (ring channels: never blocks)."""
-        gap = 1.0 / self.feed_hz
+        """Snapshots as soon as new samples arrive, coalesced to at most ``feed_hz`` a second on average (a
+        token bucket of FEED_BURST snapshots). FEED_HZ is above the boats' 10 Hz so that boats publishing in
+        rounds are sent the moment a round arrives: at their own rate, a fixed gap (or a bucket) would lock on
+        any phase behind the rounds, adding up to a period of lag; every page gets the newest one when it can take it (``Client.pending``). With nothing new, one
+        every ``idle_s`` (default 2 / feed_hz: statuses age, links go stale). The bus is polled every
+        ``POLL_S`` (ring channels: never blocks)."""
         idle = self.idle_s
         last = -math.inf
+        tokens, refilled = FEED_BURST, time.monotonic()
         fresh = 0                         # samples taken in since the last snapshot
         while True:
             try:
                 fresh += self.feed.poll()
                 now = time.monotonic()
-                if (fresh and now - last >= gap) or now - last >= idle:
-                    if fresh:             # the tail of a burst (boats publishing together): one more drain
-                        await asyncio.sleep(BURST_S)
-                        self.feed.poll()
+                tokens = min(FEED_BURST, tokens + (now - refilled) * self.feed_hz)
+                refilled = now
+                if (fresh and tokens >= 1.0) or now - last >= idle:
+                    if fresh:             # the rest of a round (boats publishing together): drain until quiet
+                        until = now + BURST_MAX_S
+                        while time.monotonic() < until:
+                            await asyncio.sleep(BURST_S)
+                            if self.feed.poll() == 0:
+                                break
                     fresh = 0
+                    tokens = max(0.0, tokens - 1.0)
                     last = time.monotonic()
                     snap = self.feed.picture.snapshot(last)
                     snap["hold"] = self._hold_view(snap)
