@@ -38,11 +38,13 @@ from usvctl.core.frames import geodetic_from_local
 
 log = logging.getLogger("usvctl.view")
 STATIC = Path(__file__).resolve().parent / "static"
-FEED_HZ = 15.0                # snapshots a second at most (sent as soon as new states arrive) ...
+FEED_HZ = 10.0                # snapshots a second at most (sent as soon as new states arrive) ...
 FEED_BURST = 1.5              # ... on average: up to this many at once (a token bucket)
 POLL_S = 0.005                # the bus is polled this often
 BURST_S = 0.001               # after new samples, drained again this often until a drain finds none ...
 BURST_MAX_S = 0.010           # ... or this long
+QUIET_S = 0.003               # no sample for this long: a round of states has ended ...
+ROUND_HZ = 15.0               # ... and is sent at once if the last snapshot is 1 / ROUND_HZ old
 FORMATION_QUERY_S = 2.0       # the daemons' schedules are asked for this often
 MAX_MESSAGE_BYTES = 16 * 1024
 SEND_TIMEOUT_S = 2.0
@@ -177,13 +179,14 @@ class ViewServer:
             await c.ws.close()
 
     async def _broadcast(self) -> None:
-        """Snapshots as soon as new samples arrive, coalesced to at most ``feed_hz`` a second on average (a
-        token bucket of FEED_BURST snapshots). FEED_HZ is above the boats' 10 Hz so that boats publishing in
-        rounds are sent the moment a round arrives: at their own rate, a fixed gap (or a bucket) would lock on
-        any phase behind the rounds, adding up to a period of lag; every page gets the newest one when it can take it (``Client.pending``). With nothing new, one
-        every ``idle_s`` (default 2 / feed_hz: statuses age, links go stale). The bus is polled every
-        ``POLL_S`` (ring channels: never blocks)."""
-        idle = self.idle_s
+        """Snapshots as soon as new samples arrive, at most ``feed_hz`` a second on average (a token bucket of
+        FEED_BURST), and every page gets the newest one when it can take it (``Client.pending``). Boats that
+        publish in rounds at the feed's own rate would lock such a bucket (or any fixed gap) on whatever phase
+        behind their rounds it started at, adding up to a period of lag: so the end of a round (no sample for
+        QUIET_S) is sent at once too, if the last snapshot is at least ``1 / ROUND_HZ`` old. A round is drained
+        until quiet (BURST_MAX_S at most) before its snapshot. With nothing new, one every ``idle_s`` (default
+        2 / feed_hz: statuses age, links go stale). The bus is polled every POLL_S (ring channels: never block)."""
+        idle, round_gap = self.idle_s, 1.0 / max(self.feed_hz, ROUND_HZ)
         last = -math.inf
         tokens, refilled = FEED_BURST, time.monotonic()
         fresh = 0                         # samples taken in since the last snapshot
@@ -193,13 +196,19 @@ class ViewServer:
                 now = time.monotonic()
                 tokens = min(FEED_BURST, tokens + (now - refilled) * self.feed_hz)
                 refilled = now
-                if (fresh and tokens >= 1.0) or now - last >= idle:
-                    if fresh:             # the rest of a round (boats publishing together): drain until quiet
-                        until = now + BURST_MAX_S
-                        while time.monotonic() < until:
-                            await asyncio.sleep(BURST_S)
-                            if self.feed.poll() == 0:
-                                break
+                send = now - last >= idle
+                if fresh and (tokens >= 1.0 or now - last >= round_gap):
+                    quiet, wait = False, BURST_S if tokens >= 1.0 else QUIET_S
+                    until = now + BURST_MAX_S
+                    while time.monotonic() < until:
+                        await asyncio.sleep(wait)
+                        n = self.feed.poll()
+                        fresh += n
+                        if n == 0:
+                            quiet = True
+                            break
+                    send = send or tokens >= 1.0 or quiet
+                if send:
                     fresh = 0
                     tokens = max(0.0, tokens - 1.0)
                     last = time.monotonic()
