@@ -1,8 +1,8 @@
 """The live feed's timing, through a real Zenoh bus and the server on a real socket: a snapshot goes out as
 soon as a state arrives (not at the next tick of a clock: with no idle snapshots, the snapshot after each
 state carries it, though the test waits between states longer than the old 10 Hz tick), and states arriving
-faster than ``feed_hz`` are coalesced (at most feed_hz snapshots a second on average, the newest state in the
-last), and states arriving in rounds at the feed's own rate are each sent at once (no drift behind them)."""
+faster than ``feed_hz`` are coalesced (at most ROUND_FACTOR feed_hz snapshots a second, the newest state in the
+last)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from aiohttp import WSMsgType
 from usvctl.adapters.zenoh_bus import Bus
 from usvctl.config import deploy, load_scenario
 from usvctl.core.state_codec import NeighbourState
-from usvctl.service.view.server import FEED_BURST
+from usvctl.service.view.server import FEED_BURST, ROUND_FACTOR
 from test_view_server import _next, _server, _serving, fleet_file  # noqa: F401 - the fixture
 
 from waiting import remaining
@@ -96,8 +96,9 @@ def test_states_faster_than_the_feed_are_coalesced(fleet_file):  # noqa: F811
                     await asyncio.wait_for(asyncio.sleep(0.01), remaining())
                 elapsed = time.monotonic() - t0
                 reader.cancel()
-                # at most feed_hz a second on average (+ the bucket's FEED_BURST), the newest state in the last
-                assert 1 <= len(got) <= elapsed * hz + FEED_BURST, (len(got), elapsed)
+                # at most ROUND_FACTOR feed_hz a second (ends of rounds: here every state is one), + the
+                # bucket's FEED_BURST, the newest state in the last
+                assert 1 <= len(got) <= elapsed * hz * ROUND_FACTOR + FEED_BURST, (len(got), elapsed)
                 assert len(got) < n
                 await ws.close()
         finally:

@@ -44,7 +44,7 @@ POLL_S = 0.005                # the bus is polled this often
 BURST_S = 0.001               # after new samples, drained again this often until a drain finds none ...
 BURST_MAX_S = 0.010           # ... or this long
 QUIET_S = 0.003               # no sample for this long: a round of states has ended ...
-ROUND_HZ = 15.0               # ... and is sent at once if the last snapshot is 1 / ROUND_HZ old
+ROUND_FACTOR = 1.5            # ... and is sent at once if the last snapshot is 1 / (1.5 FEED_HZ) old
 FORMATION_QUERY_S = 2.0       # the daemons' schedules are asked for this often
 MAX_MESSAGE_BYTES = 16 * 1024
 SEND_TIMEOUT_S = 2.0
@@ -183,13 +183,15 @@ class ViewServer:
         FEED_BURST), and every page gets the newest one when it can take it (``Client.pending``). Boats that
         publish in rounds at the feed's own rate would lock such a bucket (or any fixed gap) on whatever phase
         behind their rounds it started at, adding up to a period of lag: so the end of a round (no sample for
-        QUIET_S) is sent at once too, if the last snapshot is at least ``1 / ROUND_HZ`` old. A round is drained
+        QUIET_S) is sent at once too, if the last snapshot is at least ``1 / (ROUND_FACTOR feed_hz)`` old (looked
+        for once per snapshot: a steady stream of independent boats has no end to wait for). A round is drained
         until quiet (BURST_MAX_S at most) before its snapshot. With nothing new, one every ``idle_s`` (default
         2 / feed_hz: statuses age, links go stale). The bus is polled every POLL_S (ring channels: never block)."""
-        idle, round_gap = self.idle_s, 1.0 / max(self.feed_hz, ROUND_HZ)
+        idle, round_gap = self.idle_s, 1.0 / (ROUND_FACTOR * self.feed_hz)
         last = -math.inf
         tokens, refilled = FEED_BURST, time.monotonic()
         fresh = 0                         # samples taken in since the last snapshot
+        steady = False                    # since the last snapshot, a round's end was looked for and not found
         while True:
             try:
                 fresh += self.feed.poll()
@@ -197,7 +199,7 @@ class ViewServer:
                 tokens = min(FEED_BURST, tokens + (now - refilled) * self.feed_hz)
                 refilled = now
                 send = now - last >= idle
-                if fresh and (tokens >= 1.0 or now - last >= round_gap):
+                if fresh and (tokens >= 1.0 or (now - last >= round_gap and not steady)):
                     quiet, wait = False, BURST_S if tokens >= 1.0 else QUIET_S
                     until = now + BURST_MAX_S
                     while time.monotonic() < until:
@@ -207,9 +209,10 @@ class ViewServer:
                         if n == 0:
                             quiet = True
                             break
+                    steady = steady or (not quiet and tokens < 1.0)   # a steady stream: no rounds to wait for
                     send = send or tokens >= 1.0 or quiet
                 if send:
-                    fresh = 0
+                    fresh, steady = 0, False
                     tokens = max(0.0, tokens - 1.0)
                     last = time.monotonic()
                     snap = self.feed.picture.snapshot(last)
