@@ -2,7 +2,9 @@
 has one, with a topic per boat per kind (pose, desired, errors, failsafe), each channel JSON with its jsonschema
 schema (every message valid against it), one message per trace row, the poses equal to trace.csv's (bit for
 bit: both are written with the shortest exact decimal), log times the fleet's start plus the row's time, the
-desired slot the live view's ghost (``usvctl.service.view.slots``) and the lat / lon ``core.frames``' own.
+desired slot where the law's desired values put the boat (its point p, d ahead of the slot along the boat's
+heading, at l and psi from its neighbour, or at l1 and l2 on its side of its two), and the lat / lon
+``core.frames``' own.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from usvctl.core.frames import geodetic_from_local
 from usvctl.offline import report
 from usvctl.offline.sim import simulate
 from usvctl.offline.trace import read_trace
-from usvctl.service.view.slots import ghost
+from usvctl.core.laws import ll_side
 
 from waiting import remaining
 
@@ -82,17 +84,24 @@ def check_run_folder(out: Path) -> tuple[dict, dict]:
         if b.law not in ("lpsi", "ll"):
             continue
         slots = messages[f"/boat/{b.id}/desired"]
-        solved = 0
+        m = members[b.id]
         for k, (_, _, doc) in enumerate(slots):
-            nb = {j: (table[k, col[f"x_{j}"]], table[k, col[f"y_{j}"]], table[k, col[f"theta_{j}"]])
-                  for j in b.neighbours}
-            g = ghost(members[b.id], sc.formation, float(table[k, col["t"]]), table[k, col[f"theta_{b.id}"]], nb)
-            if g is None:
-                assert doc["x"] is None and doc["y"] is None
-                continue
-            solved += 1
-            assert doc["x"] == pytest.approx(g[0], abs=1e-9) and doc["y"] == pytest.approx(g[1], abs=1e-9)
-        assert solved == len(slots)            # these fleets' geometries always have a slot
+            assert doc["x"] is not None and doc["y"] is not None    # these fleets' geometries always have a slot
+            want1, want2 = sc.formation.desired(b.id, float(table[k, col["t"]]))
+            assert (doc["want1"], doc["want2"]) == pytest.approx((want1.value, want2.value), abs=1e-12)
+            th = table[k, col[f"theta_{b.id}"]]
+            px, py = doc["x"] + m.d * math.cos(th), doc["y"] + m.d * math.sin(th)     # the slot's point p
+            nb = [(table[k, col[f"x_{j}"]], table[k, col[f"y_{j}"]], table[k, col[f"theta_{j}"]]) for j in m.neighbours]
+            if m.law == "lpsi":
+                (jx, jy, jth), = nb
+                assert math.hypot(px - jx, py - jy) == pytest.approx(want1.value, abs=1e-9)
+                assert math.remainder(math.atan2(py - jy, px - jx) - jth - want2.value, math.tau) == \
+                    pytest.approx(0.0, abs=1e-9)
+            else:
+                (ax, ay, _), (cx, cy, _) = nb
+                assert math.hypot(px - ax, py - ay) == pytest.approx(want1.value, abs=1e-9)
+                assert math.hypot(px - cx, py - cy) == pytest.approx(want2.value, abs=1e-9)
+                assert ll_side(px, py, ax, ay, cx, cy) == m.side
     return channels, messages
 
 

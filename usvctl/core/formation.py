@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Mapping
 
 from usvctl.core.frames import wrap_pi
 from usvctl.core.laws import Desired
@@ -96,22 +97,56 @@ def topological_order(members: dict[int, Member]) -> list[int]:
     return order
 
 
-def _circle_intersection(ca: tuple[float, float], la: float, cb: tuple[float, float], lb: float, side: str,
-                         where: str) -> tuple[float, float]:
-    """The point at distance la from ca and lb from cb, left or right of the directed line ca -> cb."""
+def ll_point(ca: tuple[float, float], la: float, cb: tuple[float, float], lb: float,
+             side: str) -> tuple[float, float] | None:
+    """The point at distance la from ca and lb from cb, left or right of the directed line ca -> cb (one of the
+    two solutions of l-l's distances, Eq. 30); None when the neighbours coincide or the circles do not cross."""
     dx, dy = cb[0] - ca[0], cb[1] - ca[1]
     D = math.hypot(dx, dy)
     if D < 1e-9:
-        raise FormationError(where, "both neighbours sit at the same place: l-l is undefined")
+        return None
     a = (la * la - lb * lb + D * D) / (2 * D)
     h2 = la * la - a * a
-    if h2 <= 0:
-        raise FormationError(where, f"no point is {la:g} m from one neighbour and {lb:g} m from the other "
-                                    f"({D:g} m apart)")
+    if not h2 > 0:
+        return None
     h = math.sqrt(h2)
     sign = 1.0 if side == "left" else -1.0
-    px = ca[0] + a * dx / D - sign * h * dy / D
-    py = ca[1] + a * dy / D + sign * h * dx / D
+    return ca[0] + a * dx / D - sign * h * dy / D, ca[1] + a * dy / D + sign * h * dx / D
+
+
+def desired_centre(member: Member, formation: Formation, t: float, own_theta: float,
+                   poses: Mapping[int, tuple[float, float, float]]) -> tuple[float, float] | None:
+    """Where a follower's centre should be now (the live view's ghost, run.mcap's slot): its point p at the
+    formation's desired values at schedule time ``t`` from its neighbours' centres and headings ``poses``
+    ({id: (x, y, theta)}; l-psi: distance l and view angle psi from the neighbour's heading, Eq. 9; l-l: the
+    two distances on its side, Eq. 30), less d along its own heading ``own_theta``. None for a leader, a
+    neighbour missing or not finite, or a geometry with no solution."""
+    if member.law not in ("lpsi", "ll") or any(j not in poses or not all(map(math.isfinite, poses[j]))
+                                               for j in member.neighbours):
+        return None
+    want1, want2 = formation.desired(member.id, t)
+    if member.law == "lpsi":
+        jx, jy, jtheta = poses[member.neighbours[0]]
+        p = (jx + want1.value * math.cos(jtheta + want2.value), jy + want1.value * math.sin(jtheta + want2.value))
+    else:
+        a, b = (poses[j] for j in member.neighbours)
+        p = ll_point(a[:2], want1.value, b[:2], want2.value, member.side or "left")
+        if p is None:
+            return None
+    return p[0] - member.d * math.cos(own_theta), p[1] - member.d * math.sin(own_theta)
+
+
+def _circle_intersection(ca: tuple[float, float], la: float, cb: tuple[float, float], lb: float, side: str,
+                         where: str) -> tuple[float, float]:
+    """``ll_point``, or a FormationError naming why there is none or why it is singular for the l-l law."""
+    D = math.hypot(cb[0] - ca[0], cb[1] - ca[1])
+    if D < 1e-9:
+        raise FormationError(where, "both neighbours sit at the same place: l-l is undefined")
+    point = ll_point(ca, la, cb, lb, side)
+    if point is None:
+        raise FormationError(where, f"no point is {la:g} m from one neighbour and {lb:g} m from the other "
+                                    f"({D:g} m apart)")
+    px, py = point
     # sin(alpha2 - alpha1) of the law (Eq. 32-33) at this place
     a1 = math.atan2(py - ca[1], px - ca[0])
     a2 = math.atan2(py - cb[1], px - cb[0])

@@ -7,7 +7,7 @@ each topic (JSON encoding, each channel with its ``jsonschema`` schema):
   East], latitude, longitude [deg, WGS84, from the origin by ``usvctl.core.frames``]; every boat, virtual
   leaders too. x, y, heading are the trace.csv row's values.
 - ``/boat/<id>/desired``: where the formation wants the boat: its desired slot (the centre it would have with
-  both output errors zero and its present heading, as the live view's ghost: ``slot_centre``), and the law's
+  both output errors zero and its present heading, as the live view's ghost: ``core.formation.desired_centre``), and the law's
   desired outputs want1, want2 (l-psi: l [m], psi [rad]; l-l: l1, l2 [m]; track: the point p's East, North
   [m]). Followers (lpsi, ll) and tracking boats only; a slot with no solution is null.
 - ``/boat/<id>/errors``: the output errors e1, e2 (units of want1, want2). Same boats as ``desired``.
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from usvctl.core.formation import Formation, Member
+from usvctl.core.formation import desired_centre
 
 FOLLOWERS = ("lpsi", "ll")
 KINDS = ("pose", "desired", "errors", "failsafe")
@@ -75,43 +75,6 @@ def topic(boat: int, kind: str) -> str:
     return f"/boat/{boat}/{kind}"
 
 
-def ll_place(a: tuple[float, float], la: float, b: tuple[float, float], lb: float, side: str) -> tuple[float, float] | None:
-    """The point la from a and lb from b, left or right of the directed line a -> b (None if none exists).
-
-    The same geometry as ``usvctl.service.view.slots`` (the live view's ghost; that layer is above this one):
-    tests/test_mcap_export.py checks that the two agree."""
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    dist = math.hypot(dx, dy)
-    if dist < 1e-9:
-        return None
-    along = (la * la - lb * lb + dist * dist) / (2.0 * dist)
-    h2 = la * la - along * along
-    if h2 < 0.0:
-        return None
-    h = math.sqrt(h2)
-    sign = 1.0 if side == "left" else -1.0
-    return (a[0] + along * dx / dist - sign * h * dy / dist, a[1] + along * dy / dist + sign * h * dx / dist)
-
-
-def slot_centre(member: Member, formation: Formation, t: float, own_theta: float,
-                poses: dict[int, tuple[float, float, float]]) -> tuple[float, float] | None:
-    """(x, y) of a follower's desired centre at schedule time t from its neighbours' (x, y, theta): its point
-    p placed at the formation's desired values (l-psi: seed Eq. 9, l-l: Eq. 30), less d along its heading."""
-    if member.law not in FOLLOWERS or any(j not in poses or not all(map(math.isfinite, poses[j]))
-                                          for j in member.neighbours):
-        return None
-    want1, want2 = formation.desired(member.id, t)
-    if member.law == "lpsi":
-        jx, jy, jtheta = poses[member.neighbours[0]]
-        p = (jx + want1.value * math.cos(jtheta + want2.value), jy + want1.value * math.sin(jtheta + want2.value))
-    else:
-        a, b = (poses[j] for j in member.neighbours)
-        p = ll_place(a[:2], want1.value, b[:2], want2.value, member.side or "left")
-        if p is None:
-            return None
-    return p[0] - member.d * math.cos(own_theta), p[1] - member.d * math.sin(own_theta)
-
-
 def _num(v) -> float | None:
     v = float(v)
     return v if math.isfinite(v) else None
@@ -149,7 +112,7 @@ def _slots(result, laws: dict, members: dict) -> np.ndarray:
             for i in range(K):
                 poses = {j: tuple(states[i][ids.index(j)]) for j in members[b].neighbours if j in ids}
                 th = states[i][n][2]
-                slot = slot_centre(members[b], sc.formation, float(result.t[i]), th, poses) \
+                slot = desired_centre(members[b], sc.formation, float(result.t[i]), th, poses) \
                     if math.isfinite(th) else None
                 if slot is not None:
                     out[i, n] = slot

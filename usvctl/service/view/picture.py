@@ -14,10 +14,9 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from usvctl.config import Scenario, deploy
-from usvctl.core.formation import ShapeChange
+from usvctl.core.formation import ShapeChange, desired_centre
 from usvctl.core.neighbours import FRESH, LOST, STALE, NeighbourTable
 from usvctl.core.state_codec import NeighbourState, fleet_tag
-from usvctl.service.view.slots import ghost
 
 STATUS_RECENT_S = 3.0      # a status older than this (wall) no longer tells how its boat sees its links
 ALERTS_KEPT = 100
@@ -144,7 +143,8 @@ class FleetPicture:
             wall_doc = self.statuses.get(b)
             doc = wall_doc[1] if wall_doc else None
             recent = wall_doc is not None and wall - wall_doc[0] <= self.status_recent_s
-            g = ghost(m, self.formation, t, s.theta, poses) if s is not None and math.isfinite(t) else None
+            c = desired_centre(m, self.formation, t, s.theta, poses) if s is not None and math.isfinite(t) else None
+            g = (*c, s.theta) if c is not None else None     # the ghost: the slot, heading like the boat
             boats.append({
                 "id": b, "law": m.law, "seen": st, "age": age,
                 "x": s.x if s else None, "y": s.y if s else None, "theta": s.theta if s else None,

@@ -1,6 +1,6 @@
 """A finished run for the page: its folder's trace.csv, metrics.json and scenario.resolved.yaml as frames.
 
-The page gets every boat's pose, F and T and its ghost (``slots.ghost`` from the other boats' traced poses
+The page gets every boat's pose, F and T and its ghost (``core.formation.desired_centre`` from the other boats' traced poses
 and the run's schedule) at each kept row of the trace, and plays them itself (time slider, play / pause):
 the frame at t is the trace's row at t. Rows are thinned to at most ``MAX_FRAMES`` (every k-th row kept).
 """
@@ -16,7 +16,7 @@ import numpy as np
 from usvctl.config import ConfigError, load_scenario
 from usvctl.offline.trace import read_trace
 from usvctl.service.view.picture import fleet_info
-from usvctl.service.view.slots import ghost
+from usvctl.core.formation import desired_centre
 
 MAX_FRAMES = 20000
 FILES = ("trace.csv", "metrics.json", "scenario.resolved.yaml")
@@ -58,7 +58,7 @@ def load_run(run_dir: Path) -> dict:
         if m.law in ("lpsi", "ll"):
             for k in range(len(t)):
                 poses = {j: (boats[j]["x"][k], boats[j]["y"][k], boats[j]["theta"][k]) for j in m.neighbours}
-                g = ghost(m, formation, float(t[k]), float(boats[b]["theta"][k]), poses)
+                g = desired_centre(m, formation, float(t[k]), float(boats[b]["theta"][k]), poses)
                 if g is not None:
                     gx[k], gy[k] = g[0], g[1]
         boats[b]["gx"], boats[b]["gy"] = gx, gy
