@@ -152,3 +152,17 @@ def make_pki(d: Path) -> Path:
     (d / "users.txt").write_text("boat1:s3cret-1\nboat2:s3cret-2\n")
     (d / "users.txt").chmod(0o600)          # a dictionary the group or others can read is refused
     return d
+
+
+def make_credentials(folder: Path, members, secret: str) -> Path:
+    """A credential file per member (``user_name(id)``, None: the ground) and the routers' dictionary, all
+    0600, in a new folder ``folder`` (0700); member K's password is ``pw-<user>-<secret>``."""
+    from usvctl.config.bus_credentials import user_name, write_secret
+    folder.mkdir(mode=0o700)
+    lines = []
+    for b in members:
+        line = f"{user_name(b)}:pw-{user_name(b)}-{secret}\n"
+        write_secret(folder / f"{user_name(b)}.cred", line)
+        lines.append(line)
+    write_secret(folder / "bus-users.txt", "".join(lines))
+    return folder

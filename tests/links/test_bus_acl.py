@@ -18,12 +18,11 @@ import pytest
 import yaml
 import zenoh
 
-from bus_helpers import free_port, read_line, remaining, wait_for, wait_routed
+from bus_helpers import free_port, make_credentials, read_line, remaining, wait_for, wait_routed
 from usvctl.adapters.zenoh_bus import Bus, FleetLink, open_router, zenoh_config
 from usvctl.config import load_scenario
 from usvctl.config.bus import BusConfig
 from usvctl.config.bus_acl import fleet_acl
-from usvctl.config.bus_credentials import user_name, write_secret
 from usvctl.core.bus_messages import dumps, formation_command_key, hold_all_key, state_key
 from usvctl.core.state_codec import NeighbourState, encode, fleet_tag
 
@@ -44,15 +43,7 @@ def st(boat: int, t: float) -> NeighbourState:
 @pytest.fixture
 def creds(tmp_path):
     """A credential file per member (boats 1-4 and the ground) and the router's dictionary, all 0600."""
-    d = tmp_path / "bus"
-    d.mkdir(mode=0o700)
-    lines = []
-    for b in (*BOATS, None):
-        line = f"{user_name(b)}:pw-{user_name(b)}-x9\n"
-        write_secret(d / f"{user_name(b)}.cred", line)
-        lines.append(line)
-    write_secret(d / "bus-users.txt", "".join(lines))
-    return d
+    return make_credentials(tmp_path / "bus", (*BOATS, None), "x9")
 
 
 def member(creds: Path, port: int, boat: int | None) -> BusConfig:

@@ -28,7 +28,7 @@ from usvctl.core.bus_messages import state_key
 from usvctl.core.state_codec import NeighbourState
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "links"))
-from bus_helpers import free_port, wait_for, wait_routed  # noqa: E402
+from bus_helpers import free_port, make_credentials, wait_for, wait_routed  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 FLEET = "view3"
@@ -37,15 +37,7 @@ BOATS = (1, 2, 3)
 
 @pytest.fixture
 def creds(tmp_path):
-    d = tmp_path / "bus"
-    d.mkdir(mode=0o700)
-    lines = []
-    for b in (*BOATS, None):
-        line = f"{user_name(b)}:pw-{user_name(b)}-v7\n"
-        write_secret(d / f"{user_name(b)}.cred", line)
-        lines.append(line)
-    write_secret(d / "bus-users.txt", "".join(lines))
-    return d
+    return make_credentials(tmp_path / "bus", (*BOATS, None), "v7")
 
 
 def fleet_file(tmp_path: Path, creds: Path, port: int) -> Path:
