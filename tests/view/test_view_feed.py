@@ -17,7 +17,7 @@ from usvctl.adapters.zenoh_bus import Bus
 from usvctl.config import deploy, load_scenario
 from usvctl.core.state_codec import NeighbourState
 from usvctl.service.view.server import FEED_BURST, ROUND_FACTOR
-from test_view_server import _next, _server, _serving, fleet_file  # noqa: F401 - the fixture
+from test_view_server import _next, _serve, _server, fleet_file  # noqa: F401 - the fixture
 
 from waiting import remaining
 
@@ -40,27 +40,23 @@ def test_a_state_is_sent_as_soon_as_it_arrives(fleet_file):  # noqa: F811
     server, feed = _server(fleet_file, feed_hz=50.0, idle_s=3600.0)
     base = time.time()
 
-    async def run():
-        ts = await _serving(server)
-        try:
-            async with aiohttp.ClientSession() as http:
-                ws = await http.ws_connect(ts.make_url("/ws"))
-                await _next(ws, "welcome")
-                boat.publish_state(_state(0, base))
-                await asyncio.wait_for(_snapshot_with(ws, base), remaining())   # the bus is up both ways
-                for k in range(1, 6):
-                    await asyncio.sleep(0.3)          # three ticks of a 10 Hz feed: none here (idle_s)
-                    boat.publish_state(_state(k, base + k))
-                    doc = await asyncio.wait_for(_next(ws, "snapshot"), remaining())
-                    assert doc["time"] == base + k, (k, doc["time"] - base)
-                    assert [b["x"] for b in doc["boats"] if b["id"] == 2] == [10.0 + k]
-                await ws.close()
-        finally:
-            await ts.close()
+    async def run(ts):
+        async with aiohttp.ClientSession() as http:
+            ws = await http.ws_connect(ts.make_url("/ws"))
+            await _next(ws, "welcome")
+            boat.publish_state(_state(0, base))
+            await asyncio.wait_for(_snapshot_with(ws, base), remaining())   # the bus is up both ways
+            for k in range(1, 6):
+                await asyncio.sleep(0.3)          # three ticks of a 10 Hz feed: none here (idle_s)
+                boat.publish_state(_state(k, base + k))
+                doc = await asyncio.wait_for(_next(ws, "snapshot"), remaining())
+                assert doc["time"] == base + k, (k, doc["time"] - base)
+                assert [b["x"] for b in doc["boats"] if b["id"] == 2] == [10.0 + k]
+            await ws.close()
+
     try:
-        asyncio.run(run())
+        _serve(server, feed, run)
     finally:
-        feed.close()
         boat.close()
 
 
@@ -71,40 +67,36 @@ def test_states_faster_than_the_feed_are_coalesced(fleet_file):  # noqa: F811
     server, feed = _server(fleet_file, feed_hz=hz, idle_s=3600.0)
     base = time.time()
 
-    async def run():
-        ts = await _serving(server)
-        try:
-            async with aiohttp.ClientSession() as http:
-                ws = await http.ws_connect(ts.make_url("/ws"))
-                await _next(ws, "welcome")
-                boat.publish_state(_state(0, base))
-                await asyncio.wait_for(_snapshot_with(ws, base), remaining())
-                got: list[float] = []
+    async def run(ts):
+        async with aiohttp.ClientSession() as http:
+            ws = await http.ws_connect(ts.make_url("/ws"))
+            await _next(ws, "welcome")
+            boat.publish_state(_state(0, base))
+            await asyncio.wait_for(_snapshot_with(ws, base), remaining())
+            got: list[float] = []
 
-                async def read():
-                    async for msg in ws:
-                        if msg.type == WSMsgType.TEXT and json.loads(msg.data).get("type") == "snapshot":
-                            got.append(json.loads(msg.data)["time"])
-                reader = asyncio.create_task(read())
-                n = 60
-                t0 = time.monotonic()
-                for k in range(1, n + 1):             # 100 states a second for 0.6 s
-                    boat.publish_state(_state(k, base + k))
-                    await asyncio.sleep(0.01)
-                last = base + n
-                while not got or got[-1] != last:
-                    await asyncio.wait_for(asyncio.sleep(0.01), remaining())
-                elapsed = time.monotonic() - t0
-                reader.cancel()
-                # at most ROUND_FACTOR feed_hz a second (ends of rounds: here every state is one), + the
-                # bucket's FEED_BURST, the newest state in the last
-                assert 1 <= len(got) <= elapsed * hz * ROUND_FACTOR + FEED_BURST, (len(got), elapsed)
-                assert len(got) < n
-                await ws.close()
-        finally:
-            await ts.close()
+            async def read():
+                async for msg in ws:
+                    if msg.type == WSMsgType.TEXT and json.loads(msg.data).get("type") == "snapshot":
+                        got.append(json.loads(msg.data)["time"])
+            reader = asyncio.create_task(read())
+            n = 60
+            t0 = time.monotonic()
+            for k in range(1, n + 1):             # 100 states a second for 0.6 s
+                boat.publish_state(_state(k, base + k))
+                await asyncio.sleep(0.01)
+            last = base + n
+            while not got or got[-1] != last:
+                await asyncio.wait_for(asyncio.sleep(0.01), remaining())
+            elapsed = time.monotonic() - t0
+            reader.cancel()
+            # at most ROUND_FACTOR feed_hz a second (ends of rounds: here every state is one), + the
+            # bucket's FEED_BURST, the newest state in the last
+            assert 1 <= len(got) <= elapsed * hz * ROUND_FACTOR + FEED_BURST, (len(got), elapsed)
+            assert len(got) < n
+            await ws.close()
+
     try:
-        asyncio.run(run())
+        _serve(server, feed, run)
     finally:
-        feed.close()
         boat.close()

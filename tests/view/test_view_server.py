@@ -53,6 +53,21 @@ async def _serving(server: ViewServer):
     return ts
 
 
+def _serve(server: ViewServer, feed: LiveFeed, body):
+    """``await body(ts)`` with ``server`` served on a free loopback port as ``ts``; the server is stopped and
+    ``feed`` closed whatever happens. Returns what ``body`` returns."""
+    async def run():
+        ts = await _serving(server)
+        try:
+            return await body(ts)
+        finally:
+            await ts.close()
+    try:
+        return asyncio.run(run())
+    finally:
+        feed.close()
+
+
 async def _next(ws, kind: str, limit: int = 200) -> dict:
     """The next message of type ``kind`` (others skipped)."""
     for _ in range(limit):
@@ -68,77 +83,65 @@ async def _next(ws, kind: str, limit: int = 200) -> dict:
 def test_bad_frames_are_answered_and_a_huge_one_closes_only_its_socket(fleet_file):
     server, feed = _server(fleet_file)
 
-    async def run():
-        ts = await _serving(server)
-        try:
-            async with aiohttp.ClientSession() as http:
-                good = await http.ws_connect(ts.make_url("/ws"))
-                bad = await http.ws_connect(ts.make_url("/ws"))
-                assert (await _next(good, "welcome"))["may_command"] is True      # loopback, no token
-                await _next(good, "snapshot")
-                errors = []
-                for frame in ("not json", "[1, 2]", '{"no": "type"}', '{"type": "launch_missiles"}',
-                              '{"type": "where", "x": "e", "y": 1}', '{"type": "set_shape", "shape": "nonagon"}'):
-                    await bad.send_str(frame)
-                    errors.append(await _next(bad, "error") if "set_shape" not in frame else await _next(bad, "result"))
-                await bad.send_bytes(b"\x00\xff" * 10)
-                errors.append(await _next(bad, "error"))
-                assert [e.get("error", e.get("result"))[:12] for e in errors] == [
-                    "not JSON", "a message is", "a message is", "unknown mess", "where: x and", "no shape 'no",
-                    "binary frame"], errors
-                await bad.send_str('{"type": "where", "x": 10, "y": 20}')
-                where = await _next(bad, "where")
-                assert abs(where["lat"] - -35.363262) < 1e-3 and where["lat"] > -35.363262   # 20 m North
-                await bad.send_str("x" * (MAX_MESSAGE_BYTES + 1))
+    async def run(ts):
+        async with aiohttp.ClientSession() as http:
+            good = await http.ws_connect(ts.make_url("/ws"))
+            bad = await http.ws_connect(ts.make_url("/ws"))
+            assert (await _next(good, "welcome"))["may_command"] is True      # loopback, no token
+            await _next(good, "snapshot")
+            errors = []
+            for frame in ("not json", "[1, 2]", '{"no": "type"}', '{"type": "launch_missiles"}',
+                          '{"type": "where", "x": "e", "y": 1}', '{"type": "set_shape", "shape": "nonagon"}'):
+                await bad.send_str(frame)
+                errors.append(await _next(bad, "error") if "set_shape" not in frame else await _next(bad, "result"))
+            await bad.send_bytes(b"\x00\xff" * 10)
+            errors.append(await _next(bad, "error"))
+            assert [e.get("error", e.get("result"))[:12] for e in errors] == [
+                "not JSON", "a message is", "a message is", "unknown mess", "where: x and", "no shape 'no",
+                "binary frame"], errors
+            await bad.send_str('{"type": "where", "x": 10, "y": 20}')
+            where = await _next(bad, "where")
+            assert abs(where["lat"] - -35.363262) < 1e-3 and where["lat"] > -35.363262   # 20 m North
+            await bad.send_str("x" * (MAX_MESSAGE_BYTES + 1))
+            closed = await bad.receive()
+            while closed.type == WSMsgType.TEXT:
                 closed = await bad.receive()
-                while closed.type == WSMsgType.TEXT:
-                    closed = await bad.receive()
-                assert closed.type in (WSMsgType.CLOSE, WSMsgType.CLOSED, WSMsgType.ERROR), closed
-                assert bad.close_code == aiohttp.WSCloseCode.MESSAGE_TOO_BIG, bad.close_code
-                # the other page keeps its feed
-                s1 = await _next(good, "snapshot")
-                s2 = await _next(good, "snapshot")
-                assert s1["type"] == s2["type"] == "snapshot" and len(s2["boats"]) == 3
-                await good.close()
-        finally:
-            await ts.close()
-    try:
-        asyncio.run(run())
-    finally:
-        feed.close()
+            assert closed.type in (WSMsgType.CLOSE, WSMsgType.CLOSED, WSMsgType.ERROR), closed
+            assert bad.close_code == aiohttp.WSCloseCode.MESSAGE_TOO_BIG, bad.close_code
+            # the other page keeps its feed
+            s1 = await _next(good, "snapshot")
+            s2 = await _next(good, "snapshot")
+            assert s1["type"] == s2["type"] == "snapshot" and len(s2["boats"]) == 3
+            await good.close()
+
+    _serve(server, feed, run)
 
 
 def test_a_client_that_never_reads_is_dropped_and_the_others_keep_their_feed(fleet_file):
     server, feed = _server(fleet_file, feed_hz=200.0, send_timeout_s=0.5, max_buffer_bytes=64 * 1024)
 
-    async def run():
-        ts = await _serving(server)
-        try:
-            # a raw websocket handshake with a tiny receive window, then never a read
-            raw = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-            raw.connect(("127.0.0.1", ts.port))
-            raw.sendall(b"GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                        b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
-            async with aiohttp.ClientSession() as http:
-                good = await http.ws_connect(ts.make_url("/ws"))
-                await _next(good, "welcome")
-                got = 0
-                while not server.drops:
-                    await _next(good, "snapshot")
-                    got += 1
-                assert len(server.drops) == 1 and ("not read" in server.drops[0][1]), server.drops
-                for _ in range(20):            # the reading page's feed goes on
-                    await _next(good, "snapshot")
-                assert len(server.clients) == 1
-                await good.close()
-            raw.close()
-        finally:
-            await ts.close()
-    try:
-        asyncio.run(run())
-    finally:
-        feed.close()
+    async def run(ts):
+        # a raw websocket handshake with a tiny receive window, then never a read
+        raw = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        raw.connect(("127.0.0.1", ts.port))
+        raw.sendall(b"GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                    b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+        async with aiohttp.ClientSession() as http:
+            good = await http.ws_connect(ts.make_url("/ws"))
+            await _next(good, "welcome")
+            got = 0
+            while not server.drops:
+                await _next(good, "snapshot")
+                got += 1
+            assert len(server.drops) == 1 and ("not read" in server.drops[0][1]), server.drops
+            for _ in range(20):            # the reading page's feed goes on
+                await _next(good, "snapshot")
+            assert len(server.clients) == 1
+            await good.close()
+        raw.close()
+
+    _serve(server, feed, run)
 
 
 def test_with_a_token_commands_without_it_are_refused_and_logged_and_hold_all_reaches_the_boats(fleet_file, caplog):
@@ -197,29 +200,23 @@ def test_with_a_token_commands_without_it_are_refused_and_logged_and_hold_all_re
 def test_a_websocket_from_another_site_is_refused(fleet_file):
     server, feed = _server(fleet_file)
 
-    async def run():
-        ts = await _serving(server)
-        try:
-            async with aiohttp.ClientSession() as http:
-                with pytest.raises(aiohttp.WSServerHandshakeError) as err:
-                    await http.ws_connect(ts.make_url("/ws"), headers={"Origin": "http://evil.example"})
-                assert err.value.status == 403
-                rebound = f"evil.example:{ts.port}"     # a name re-bound to 127.0.0.1, its page's own origin
-                with pytest.raises(aiohttp.WSServerHandshakeError) as err:
-                    await http.ws_connect(ts.make_url("/ws"), headers={"Host": rebound, "Origin": f"http://{rebound}"})
-                assert err.value.status == 421
-                assert (await http.get(ts.make_url("/"), headers={"Host": rebound})).status == 421
-                ok = await http.ws_connect(ts.make_url("/ws"), headers={"Origin": f"http://127.0.0.1:{ts.port}"})
-                assert (await _next(ok, "welcome"))["may_command"] is True
-                await ok.close()
-                page = await http.get(ts.make_url("/"))
-                assert page.status == 200 and "default-src 'self'" in page.headers["Content-Security-Policy"]
-        finally:
-            await ts.close()
-    try:
-        asyncio.run(run())
-    finally:
-        feed.close()
+    async def run(ts):
+        async with aiohttp.ClientSession() as http:
+            with pytest.raises(aiohttp.WSServerHandshakeError) as err:
+                await http.ws_connect(ts.make_url("/ws"), headers={"Origin": "http://evil.example"})
+            assert err.value.status == 403
+            rebound = f"evil.example:{ts.port}"     # a name re-bound to 127.0.0.1, its page's own origin
+            with pytest.raises(aiohttp.WSServerHandshakeError) as err:
+                await http.ws_connect(ts.make_url("/ws"), headers={"Host": rebound, "Origin": f"http://{rebound}"})
+            assert err.value.status == 421
+            assert (await http.get(ts.make_url("/"), headers={"Host": rebound})).status == 421
+            ok = await http.ws_connect(ts.make_url("/ws"), headers={"Origin": f"http://127.0.0.1:{ts.port}"})
+            assert (await _next(ok, "welcome"))["may_command"] is True
+            await ok.close()
+            page = await http.get(ts.make_url("/"))
+            assert page.status == 200 and "default-src 'self'" in page.headers["Content-Security-Policy"]
+
+    _serve(server, feed, run)
 
 
 def test_hold_all_documents_on_the_bus_are_checked_and_counted(fleet_file):
