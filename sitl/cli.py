@@ -56,9 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "ArduPilot Rover's loop rate)")
     tm.add_argument("--duration", type=float, metavar="S", help="real time: stop after S simulated seconds")
     tm.add_argument("--underway-until-armed", action="store_true",
-                    help="each boat keeps its initial motion (heading, speed through the water; the current "
-                         "carries it) until its autopilot is first armed, as if towed in its slot: a fleet "
-                         "whose daemons start one by one starts in its shape (usvctl fleet up uses it)")
+                    help="until its autopilot is first armed each boat keeps its initial state relative to the "
+                         "fleet file's leader path (it moves and turns with it, as if towed in its slot; a fleet "
+                         "without a path or a start: its initial heading and speed through the water, the current "
+                         "carrying it): a fleet whose daemons start one by one starts in its shape (usvctl "
+                         "fleet up uses it)")
     tm.add_argument("--epoch", type=float, metavar="UNIX_S", help="Unix time at t = 0 (default: now, or "
                                                                   "2026-01-01 in lockstep)")
     env = p.add_argument_group("environment and faults (override the file's environment: block)")

@@ -41,6 +41,7 @@ from usvctl.core.mixer import DEFAULT_ACTUATORS, PropellerRudder, TwinThrusters,
 from usvctl.config import DEFAULT_ORIGIN, schema, signing
 from usvctl.core.environment import Environment
 from usvctl.core.model import VesselParams
+from usvctl.core.trajectory import Trajectory
 
 from sitl.contacts import DEFAULT_HULL_RADIUS_M
 from sitl.environment import SimSettings
@@ -80,6 +81,10 @@ class FleetSpec:
     settings: SimSettings = field(default_factory=SimSettings)
     source: str = "<flags>"
     hull_radius: float = DEFAULT_HULL_RADIUS_M   # safety.hull_radius: hull contacts (sitl.contacts)
+    # a fleet file's formation root path and the fleet time of its t = 0 (``start``): what a boat not yet armed
+    # moves with (``Options.underway_until_armed``); None for a fleet without them (straight on instead)
+    path: Trajectory | None = None
+    start_s: float | None = None
 
 
 def _mixer(raw, where: str, fail):
@@ -202,7 +207,9 @@ def _from_scenario(data: dict, source: str, fail) -> FleetSpec:
         raise fail("boats", "no boat to simulate (only virtual ones)")
     settings = _settings(sc.raw.get("sitl"), sc.raw.get("environment"))
     _assign_sysids(boats, settings, fail)
-    return FleetSpec(sc.origin, boats, settings, source, _hull_radius(sc.raw.get("safety")))
+    root = next((b.trajectory for b in sc.boats if b.trajectory is not None), None)
+    start = float(sc.raw["start"]) if "start" in sc.raw else None
+    return FleetSpec(sc.origin, boats, settings, source, _hull_radius(sc.raw.get("safety")), root, start)
 
 
 def load_fleet(path: str) -> FleetSpec:

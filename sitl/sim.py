@@ -25,6 +25,7 @@ from usvctl.core import frames
 from usvctl.core.mixer import mixer_from_config
 from usvctl.core.plant import Plant
 from usvctl.core.sensors import Sensors
+from usvctl.core.trajectory import carried_along
 from usvctl.offline.trace import TraceWriter
 from usvctl.service.signals import stop_on_signals
 
@@ -138,6 +139,10 @@ class Simulator:
         self._k_of_id = {b.spec.id: b.k for b in self.boats}
         # boats still on their initial motion (``Options.underway_until_armed``): released at their first arm
         self.underway = np.full(len(self.boats), bool(opts.underway_until_armed))
+        # with a formation path and start: the path's time at this simulator's t = 0 (its epoch, when the boats
+        # are in their initial states), and those states, which a boat not yet armed is carried from
+        self._carry_from = ((self.epoch_us / 1e6 - fleet.start_s, [tuple(b.initial) for b in fleet.boats])
+                            if fleet.path is not None and fleet.start_s is not None else None)
         self._stop_event = threading.Event()
         self._last_status = time.monotonic()
 
@@ -264,13 +269,24 @@ class Simulator:
             self.trace.row(self.t_us / 1e6, self.plant.state, self.plant.F, self.plant.T)
 
     def carry_underway(self, before: np.ndarray) -> None:
-        """Boats not yet armed once keep the body velocity and heading they started with and move over the
-        ground with it plus the current (``Options.underway_until_armed``); an armed boat is released to the
-        physics for good."""
+        """Boats not yet armed once keep their initial state relative to the formation's path: they move and
+        turn with it from their initial states (``core.trajectory.carried_along``, the same move that places
+        them for a warm-up), so a daemon that starts late finds its boat where the fleet file put it, heading
+        offsets and all (``Options.underway_until_armed``). Without a path and a start (a fleet of SITL boats
+        only) they keep their body velocity and heading and the current carries them. An armed boat is
+        released to the physics for good."""
         for k, b in enumerate(self.boats):
             if self.underway[k] and b.ap.armed:
                 self.underway[k] = False
         if not self.underway.any():
+            return
+        if self._carry_from is not None:
+            t0, initial = self._carry_from
+            t = (self.tick_count + 1) * self.dt          # the time of the state being made
+            water, path = self.plant.water, self.spec.path
+            c0, c1 = water.current_at(0.0), water.current_at(t)
+            for k in np.flatnonzero(self.underway):
+                self.plant.state[k] = carried_along(path, initial[k], t0, t0 + t, c0, c1)
             return
         th, u, v = before[:, 2], before[:, 3], before[:, 4]
         c, s = np.cos(th), np.sin(th)

@@ -22,7 +22,7 @@ from usvctl.core.mixer import DEFAULT_ACTUATORS
 from usvctl.core.model import VesselParams
 from usvctl.core.safety import SafetyConfig
 from usvctl.core.templates import TemplateError, template_slots
-from usvctl.core.trajectory import Trajectory, from_config as trajectory_from_config
+from usvctl.core.trajectory import Trajectory, carried_along, from_config as trajectory_from_config
 
 DEFAULT_D = 1.0
 DEFAULT_LAMBDA = (0.4, 0.4)
@@ -566,28 +566,12 @@ def states_earlier(sc: Scenario, lead: float) -> dict[int, tuple]:
     started ``lead`` earlier (``fleet up``'s warm-up, ``sim.warmup_s``) keeps the geometry of the start and
     no boat has to cross its neighbours to find its place. The velocity over the ground turns with the rest
     and scales with the leader's speed (a parabola's leader is faster away from its vertex), and in a current
-    the velocity through the water (u, v) is solved again for the turned heading: a boat whose controller
-    starts late (``usv-sitl --underway-until-armed``) then waits near its place."""
+    the velocity through the water (u, v) is solved again for the turned heading (``core.trajectory.
+    carried_along``; ``usv-sitl --underway-until-armed`` carries a boat whose daemon starts late the same way)."""
     root = next(b for b in sc.boats if b.trajectory is not None)
-    q0, qw = root.trajectory.at(0.0), root.trajectory.at(-lead)
-    turn = qw.heading()[0] - q0.heading()[0]
-    c, s = math.cos(turn), math.sin(turn)
-    speed0 = math.hypot(q0.vx, q0.vy)
-    scale = math.hypot(qw.vx, qw.vy) / speed0 if speed0 > 0.0 else 1.0
-    (ce0, cn0), (ce, cn) = sc.environment.water.current_at(0.0), sc.environment.water.current_at(-lead)
-    out = {}
-    for b in sc.boats:
-        if b.law == "virtual":
-            continue
-        x, y, th, u, v, r = b.initial
-        dx, dy = x - q0.x, y - q0.y
-        ge, gn = u * math.cos(th) - v * math.sin(th) + ce0, u * math.sin(th) + v * math.cos(th) + cn0
-        we = scale * (c * ge - s * gn) - ce              # the turned, scaled ground velocity, less the current
-        wn = scale * (s * ge + c * gn) - cn
-        th2 = th + turn
-        u2, v2 = math.cos(th2) * we + math.sin(th2) * wn, -math.sin(th2) * we + math.cos(th2) * wn
-        out[b.id] = (qw.x + c * dx - s * dy, qw.y + s * dx + c * dy, th2, u2, v2, r)
-    return out
+    water = sc.environment.water
+    return {b.id: carried_along(root.trajectory, b.initial, 0.0, -lead, water.current_at(0.0), water.current_at(-lead))
+            for b in sc.boats if b.law != "virtual"}
 
 
 def start_earlier(sc: Scenario, doc: dict, lead: float) -> None:

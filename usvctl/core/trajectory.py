@@ -190,6 +190,30 @@ class Polyline(Trajectory):
         return PathPoint(x, y, vx, vy, ax, ay, jx, jy)
 
 
+def carried_along(path: Trajectory, state: tuple, t_from: float, t_to: float,
+                  current_from: tuple[float, float] = (0.0, 0.0),
+                  current_to: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float, float, float, float, float]:
+    """A boat's state (x, y, theta, u, v, r; u, v through the water) at ``t_from`` moved rigidly with the
+    path's frame to ``t_to``: its place relative to P turned with the path's heading, its heading turned as
+    much, its velocity over the ground turned and scaled with the path's speed, and its velocity through the
+    water solved again for the turned heading in the current of ``t_to`` (``current_*``: east, north, m/s).
+    A boat so carried keeps the geometry it had with the path's point and tangent; r is kept."""
+    q0, q1 = path.at(t_from), path.at(t_to)
+    turn = q1.heading()[0] - q0.heading()[0]
+    c, s = math.cos(turn), math.sin(turn)
+    speed0 = math.hypot(q0.vx, q0.vy)
+    scale = math.hypot(q1.vx, q1.vy) / speed0 if speed0 > 0.0 else 1.0
+    x, y, th, u, v, r = state
+    dx, dy = x - q0.x, y - q0.y
+    ge = u * math.cos(th) - v * math.sin(th) + current_from[0]
+    gn = u * math.sin(th) + v * math.cos(th) + current_from[1]
+    we = scale * (c * ge - s * gn) - current_to[0]      # the turned, scaled ground velocity, less the current
+    wn = scale * (s * ge + c * gn) - current_to[1]
+    th2 = th + turn
+    return (q1.x + c * dx - s * dy, q1.y + s * dx + c * dy, th2,
+            math.cos(th2) * we + math.sin(th2) * wn, -math.sin(th2) * we + math.cos(th2) * wn, r)
+
+
 def from_config(spec: dict) -> Trajectory:
     """A trajectory from its validated YAML mapping (see the module docstring for the kinds)."""
     kind = spec["kind"]
