@@ -488,7 +488,8 @@ class LocalFleet:
         self.procs.start("sitl", [PY, "-m", "sitl", "--fleet", f, "--base-port", str(self.base),
                                   "--epoch", str(self.epoch), "--speedup", str(self.speedup),
                                   "--out", f"127.0.0.1:{self.clock_port}", "--out", f"127.0.0.1:{self.monitor_port}",
-                                  "--out-stride", "0", "--status-interval", "2"])
+                                  "--out-stride", "0", "--status-interval", "2",
+                                  "--underway-until-armed"])   # as fleet up: a late daemon finds its boat in its slot
         wait_for(lambda: math.isfinite(self.monitor.sim_time()) or self._check_alive(),
                  "the SITL's telemetry on its --out stream")
         if self.virtual:

@@ -14,7 +14,9 @@ finds at connect:
 
 Bound: the fleet's networked acceptance, 5 cm and 10 mrad (seed-6's ``tolerance``, issue 4). At lambda = 0.6 the
 error envelope (1 + lambda t) exp(-lambda t) of a 1 m start offset is below 5 mm by t = 13 s; every status from
-schedule time 30 s on must be within the tolerance (all times simulated: the daemons' fleet times).
+30 s after the boat's first tick on must be within the tolerance (all times simulated: the daemons' fleet times).
+Each boat's own first tick, not the schedule's start: boat 4 waits for its parameters until the daemon gives up
+(``PARAM_TIMEOUT_S``, wall seconds, 15 s or more of schedule time at x3, more on a loaded host).
 Without the calibration the same boat misses by far more: a 5 % throttle minimum and a 0.4 thrust curve
 unmodelled are a force error of ~5 % of 400 N in steady flight, a steady error of dF / (m11 lambda^2) =
 20 / (200 x 0.36) = 0.28 m.
@@ -53,7 +55,7 @@ FLEET = {
                          4: {"l": 6.0, "psi_deg": 210.0}}},
     "schedule": [{"at": 0, "shape": "wedge"}],
 }
-SETTLED_S = 30.0      # schedule time from which every status must be within the tolerance (module docstring)
+SETTLED_S = 30.0      # time after a boat's first tick from which its every status is within tolerance (docstring)
 
 
 class ParamDroppingRelay(TcpRelay):
@@ -101,12 +103,14 @@ def test_calibrated_flies_undrivable_is_refused_silent_flies_defaults(tmp_path):
         assert d4["autopilot_settings"]["values"]["RC1_DZ"] == 30
         assert "autopilot settings (read)" in (f.tmp / "logs" / "boat2.log").read_text()
 
-        # both converge, and stay converged (every status from SETTLED_S on; simulated time)
-        f.wait_sim(f.warmup + SETTLED_S + 15.0)
+        # both converge, and stay converged (every status from SETTLED_S after the boat's first tick; simulated)
+        first = {b: min(d["time"] for d in f.status.history(b) if d.get("time") is not None
+                        and d["mode"] == "running" and d["ticks"] > 0) for b in (2, 4)}
+        f.wait_sim(max(first.values()) - f.epoch + SETTLED_S + 15.0)
         tol = (f.sc.tolerance_l, f.sc.tolerance_angle)
         for b in (2, 4):
             late = [d for d in f.status.history(b) if d.get("time") is not None
-                    and d["time"] >= f.start_time + SETTLED_S and d["mode"] == "running"]
+                    and d["time"] >= first[b] + SETTLED_S and d["mode"] == "running"]
             assert len(late) >= 3, (b, late)
             bad = [d["errors"] for d in late if not all(e is not None and abs(e) < t for e, t in zip(d["errors"], tol))]
             print(f"boat {b}: errors {[d['errors'] for d in late][-3:]}")

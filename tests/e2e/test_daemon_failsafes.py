@@ -86,10 +86,18 @@ def test_killed_follower_dependents_fall_back_and_orphan_goes_neutral(fleet):
         set_message_interval(f.sitl_port(3), orphan, msg_id, TICK_HZ)
     dt, slew = f.sitl_dt(), _slew_s(f, 3)
 
-    # settled (errors ~1 cm at t = 20 s), and TICK_HZ samples for a while whenever the acks came
+    # settled (errors ~1 cm at t = 20 s), and TICK_HZ samples for a while whenever the acks came; then every
+    # boat flying its own law (the precondition of the kill: a loaded host can make a state stale for a moment,
+    # and the boats behind re-attach and rejoin, so it is waited for, not sampled once)
     f.wait_sim(max(f.warmup + 25.0, f.monitor.sim_time() + SERVO_WINDOW_S))
-    for b in f.real:
-        assert f.status.latest(b)["failsafe"] == "none", f.status.latest(b)
+    def own_laws():
+        f.assert_alive()
+        latest = {b: f.status.latest(b) for b in f.real}
+        if all(d["failsafe"] == "none" for d in latest.values()):
+            return True
+        assert f.sched_time() < 40.0, latest   # a blink rejoins within seconds; stuck in a failsafe is a failure
+        return False
+    wait_for(own_laws, "every boat on its own law (failsafe none)", 0.1)
     t_pre = f.monitor.sim_time()
     before = f.monitor.servo_samples(orphan, after=t_pre - 2.0)
     assert len(before) >= 5 and not all(_at_trim(s) for s in before), before   # boat 3 is being driven
