@@ -69,13 +69,17 @@ def main() -> None:
     ap.add_argument("--case", action="append", help="BOAT:SECONDS[,...] (repeatable; default: four cases)")
     ap.add_argument("--still", action="store_true", help="the fleet file's own water (default: the e2e's water)")
     ap.add_argument("--speedup", type=float, default=2.0)
+    ap.add_argument("--keep", type=Path, metavar="DIR", help="write the run folders (run0, run1, ...) to DIR and "
+                    "keep them (default: a temporary folder, removed)")
     args = ap.parse_args()
     doc = yaml.safe_load(args.fleet.read_text())
     if not args.still:
         doc = water(doc)
     print("| late daemons (wall s) | exit | hull contacts (t, pair, closest) | closest approach | mirrored | diverged |")
     print("|---|---|---|---|---|---|")
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as scratch:
+        tmp = args.keep or Path(scratch)
+        tmp.mkdir(parents=True, exist_ok=True)
         fleet = Path(tmp) / "fleet.yaml"
         fleet.write_text(yaml.safe_dump(doc, sort_keys=False))
         for k, case in enumerate(args.case or DEFAULT_CASES):
