@@ -63,7 +63,7 @@ class Options:
     duration: float | None = None  # real-time mode: stop after this much simulated time
     hull_radius: float | None = None  # hull contacts at 2 hull_radius (None: the fleet file's safety.hull_radius)
     contacts_path: str | None = None  # the contacts CSV (None: <trace>.contacts.csv if there is a trace)
-    underway_until_armed: bool = False  # a boat keeps its initial motion until its autopilot is first armed
+    underway_until_armed: bool = False  # until its first arm a boat is carried in its place (``carry_underway``)
 
 
 class Boat:
