@@ -68,6 +68,16 @@ def estimates(path: Path) -> dict:
     return yaml.safe_load(path.read_text())["vessel"]
 
 
+def hull_within_5_percent(p: subprocess.CompletedProcess, out: Path, label: str) -> None:
+    """An identify run that ended (0, or 1 with problems reported) and wrote every parameter within 5 %."""
+    print(p.stdout)
+    assert p.returncode in (0, 1), p.stdout + p.stderr[-3000:]
+    got = estimates(out / "vessel.yaml")
+    errors = {k: got[k] / TRUTH[k] - 1 for k in TRUTH}
+    print(f"{label} errors", {k: f"{e:+.2%}" for k, e in errors.items()})
+    assert all(abs(e) < 0.05 for e in errors.values()), errors
+
+
 @pytest.mark.timeout(900)
 def test_drive_and_tlog_recover_the_hull_within_5_percent(tmp_path):
     from sitl_helpers import free_base_port
@@ -80,12 +90,7 @@ def test_drive_and_tlog_recover_the_hull_within_5_percent(tmp_path):
                    str(tmp_path / "drive"))
         assert sim.alive()
         time.sleep(1.0)   # the SITL's heartbeats after the drive, into its tlog
-    print(p.stdout)
-    assert p.returncode in (0, 1), p.stdout + p.stderr[-3000:]
-    got = estimates(tmp_path / "drive" / "vessel.yaml")
-    errors = {k: got[k] / TRUTH[k] - 1 for k in TRUTH}
-    print("drive errors", {k: f"{e:+.2%}" for k, e in errors.items()})
-    assert all(abs(e) < 0.05 for e in errors.values()), errors
+    hull_within_5_percent(p, tmp_path / "drive", "drive")
     cond = float(p.stdout.split("condition number ")[1].split(";")[0])
     assert cond < 100, cond
     tau = float(p.stdout.split("thruster lag ")[1].split(" s")[0])
@@ -100,12 +105,7 @@ def test_drive_and_tlog_recover_the_hull_within_5_percent(tmp_path):
     assert servos[-1][0] in (0, 1500) and servos[-1][2] in (0, 1500), servos[-1]   # neutral (or no pulse)
     # the tlog of the same run
     q = usvctl("identify", "--tlog", str(tlog), "--fleet", str(fleet), "--boat", "2", "--out", str(tmp_path / "tl"))
-    print(q.stdout)
-    assert q.returncode in (0, 1), q.stdout + q.stderr[-3000:]
-    got = estimates(tmp_path / "tl" / "vessel.yaml")
-    errors = {k: got[k] / TRUTH[k] - 1 for k in TRUTH}
-    print("tlog errors", {k: f"{e:+.2%}" for k, e in errors.items()})
-    assert all(abs(e) < 0.05 for e in errors.values()), errors
+    hull_within_5_percent(q, tmp_path / "tl", "tlog")
     assert (tmp_path / "tl" / "trace.csv").is_file()
     # the fleet flown with the identified hull converges where the fleet file's model did not
     wrong = seed6_sim(tmp_path, "wrong", None)
