@@ -783,3 +783,18 @@ def test_scenario_from_dict_does_not_modify_its_input():
     before = copy.deepcopy(d)
     config.scenario_from_dict(d, "x.yaml")
     assert d == before
+
+
+@pytest.mark.parametrize("value, fragment", [(-1.0, "minimum"), ("soon", "number")], ids=["negative", "text"])
+def test_daemon_wait_for_neighbours_must_be_a_non_negative_number(value, fragment):
+    d = copy.deepcopy(BASE)
+    d["daemon"] = {"wait_for_neighbours_s": value}
+    expect_dict(d, "daemon.wait_for_neighbours_s", fragment)
+
+
+def test_daemon_wait_for_neighbours_defaults_to_30_s_and_zero_is_no_wait():
+    from usvctl.config import deploy
+    assert deploy.daemon_policy(config.scenario_from_dict(copy.deepcopy(BASE), "x.yaml")).wait_for_neighbours_s == 30.0
+    d = copy.deepcopy(BASE)
+    d["daemon"] = {"wait_for_neighbours_s": 0}
+    assert deploy.daemon_policy(config.scenario_from_dict(d, "x.yaml")).wait_for_neighbours_s == 0.0

@@ -52,7 +52,9 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="the per-boat daemon: autopilot over MAVLink, neighbours over Zenoh",
                          description="Fly one boat of a fleet: read its state from its autopilot (pymavlink), "
                                      "its neighbours' from Zenoh, run the law the formation assigns to it and "
-                                     "command the thrusters by RC override. Stops cleanly on SIGTERM / Ctrl-C "
+                                     "command the thrusters by RC override. A follower waits (status: waiting) "
+                                     "until its neighbours are heard before it takes and arms its boat "
+                                     "(daemon: wait_for_neighbours_s, default 30 s). Stops cleanly on SIGTERM / Ctrl-C "
                                      "(neutral, overrides released, disarmed if the fleet says so).")
     run.add_argument("--fleet", type=Path, required=True, help="fleet YAML (a scenario with fleet, start, zenoh, "
                                                                 "daemon and per-boat mavlink sections)")

@@ -471,11 +471,13 @@ class LocalFleet:
                 "lease_s": z.get("lease_s", 10.0)}
 
     # ---- running
-    def start(self, daemon_overrides: dict[int, dict] | None = None, wait_boats: list[int] | None = None) -> None:
+    def start(self, daemon_overrides: dict[int, dict] | None = None, wait_boats: list[int] | None = None,
+              withhold: tuple[str, ...] = ()) -> None:
         """Start everything, wait until every daemon (or those of ``wait_boats``) reports mode running and ticks.
 
         ``daemon_overrides`` {boat: {key: value}} gives that boat's daemon its own copy of the fleet file
-        with those ``daemon:`` policy keys changed (e.g. ``disarm_on_exit``)."""
+        with those ``daemon:`` policy keys changed (e.g. ``disarm_on_exit``). ``withhold``: processes (``leader``,
+        ``boat<ID>``) not started now but by ``start_withheld``."""
         self.fleet_file.write_text(yaml.safe_dump(self.doc, sort_keys=False))
         f = str(self.fleet_file)
         files = {}
@@ -492,12 +494,16 @@ class LocalFleet:
                                   "--underway-until-armed"])   # as fleet up: a late daemon finds its boat in its slot
         wait_for(lambda: math.isfinite(self.monitor.sim_time()) or self._check_alive(),
                  "the SITL's telemetry on its --out stream")
+        self._commands = {}
         if self.virtual:
-            self.procs.start("leader", [PY, "-m", "usvctl", "leader", "--fleet", f, "--clock",
-                                        f"mavlink:udpin:127.0.0.1:{self.clock_port}"])
+            self._commands["leader"] = [PY, "-m", "usvctl", "leader", "--fleet", f, "--clock",
+                                        f"mavlink:udpin:127.0.0.1:{self.clock_port}"]
         for b in self.real:
-            self.procs.start(self.daemon_name(b), [PY, "-m", "usvctl", "run", "--fleet", str(files.get(b, f)),
-                                                   "--boat", str(b)])
+            self._commands[self.daemon_name(b)] = [PY, "-m", "usvctl", "run", "--fleet", str(files.get(b, f)),
+                                                   "--boat", str(b)]
+        for name, cmd in self._commands.items():
+            if name not in withhold:
+                self.procs.start(name, cmd)
         self.status = StatusWatch(self.fleet, [self.zenoh_listen(b) for b in self.real])
 
         def running():
@@ -505,6 +511,10 @@ class LocalFleet:
             return all((d := self.status.latest(b)) is not None and d["mode"] == "running" and d["ticks"] > 0
                        for b in (self.real if wait_boats is None else wait_boats))
         wait_for(running, "every daemon running", 0.2)
+
+    def start_withheld(self, name: str) -> None:
+        """Start a process that ``start`` withheld."""
+        self.procs.start(name, self._commands[name])
 
     def _check_alive(self, allowed_dead: tuple[str, ...] = ()) -> bool:
         dead = [(n, rc) for n, rc in self.procs.died() if n not in allowed_dead]

@@ -50,6 +50,7 @@ from usvctl.core.ardupilot_rc import SETTING_NAMES, AutopilotSettings, OutputSha
 from usvctl.core.controller import BoatController, ControlOutput, Estimate
 from usvctl.core.estimator import FleetEstimator
 from usvctl.core.mixer import TwinThrusters
+from usvctl.core.neighbours import FRESH, LOST
 from usvctl.core.state_codec import NeighbourState
 from usvctl.service.signals import stop_on_signals
 
@@ -113,7 +114,9 @@ class BoatDaemon:
         self.stop = threading.Event()
         self.link: AutopilotLink | None = None
         self.bus: Bus | None = None
-        self.mode = "starting"          # starting | running | refused (the session), for the status
+        self.mode = "starting"          # starting | waiting | running | refused (the session), for the status
+        self.waiting_for: list[int] = []   # own neighbours not yet fresh (mode waiting)
+        self.taken = False              # the boat was taken (MANUAL, armed) once: a new link does not wait again
         self.link_lost = False
         self.last: ControlOutput | None = None
         self.ticks = 0
@@ -180,13 +183,7 @@ class BoatDaemon:
         try:
             if self._configure():
                 self.link.request_streams(self.policy.rate_hz)
-                if self.hold is None and self.policy.take_manual:
-                    self.link.set_mode("MANUAL")
-                if self.hold is None and self.policy.arm:
-                    self.link.arm(True)
-                self.mode, self.link_lost = "running", False
-                self.estimator = self._new_estimator()     # a new link: the boat is estimated afresh
-                self._fly()
+                self._take_and_fly()
         except OSError as exc:  # the link failed while sending (the autopilot closed it, a cable came out)
             log.warning("boat %d: %s", self.boat.id, exc)
         if not self.stop.is_set():
@@ -195,6 +192,18 @@ class BoatDaemon:
             self._publish_status(math.nan)
         self.link.close()
         self.link = None
+
+    def _take_and_fly(self) -> None:
+        """Once the neighbours are heard (``_wait_for_neighbours``): MANUAL and arm as the policy says, then fly."""
+        if not self._wait_for_neighbours():
+            return
+        if self.hold is None and self.policy.take_manual:
+            self.link.set_mode("MANUAL")
+        if self.hold is None and self.policy.arm:
+            self.link.arm(True)
+        self.mode, self.link_lost, self.taken = "running", False, True
+        self.estimator = self._new_estimator()     # a new link: the boat is estimated afresh
+        self._fly()
 
     # ---- the autopilot's settings ---------------------------------------------------------------------
     def _configure(self) -> bool:
@@ -259,9 +268,11 @@ class BoatDaemon:
             self._publish_status(math.nan)
         return not self.stop.is_set() and self.link.alive(self.policy.heartbeat_timeout_s)
 
-    def _fly(self) -> None:
-        """The control loop on one live link; returns when the link is lost or we stop."""
-        ticks, next_beat, next_log = TickClock(self.period), 0.0, 0.0
+    def _rounds(self):
+        """The loop on one live link: poll the autopilot and the bus, a heartbeat a second; yields (wall time, fleet
+        time) whenever the telemetry is complete (a position, an attitude and the clock); ends when the link is lost
+        or we stop."""
+        next_beat = 0.0
         while not self.stop.is_set():
             self.link.wait_readable(0.02)
             self.link.poll()
@@ -272,10 +283,43 @@ class BoatDaemon:
                 next_beat = wall + 1.0
             if not self.link.alive(self.policy.heartbeat_timeout_s):
                 return
+            now = self.link.tm.fleet_time()
+            if self.link.tm.complete() and math.isfinite(now):
+                yield wall, now
+
+    def _wait_for_neighbours(self) -> bool:
+        """Before the boat is first taken (MANUAL, armed): until every own neighbour is fresh on the bus, or for
+        ``wait_for_neighbours_s`` of fleet time, the boat is left to its autopilot (mode ``waiting``) and its measured
+        state is published, so that the boats behind can follow it. A daemon that flew at once without its
+        neighbours would hold its heading and slow down in front of the boat behind (the controller's failsafe).
+        True: go on (neighbours heard, waited long enough, or HOLD ALL); False: the link was lost or we stop."""
+        limit = self.policy.wait_for_neighbours_s
+        if self.taken or not self.boat.neighbours or limit <= 0.0:
+            return True
+        ticks, next_log, until = TickClock(self.period), 0.0, math.nan
+        self.mode = "waiting"
+        for wall, now in self._rounds():
+            views = self.bus.table.views(now)
+            missing = [j for j in self.boat.neighbours if views.get(j, (None, LOST))[1] != FRESH]
+            until = now + limit if math.isnan(until) else until
+            if self.hold is not None or not missing:
+                return True
+            if now >= until:
+                log.warning("boat %d: neighbour(s) %s not heard in %g s: flying without them (failsafe)",
+                            self.boat.id, ", ".join(map(str, missing)), limit)
+                return True
+            self.waiting_for = missing
+            self._publish_measured(now, ticks)
+            if wall >= next_log:
+                next_log = wall + 1.0
+                self._publish_status(now)
+        return False
+
+    def _fly(self) -> None:
+        """The control loop on one live link; returns when the link is lost or we stop."""
+        ticks, next_log = TickClock(self.period), 0.0
+        for wall, now in self._rounds():
             tm = self.link.tm
-            now = tm.fleet_time()
-            if not tm.complete() or not math.isfinite(now):   # a position, an attitude and the clock
-                continue
             if self.hold is not None:
                 self._keep_holding(now, ticks)
             elif tm.pos_boot_s >= tm.boot_s - 1e-6 and ticks.due(now):  # tick on a fresh position
@@ -329,6 +373,11 @@ class BoatDaemon:
             self.link.release_overrides()
             self.link.set_mode("HOLD")
             self._hold_asked = wall
+        self._publish_measured(now, ticks)
+
+    def _publish_measured(self, now: float, ticks: TickClock) -> None:
+        """The boat's state from its telemetry on the bus, once a tick on a fresh position, without a commanded
+        acceleration (held or waiting: the daemon commands nothing)."""
         tm = self.link.tm
         if tm.pos_boot_s >= tm.boot_s - 1e-6 and ticks.due(now):
             z = tm.measurement(self.origin)
@@ -405,10 +454,11 @@ class BoatDaemon:
         """Neutral thrust, overrides released, disarm if asked; the bus closes with its context.
 
         If the link was between sessions when the signal came, a fresh one is opened for this (best effort,
-        about a second): the boat must not keep the last thrust until RC_OVERRIDE_TIME runs out. A refused autopilot
-        is left as it is: this daemon never armed or commanded it."""
-        if self.mode == "refused":
-            log.info("boat %d: stopped (the autopilot was refused: nothing sent)", self.boat.id)
+        about a second): the boat must not keep the last thrust until RC_OVERRIDE_TIME runs out. A refused autopilot,
+        or one still waiting for its neighbours, is left as it is: this daemon never armed or commanded it."""
+        if self.mode in ("refused", "waiting"):   # never taken: the autopilot is left as its operator had it
+            log.info("boat %d: stopped (%s: nothing sent)", self.boat.id,
+                     "the autopilot was refused" if self.mode == "refused" else "still waiting for its neighbours")
             if self.link is not None:
                 self.link.close()
             return
@@ -443,7 +493,8 @@ class BoatDaemon:
         errors = out.result.errors if out is not None else (math.nan, math.nan)
         reason = "autopilot link lost" if self.link_lost else (out.reason if out else "")
         doc = {"boat": self.boat.id, "mode": self.mode, "law": self.boat.law, "failsafe": self._failsafe(),
-               "reason": self.refusal if self.mode == "refused" else reason,
+               "reason": self.refusal if self.mode == "refused" else (
+                   f"waiting for neighbour(s) {', '.join(map(str, self.waiting_for))}" if self.mode == "waiting" else reason),
                "warning": self.warning, "autopilot_settings": self.settings_doc,
                "errors": [None if not math.isfinite(e) else e for e in errors],
                "guard": out.result.guard if out else None,
