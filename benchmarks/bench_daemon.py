@@ -180,7 +180,7 @@ def latency_and_load(seconds: float, rate: float, compensation: str, members: in
             conn, _ = srv.accept()
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             mav = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
-            lat_samples, sent_at, buf = [], {}, b""
+            lat_samples, sent_at = [], {}
             period = 1.0 / rate   # what the daemon asks for; HEARTBEAT and SYSTEM_TIME once a second, as ArduPilot
             next_second = 0.0
             t0 = time.time()

@@ -78,7 +78,6 @@ def lockstep_factor(n: int, seconds: float, ids, rate: int) -> tuple[float, int]
             sim.step(rate // 10)    # 0.1 s
             nbytes += drain(socks)
         wall = time.perf_counter() - t0
-        frames = sim.stats().get("tx_frames", 0)
         for s in socks:
             s.close()
     return seconds / wall, nbytes
