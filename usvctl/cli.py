@@ -301,6 +301,11 @@ def _parser() -> argparse.ArgumentParser:
                          "(default 127.0.0.1 on a free port); it stops with the fleet")
     up.add_argument("--view-token-file", type=Path, metavar="FILE",
                     help="the view's --token-file (needed when --view listens beyond loopback)")
+    up.add_argument("--secure", action="store_true",
+                    help="fly as a deployed fleet is secured: a new MAVLink 2 signing key per boat (OUT/keys; the "
+                         "SITL refuses unsigned commands) and a user and password per member (OUT/bus), every member "
+                         "joining through one `usvctl router` that enforces the fleet's access control (a boat "
+                         "publishes only its own keys, only the ground changes the formation)")
     up.set_defaults(parser=up)
     return ap
 
@@ -655,7 +660,7 @@ def cmd_fleet(args) -> int:
             args.parser.error(f"argument --view: {exc}")
     return fleet_up(args.fleet, args.out, args.duration, args.speedup, figures=not args.no_figures,
                     faults=args.fault, view=None if args.view is None and args.view_token_file is None else
-                    (args.view or "127.0.0.1:0", args.view_token_file))
+                    (args.view or "127.0.0.1:0", args.view_token_file), secure=args.secure)
 
 
 def cmd_view(args) -> int:

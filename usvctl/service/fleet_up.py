@@ -45,6 +45,7 @@ from usvctl.config import Scenario, load_scenario
 from usvctl.config.scenario import start_earlier
 from usvctl.service.faults import SIGNALS, Fault, FaultPlan, check_faults
 from usvctl.service.fleet_record import FleetRecord, exit_text, read_contacts
+from usvctl.service.fleet_secure import secure_fleet, wait_for_router
 from usvctl.service.signals import stop_on_signals
 
 GRACE_S = 5.0
@@ -244,7 +245,7 @@ def _start_view(procs: Processes, record: FleetRecord, py: str, fleet_file: Path
 
 def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figures: bool = True,
              progress: bool = True, boat_argv=None, extra: dict | None = None, faults: list[Fault] = (),
-             view: tuple[str, Path | None] | None = None) -> int:
+             view: tuple[str, Path | None] | None = None, secure: bool = False) -> int:
     """Run the fleet; returns 0 if every follower converged and none diverged, 1 otherwise (also when the
     SITL or the leader died: the run is not judged).
 
@@ -253,7 +254,8 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     ``extra`` goes into metrics.json beside the run's figures, and ``faults`` are applied on fleet time
     (ValueError if one names no daemon of the fleet or falls after the run). ``view``: (listen address, token
     file or None) of a live view (``usvctl view``) served during the run; its address is printed when it is
-    up, and its exit is reported without stopping the fleet (a ground tool, not a boat)."""
+    up, and its exit is reported without stopping the fleet (a ground tool, not a boat). ``secure``: MAVLink 2
+    signing and bus identities through a router with the fleet's access control (``fleet_secure``)."""
     from usvctl.offline import report
     from usvctl.offline.evaluate import evaluate_trace
     from usvctl.config.deploy import daemon_policy
@@ -273,6 +275,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     start = epoch + warmup
     doc, base, (clock_port, monitor_port) = local_fleet(sc, epoch, start, duration)
     fleet_file = out / "fleet.resolved.yaml"
+    router_argv = secure_fleet(sc, doc, out, free_ports(1)[0], fleet_file) if secure else None
     fleet_file.write_text("# written by usvctl fleet up: endpoints on free loopback ports\n"
                           + yaml.safe_dump(doc, sort_keys=False))
     procs = Processes(logs)
@@ -290,6 +293,15 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
     previous = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     stop_on_signals(interrupt=True)
     try:
+        if router_argv is not None:   # the bus first: every member connects to it
+            record.started("router", procs.start("router", router_argv).pid, "router")
+            try:
+                ready = wait_for_router(procs.procs["router"], logs / "router.log")
+            except RuntimeError as exc:
+                print(f"usvctl fleet up: error: {exc}; nothing else started", file=sys.stderr)
+                record.finish("aborted", str(exc))
+                return 1
+            print(f"usvctl fleet up: {ready}; MAVLink signed with a key per boat ({out / 'keys'})", flush=True)
         procs.start("sitl", [py, "-m", "sitl", "--fleet", str(fleet_file), "--base-port", str(base),
                              "--epoch", str(epoch), "--speedup", str(speedup), "--trace", str(sitl_trace),
                              "--out", f"127.0.0.1:{clock_port}", "--out", f"127.0.0.1:{monitor_port}",
@@ -360,7 +372,7 @@ def fleet_up(path: Path, out: Path, duration: float | None, speedup: float, figu
         flown = load_scenario(fleet_file)
         _take_flown_schedule(flown, ground.query_formation(timeout=2.0), start)
         procs.stop(daemons + ["leader"])   # daemons first: they go neutral and release their overrides
-        procs.stop(["sitl"])
+        procs.stop(["sitl", "router"])
         for name, p in procs.procs.items():
             record.stopped(name, p.returncode)
         contacts = read_contacts(contacts_csv, -warmup)
