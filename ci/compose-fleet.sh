@@ -8,7 +8,9 @@
 #   3. base image: debootstrap --variant=minbase bookworm + python3, imported as localhost/bookworm-py:base
 #   4. wheelhouse of the project and its dependencies (pip wheel, on the host: same Python 3.11 as bookworm)
 #   5. docker build --build-arg BASE=... PIP_NO_INDEX=1 PIP_FIND_LINKS=/src/wheels (offline install)
-#   6. docker compose up; wait until the SITL has flown start + duration and exited
+#   6. the fleet's secrets (compose run keys: a signing key per boat, a user and password per member), then
+#      docker compose up; wait until the SITL has flown start + duration and exited; the SITL must have taken
+#      signed frames only and the router must have enforced the fleet's access control
 #   7. usvctl evaluate on the SITL's trace (mounted volume $CI_WORK/run)
 #   8. always (trap): compose down, dockerd stopped by its pid, its mounts and the namespace removed
 # Artifacts in $CI_WORK/run: sitl-trace.csv, compose.log, eval/ (metrics.json, trace.csv, figures).
@@ -22,13 +24,14 @@ ENGINE=$CI_WORK/engine
 EXEC_ROOT=/run/usvctl-ci-$$          # short: docker's unix sockets live below it
 SOCK=$EXEC_ROOT/docker.sock
 OUT=$CI_WORK/run
+SECRETS=$CI_WORK/secrets
 PROJECT=usvctl-ci
 IMAGE=usvctl:ci
 BASE_IMAGE=localhost/bookworm-py:base
 EPOCH=1767225600                     # docker-compose.yml: the SITL's --epoch
 RUN_TIMEOUT_S=${RUN_TIMEOUT_S:-300}  # the SITL flies 106 s of real time
 export DOCKER_HOST=unix://$SOCK
-export USVCTL_IMAGE=$IMAGE USVCTL_OUT=$OUT USVCTL_USER=10001:10001
+export USVCTL_IMAGE=$IMAGE USVCTL_OUT=$OUT USVCTL_SECRETS=$SECRETS USVCTL_USER=10001:10001
 DOCKERD_PID=
 
 cleanup() {
@@ -124,8 +127,11 @@ docker run --rm "$IMAGE" sh -c 'id -u; usvctl --help >/dev/null; usv-sitl --help
 log "image $IMAGE: non-root (uid 10001), usvctl and usv-sitl run"
 
 # -- 6. the fleet -------------------------------------------------------------------------------------
-rm -rf "$OUT" && mkdir -p "$OUT" && chown 10001:10001 "$OUT"
-log "docker compose up (SITL + leader + boats 2-6)"
+rm -rf "$OUT" "$SECRETS" && mkdir -p "$OUT" "$SECRETS" && chown 10001:10001 "$OUT" "$SECRETS"
+log "docker compose run keys (a signing key per boat, a user and password per member)"
+docker compose -p "$PROJECT" run --rm --no-deps keys >"$CI_WORK/keys.log" 2>&1 || { cat "$CI_WORK/keys.log" >&2; exit 1; }
+if grep -rqE '^[0-9a-f]{64}$' "$CI_WORK/keys.log"; then echo "a key was printed" >&2; exit 1; fi
+log "docker compose up (router + SITL + leader + boats 2-6)"
 docker compose -p "$PROJECT" up -d --no-build --quiet-pull 2>&1 | tail -n 3 >&2
 sitl=$(docker compose -p "$PROJECT" ps -q sitl)
 log "flying: waiting for the SITL to reach start + duration and exit (timeout ${RUN_TIMEOUT_S}s)"
@@ -156,6 +162,17 @@ if [ -n "$dead" ]; then
   echo "these services died during the run: $dead (see $OUT/compose.log)" >&2
   exit 1
 fi
+
+# every command the SITL took was signed with its boat's key, and the router enforced the access control
+grep -q "router for fleet seed6 on tcp/0.0.0.0:7447, access control for 7 members" "$OUT/compose.log" ||
+  { echo "the router did not enforce the fleet's access control (see $OUT/compose.log)" >&2; exit 1; }
+last=$(grep -o 'usv-sitl t=.*' "$OUT/compose.log" | tail -1)
+case "$last" in
+  *signed_ok=*) ;;
+  *) echo "the SITL took no signed frame: $last" >&2; exit 1 ;;
+esac
+if grep -qE 'unsigned_refused=|bad_signature=' <<<"$last"; then echo "the SITL refused frames: $last" >&2; exit 1; fi
+log "signed MAVLink and bus identities: $last"
 
 # -- 7. judge ----------------------------------------------------------------------------------------
 log "usvctl evaluate"

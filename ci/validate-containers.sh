@@ -25,8 +25,8 @@ echo "hadolint: ok"
 install_compose_plugin
 log "4/4 docker compose config"
 docker compose -f docker-compose.yml config -q
-services=$(docker compose -f docker-compose.yml config --services | sort | tr '\n' ' ')
-expected="boat2 boat3 boat4 boat5 boat6 leader sitl "
+services=$(docker compose -f docker-compose.yml --profile setup config --services | sort | tr '\n' ' ')
+expected="boat2 boat3 boat4 boat5 boat6 keys leader router sitl "
 if [ "$services" != "$expected" ]; then
   echo "docker-compose.yml: services are '$services', expected '$expected'" >&2
   exit 1
