@@ -29,6 +29,11 @@ propagated with the Jacobian of Eq. 1 (Phi = I + J dt + J^2 dt^2 / 2).
 
 Measurements: GPS position x, y, ground velocity vx, vy, heading theta, yaw rate r (GLOBAL_POSITION_INT and
 ATTITUDE of an autopilot), 1-sigma from the fleet file's ``compensation.noise``.
+
+A boat whose estimate diverges (its state or covariance not finite, or a current faster than CURRENT_MAX: telemetry
+that jumps by hundreds of metres from one sample to the next, as a spoofed or broken autopilot link can send,
+is "explained" by the filter as an absurd current) is started again from that measurement and counted
+(``restarts``): the filter never stays lost, and in a sound run it never happens.
 """
 
 from __future__ import annotations
@@ -54,6 +59,7 @@ P0_WATER = np.array([0.25, 0.25, 2500.0, 2500.0])
 # ``_measurement_scalar``): a daemon's one boat, ``usvctl sim`` of a few. Beyond it numpy's vectorised
 # path wins (measured: break-even between 10 and 16 boats)
 SCALAR_MAX_N = 8
+CURRENT_MAX = 10.0   # m/s: no water a surface vessel works in flows faster; an estimate beyond it has diverged
 
 
 class FleetEstimator:
@@ -82,6 +88,7 @@ class FleetEstimator:
         self.x = np.zeros((n, NX))
         self.P = np.zeros((n, NX, NX))
         self.started = np.zeros(n, dtype=bool)
+        self.restarts = np.zeros(n, dtype=int)       # per boat: estimates that diverged and were started again
         self.R = np.diag([position_m ** 2, position_m ** 2, math.radians(heading_deg) ** 2, velocity_mps ** 2,
                           velocity_mps ** 2, math.radians(yaw_rate_dps) ** 2])
         fp = self.model.fp
@@ -233,6 +240,24 @@ class FleetEstimator:
             self.x, self.P = x, P
         else:
             self.x[on], self.P[on] = x, P
+        self._restart_diverged(z, on)
+
+    def _restart_diverged(self, z: np.ndarray, on: np.ndarray | None) -> None:
+        """Start again, from its measurement, every updated boat whose estimate diverged (module docstring)."""
+        x, P = self.x, self.P
+        with np.errstate(invalid="ignore", over="ignore"):
+            current2 = x[:, CX] ** 2 + x[:, CY] ** 2
+            if math.isfinite(float(x.sum() + P.sum())) and float(current2.max()) <= CURRENT_MAX ** 2:
+                return   # the usual tick: three numpy calls
+            bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(P).all(axis=(1, 2)) & (current2 <= CURRENT_MAX ** 2))
+        if on is not None:
+            bad &= on
+        if not bad.any():
+            return
+        for k in np.flatnonzero(bad):
+            if np.isfinite(np.asarray(z[k], dtype=float)).all():
+                self.start(int(k), z[k])
+                self.restarts[k] += 1
 
     def _measurement_vectorised(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The predicted measurement h (M, 6) of states x (M, NX) and its Jacobian H (M, 6, NX)."""

@@ -408,7 +408,11 @@ class BoatDaemon:
         own, at = z, now
         est = self.estimator
         if est is not None:
+            restarts = int(est.restarts[0])
             est.observe(now, np.array([z]))
+            if est.restarts[0] != restarts and (restarts == 0 or est.restarts[0] % 100 == 0):
+                log.warning("boat %d: the estimate diverged (telemetry that jumps: a faulty or spoofed autopilot "
+                            "link?): started again from this measurement (%d so far)", self.boat.id, est.restarts[0])
             at = now + self.comp.latency_s
             ahead = est.forecast(at) if at > now else est
             own = Estimate(ahead.own(0), ahead.drift(0))
@@ -529,7 +533,8 @@ class BoatDaemon:
         est = self.estimator
         if est is None or not est.started[0]:
             return None
-        return {"current": [float(v) for v in est.x[0, 6:8]], "force": [float(v) for v in est.x[0, 8:10]]}
+        return {"current": [float(v) for v in est.x[0, 6:8]], "force": [float(v) for v in est.x[0, 8:10]],
+                "restarts": int(est.restarts[0])}
 
     def _log_line(self, now: float) -> str:
         out = self.last
