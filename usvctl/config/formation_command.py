@@ -1,7 +1,8 @@
 """The formation command of the bus (``usv/<fleet>/formation``), checked against its JSON Schema.
 
-``{"shape", "at", "over", "profile", "epoch"}``: shape a non-empty string; at a fleet time (s, >= 0);
-over seconds >= 0 or "auto" (the default); profile step | values | slots (default slots); epoch an
+``{"shape", "at", "over", "profile", "assign", "epoch"}``: shape a non-empty string; at a fleet time (s,
+>= 0); over seconds >= 0 or "auto" (the default); profile step | values | slots (default slots); assign keep
+(default: every boat keeps its role) | auto (usvctl assigns the places, ``core.assignment``); epoch an
 integer 0..65535 (carried by the states). The schema is ``schema.FORMATION_COMMAND``, the one that
 ``usvctl formation`` and every daemon apply.
 """
@@ -19,4 +20,4 @@ def parse_formation_command(doc: Any) -> dict:
     validate(doc, FORMATION_COMMAND)
     over = doc.get("over", "auto")
     return {"shape": doc["shape"], "at": float(doc["at"]), "over": over if over == "auto" else float(over),
-            "profile": doc.get("profile", "slots"), "epoch": int(doc["epoch"])}
+            "profile": doc.get("profile", "slots"), "assign": doc.get("assign", "keep"), "epoch": int(doc["epoch"])}

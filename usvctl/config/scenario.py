@@ -251,7 +251,7 @@ def _resolve(data: dict, source: str) -> Scenario:
         if entry["shape"] not in shapes:
             raise fail(f"schedule[{k}].shape", f"unknown shape {entry['shape']!r} (shapes are {sorted(shapes)})")
         schedule.append(ShapeChange(float(entry["at"]), entry["shape"], entry.get("over", 0.0),
-                                    entry.get("profile", "slots")))
+                                    entry.get("profile", "slots"), entry.get("assign", "keep")))
     if schedule and schedule[0].at != 0.0:
         raise fail("schedule[0].at", "the first entry must be at: 0 (the starting shape)")
     for k in range(1, len(schedule)):
@@ -260,10 +260,11 @@ def _resolve(data: dict, source: str) -> Scenario:
     if not schedule:  # leaders only
         shapes, schedule = {"none": {}}, [ShapeChange(0.0, "none")]
 
-    provisional = [ShapeChange(c.at, c.shape, 0.0 if c.over == "auto" else float(c.over), c.profile)
+    provisional = [ShapeChange(c.at, c.shape, 0.0 if c.over == "auto" else float(c.over), c.profile, c.assign)
                    for c in schedule]
     formation = Formation(members, shapes, provisional, roots, {i: trajectories[i] for i in roots},
-                          _water_drift(data, base_vessel))
+                          _water_drift(data, base_vessel), SafetyConfig.from_config(data.get("safety")).min_separation)
+    formation.eras()   # assign: auto entries: the assignments (FormationError naming the entry)
     formation.schedule = _resolve_auto_over(formation, schedule, trajectories)
     for k, c in enumerate(data.get("schedule", [])):
         c["over"] = formation.schedule[k].over if "over" in c else 0.0
@@ -509,14 +510,18 @@ def _water_drift(data: dict, base_vessel: dict) -> tuple[float, float]:
 
 
 def _resolve_auto_over(formation: Formation, schedule: list[ShapeChange], trajectories) -> list[ShapeChange]:
-    """The schedule with every ``over: auto`` turned into seconds (``auto_over``)."""
+    """The schedule with every ``over: auto`` turned into seconds (``auto_over``; an assigned change's longest
+    path is its assignment's)."""
     root = next(i for i in formation.order if formation.members[i].law in LAWS_ROOT)
+    eras = {era.index: era for era in formation.eras()}
     out = []
     for k, c in enumerate(schedule):
         over = c.over
         if over == "auto":
-            over = 0.0 if k == 0 else auto_over(formation, schedule[k - 1].shape, c.shape, trajectories[root], c.at)
-        out.append(ShapeChange(c.at, c.shape, float(over), c.profile))
+            move = eras[k].assignment.longest if k in eras else None
+            tree = formation.tree(c.at)   # the roles flown during the change
+            over = 0.0 if k == 0 else auto_over(tree, schedule[k - 1].shape, c.shape, trajectories[root], c.at, move)
+        out.append(ShapeChange(c.at, c.shape, float(over), c.profile, c.assign))
     return out
 
 

@@ -211,7 +211,7 @@ SCENARIO = _obj({
     "shapes": {"type": "object", "minProperties": 1, "additionalProperties": SHAPE},
     "schedule": {"type": "array", "minItems": 1, "items": _obj({
         "at": _nonneg, "shape": {"type": "string"}, "over": {"oneOf": [_nonneg, {"const": "auto"}]},
-        "profile": {"enum": ["step", "values", "slots"]}}, ("at", "shape"))},
+        "profile": {"enum": ["step", "values", "slots"]}, "assign": {"enum": ["keep", "auto"]}}, ("at", "shape"))},
     "fleet": FLEET_NAME,
     "environment": ENVIRONMENT,
     "truth": TRUTH,
@@ -250,7 +250,7 @@ SITL_FLEET = {
 }
 
 FORMATION_COMMAND = _obj({"shape": _text, "at": _nonneg, "over": {"oneOf": [_nonneg, {"const": "auto"}]},
-                          "profile": {"enum": ["step", "values", "slots"]},
+                          "profile": {"enum": ["step", "values", "slots"]}, "assign": {"enum": ["keep", "auto"]},
                           "epoch": {"type": "integer", "minimum": 0, "maximum": 65535}}, ("shape", "at", "epoch"))
 
 

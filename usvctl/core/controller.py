@@ -49,7 +49,7 @@ on its slot the boat is that whole distance on its side, so the recovery never a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Mapping, NamedTuple
 
 from usvctl.core import laws
@@ -241,6 +241,8 @@ class BoatController:
                  neighbour_timeout_s: float = DEFAULT_NEIGHBOUR_TIMEOUT_S, safety: SafetyFilter | None = None,
                  reattach: bool = False):
         self.boat = boat
+        self._config = boat      # the file's boat; ``boat`` is it in the role flown now (``_take_role``)
+        self._tree = None        # the formation of the roles flown now (``Formation.tree``)
         self.formation = formation
         self.start = start
         self.virtual = boat.law == "virtual"
@@ -291,7 +293,26 @@ class BoatController:
                              self.failsafe.mode, self.failsafe.reason, Neighbour(x, y, vx, vy, ax, ay, th, r, alpha), drift,
                              safe)
 
+    def _take_role(self, t: float) -> None:
+        """The role the formation gives the boat at schedule time t (``Formation.member``: from an ``assign:
+        auto`` change on, its assigned role's law, neighbours and side). On a new role the failsafe watches the
+        new neighbours (how long one has been silent carried over), and what belonged to the old ones (a
+        re-attachment, the mirror side's memory) is dropped."""
+        tree = self.formation.tree(t)
+        if tree is self._tree:
+            return
+        self._tree, self._slot_side = tree, {}
+        m, b = tree.members[self._config.id], self.boat
+        if (m.law, tuple(m.neighbours), m.side) == (b.law, tuple(b.neighbours), b.side):
+            return
+        self.boat = replace(self._config, law=m.law, neighbours=tuple(m.neighbours), side=m.side)
+        old = self.failsafe
+        self.failsafe = Failsafe(tuple(m.neighbours), old.timeout_s)
+        self.failsafe.stale_since = {j: since for j, since in old.stale_since.items() if j in m.neighbours}
+        self.attachment, self._mirrored = None, False
+
     def _law(self, t: float, now: float, own: Own, views: Mapping, drift: Drift) -> tuple[LawResult, tuple]:
+        self._take_role(t)
         b, fs = self.boat, self.failsafe
         if b.law == "track":
             fs.all_well()
@@ -403,7 +424,7 @@ class BoatController:
         spare = list(dict.fromkeys(spare))
         if b.law == "lpsi":
             return ("lpsi", (spare[0],), None) if spare else None
-        places = f.slots(f.active(t)[1].shape)   # the geometry is judged on the shape flown now (or flown to)
+        places = self._tree.slots(f.active(t)[1].shape)   # the geometry is judged on the shape flown now (or flown to)
         me = (places[b.id][0] + b.d, places[b.id][1])
         pairs = []
         for k, m in ([(kept[0], s) for s in spare] if kept else
@@ -431,7 +452,7 @@ class BoatController:
         shape = f.active(t)[1].shape
         slot = self._slot_side.get(shape)
         if slot is None:   # once per shape (its slots are fixed: ``Formation.slots``)
-            places = f.slots(shape)
+            places = self._tree.slots(shape)
             (ax, ay), (cx, cy), (mx, my) = places[b.neighbours[0]], places[b.neighbours[1]], places[b.id]
             slot = self._slot_side[shape] = abs(_signed_distance(mx + b.d, my, ax, ay, cx, cy))   # headings 0
         px, py = offset_point(me.x, me.y, me.theta, b.d)
@@ -446,13 +467,13 @@ class BoatController:
         listed = tuple(getattr(self.boat, "reattach", ()) or ())
         if listed:
             return [k for k in listed if alive(k)]
-        out, todo = [], list(self.formation.members[lost].neighbours)
+        out, todo = [], list(self._tree.members[lost].neighbours)
         while todo:
             k = todo.pop(0)
             if alive(k):
                 out.append(k)
             else:
-                todo.extend(self.formation.members[k].neighbours)
+                todo.extend(self._tree.members[k].neighbours)
         return out
 
     # ---- formation commands --------------------------------------------------------------------------
@@ -461,12 +482,17 @@ class BoatController:
         later entries of the schedule are replaced by it. ``ValueError`` for an unknown shape."""
         leader = next(m for m in self.formation.order if self.formation.members[m].law in LAWS_ROOT)
         change = self.formation.command(cmd["shape"], float(cmd["at"]) - self.start, cmd.get("over", "auto"),
-                                        cmd.get("profile", "slots"), self.formation.trajectories[leader])
+                                        cmd.get("profile", "slots"), self.formation.trajectories[leader],
+                                        cmd.get("assign", "keep"))
         self.epoch = int(cmd.get("epoch", self.epoch + 1))
         return change
 
     def formation_doc(self) -> dict:
-        """The formation this boat flies (answer to a formation query): epoch, start and schedule in fleet time."""
+        """The formation this boat flies (answer to a formation query): epoch, start and schedule in fleet time;
+        an ``assign: auto`` entry carries its assignment, ``takes`` {boat: the file's boat whose role it takes}."""
+        eras = {era.index: era for era in self.formation.eras()}
         return {"epoch": self.epoch, "start": self.start,
-                "schedule": [{"at": c.at + self.start, "shape": c.shape, "over": c.over, "profile": c.profile}
-                             for c in self.formation.schedule]}
+                "schedule": [{"at": c.at + self.start, "shape": c.shape, "over": c.over, "profile": c.profile,
+                              **({"assign": "auto", "takes": {str(b): r for b, r in eras[k].takes.items()}}
+                                 if k in eras else {})}
+                             for k, c in enumerate(self.formation.schedule)]}

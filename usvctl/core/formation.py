@@ -22,9 +22,12 @@ A shape change at time ``at`` over ``over`` seconds is one of three profiles:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping
 
+import numpy as np
+
+from usvctl.core.assignment import Assignment, AssignmentError, optimal_assignment
 from usvctl.core.frames import wrap_pi
 from usvctl.core.laws import Desired
 
@@ -35,6 +38,10 @@ SIN_MIN_GEOMETRY = 0.2   # an l-l slot closer than this to collinear with its ne
 AUTO_OVER_FACTOR = 4.0   # over = factor * longest slot path / leader speed: peak slot speed (1.875 x mean
 #                          for the quintic smoothstep) stays below half the leader's, so no boat backs up
 AUTO_OVER_MIN = 5.0
+ASSIGN_SIN_CHANGE = 0.3  # an assigned l-l role nearer collinear than this during its change flies l-psi to a leader
+#                          instead (plan.SIN_CHANGE's margin over SIN_MIN_GEOMETRY)
+ASSIGN_SAMPLES = 32      # samples of an assigned change for that test
+ASSIGNS = ("keep", "auto")
 
 
 class FormationError(ValueError):
@@ -61,6 +68,7 @@ class ShapeChange:
     shape: str
     over: float = 0.0
     profile: str = "slots"
+    assign: str = "keep"         # keep: every boat keeps its role; auto: ``Formation`` assigns the places (Era)
 
 
 def smoothstep5(tau: float) -> tuple[float, float, float]:
@@ -158,6 +166,25 @@ def _circle_intersection(ca: tuple[float, float], la: float, cb: tuple[float, fl
 
 
 @dataclass
+class Era:
+    """The roles in force from an ``assign: auto`` change on (until the next one): ``takes`` boat -> role (the
+    file's boat whose slots it now holds), ``tree`` a Formation of the boats in those roles (each boat's law and
+    side are its role's, its neighbours the boats holding its role's neighbours' roles, its own d; its shapes
+    the file's places of its role), the centres of every boat when the change begins (``old``) and ends
+    (``new``), the ``assignment`` and the boats whose role's l-l geometry came too near collinear during the
+    change (``repaired``: they fly l-psi to the nearest leader instead, the planner's rule)."""
+
+    index: int
+    at: float
+    takes: dict[int, int]
+    tree: Formation
+    old: dict[int, tuple[float, float]]
+    new: dict[int, tuple[float, float]]
+    assignment: Assignment
+    repaired: tuple[int, ...] = ()
+
+
+@dataclass
 class Formation:
     """Members, shapes {name: {boat id: values}} and the schedule; answers the desired values at time t.
 
@@ -172,6 +199,7 @@ class Formation:
     roots: dict[int, tuple[float, float]] = field(default_factory=dict)
     trajectories: dict = field(default_factory=dict)   # the leaders' paths (for ``over: auto``)
     drift: tuple[float, float] = (0.0, 0.0)              # the water's free ride along the path (auto over)
+    separation: float = 0.0                              # assign: auto keeps centres this far apart (safety's)
 
     def __post_init__(self) -> None:
         self.order = topological_order(self.members)
@@ -181,6 +209,7 @@ class Formation:
             raise FormationError("schedule", "needs at least one entry (the starting shape)")
         self._slots = {name: self.slot_places(name) for name in self.shapes}
         self._cache_key, self._cache = None, {}
+        self._eras_for, self._eras_key, self._eras = None, None, []
 
     # ---- geometry -----------------------------------------------------------------------------------------
     def slot_places(self, shape: str) -> dict[int, tuple[float, float]]:
@@ -224,17 +253,143 @@ class Formation:
         longest = max(lengths.values(), default=0.0)
         return longest
 
-    def command(self, shape: str, at: float, over, profile: str, leader) -> ShapeChange:
+    def command(self, shape: str, at: float, over, profile: str, leader, assign: str = "keep") -> ShapeChange:
         """Change to ``shape`` at schedule time ``at`` over ``over`` seconds (or "auto", from the ``leader``
         path's speed then); later entries of the schedule are replaced by it (a new command overrides what
-        was planned after it). ``ValueError`` for an unknown shape."""
+        was planned after it); ``assign: auto`` assigns the places (``eras``). ``ValueError`` for an unknown
+        shape, or an assignment that cannot be flown (the schedule is then left as it was)."""
         if shape not in self.shapes:
             raise ValueError(f"unknown shape {shape!r} (shapes are {sorted(self.shapes)})")
+        earlier = [c for c in self.schedule if c.at < at]
+        change = ShapeChange(at, shape, 0.0 if over == "auto" else float(over), profile, assign)
+        schedule = sorted(earlier + [change], key=lambda c: c.at)
+        eras = self._assigned_eras(schedule)   # raises before anything changes
         if over == "auto":
-            over = auto_over(self, self.active(at)[1].shape, shape, leader, at)
-        change = ShapeChange(at, shape, float(over), profile)
-        self.schedule = sorted([c for c in self.schedule if c.at < at] + [change], key=lambda c: c.at)
+            era = eras[-1] if eras and eras[-1].at == at else None
+            move = era.assignment.longest if era is not None else None
+            change = replace(change, over=auto_over(self.tree(at), self.active(at)[1].shape, shape, leader, at, move))
+            schedule = sorted(earlier + [change], key=lambda c: c.at)
+        self.schedule = schedule
         return change
+
+    # ---- assigning the places at a change (``assign: auto``) -----------------------------------------------
+    def eras(self) -> list[Era]:
+        """The ``Era`` of every ``assign: auto`` entry of the schedule, in time order (computed again when the
+        schedule's shapes or assignments change; each era's tree follows the schedule's timing)."""
+        if self._eras_for is not self.schedule:
+            key = tuple((c.at, c.shape, c.assign) for c in self.schedule)
+            if key != self._eras_key:
+                self._eras, self._eras_key = self._assigned_eras(self.schedule), key
+            kept = [replace(c, assign="keep") for c in self.schedule]
+            for era in self._eras:
+                era.tree.schedule = kept
+            self._eras_for = self.schedule
+        return self._eras
+
+    def tree(self, t: float) -> Formation:
+        """The formation of the roles in force at schedule time t: this one, or the tree of the latest
+        ``assign: auto`` change begun by t (from its ``at`` on the boats fly their new roles)."""
+        era = self.era(t)
+        return self if era is None else era.tree
+
+    def era(self, t: float) -> Era | None:
+        out = None
+        for era in self.eras():
+            if era.at <= t:
+                out = era
+        return out
+
+    def member(self, boat: int, t: float) -> Member:
+        """The law, neighbours and side ``boat`` flies at schedule time t (its own, or its assigned role's)."""
+        return self.tree(t).members[boat]
+
+    def _assigned_eras(self, schedule: list[ShapeChange]) -> list[Era]:
+        """The eras of a schedule (``FormationError`` naming the entry when an assignment cannot be flown).
+
+        At each ``assign: auto`` entry k the followers' centres in the shape of entry k - 1 (under the roles
+        then in force) are assigned to the places of the new shape's roles (``assignment.optimal_assignment``:
+        least total travel, no crossing, no pair closer than ``separation``). Each boat then flies its role:
+        the role's law and side, to the boats that now hold its role's neighbours (the file's tree, relabelled
+        through the permutation, valid in every shape as the file's is), except an l-l role whose point would
+        come nearer collinear with its new neighbours than ``ASSIGN_SIN_CHANGE`` (or cross to the mirror side)
+        somewhere along the straight moves of the change: that boat flies l-psi to the leader nearest its new
+        place, which one neighbour suffices for (``core.plan``'s rule)."""
+        eras: list[Era] = []
+        tree = self
+        followers = [i for i in self.order if self.members[i].law in LAWS_FOLLOWER]
+        roots = [i for i in self.order if self.members[i].law in LAWS_ROOT]
+        for k, c in enumerate(schedule):
+            if c.assign == "keep":
+                continue
+            where = f"schedule[{k}]"
+            if c.assign != "auto":
+                raise FormationError(f"{where}.assign", f"must be keep or auto, got {c.assign!r}")
+            if k == 0:
+                raise FormationError(f"{where}.assign", "the starting shape has no shape before it to assign from")
+            if c.profile == "values":
+                raise FormationError(f"{where}.profile", "assign: auto moves the boats' places (profile slots or "
+                                                         "step): blending a role's numbers means nothing to a boat "
+                                                         "that changes role")
+            before = schedule[k - 1].shape
+            old = tree.slots(before)
+            try:
+                result = optimal_assignment({i: old[i] for i in followers},
+                                            {r: self._slots[c.shape][r] for r in followers},
+                                            {i: old[i] for i in roots}, self.separation)
+            except AssignmentError as exc:
+                raise FormationError(f"{where}.assign", f"shape {before} -> {c.shape}: {exc}") from None
+            holder = {role: boat for boat, role in result.takes.items()}
+            members = {i: self.members[i] for i in roots}
+            for boat, role in result.takes.items():
+                m = self.members[role]
+                members[boat] = Member(boat, m.law, tuple(holder.get(j, j) for j in m.neighbours),
+                                       self.members[boat].d, m.side)
+            new = {i: self._slots[c.shape][result.takes.get(i, i)] for i in self.order}
+            members, repaired = _repair(members, old, new, roots)
+            order = topological_order(members)
+            shapes = {}
+            for name in self.shapes:
+                com = {i: self._slots[name][i] for i in roots}
+                values = {}
+                for i in order:
+                    if members[i].law in LAWS_FOLLOWER:
+                        com[i] = self._slots[name][result.takes[i]]
+                        values[i], side = values_from_place(members[i], com[i], com,
+                                                            f"{where}.assign (shape {name}, boat {i})")
+                        if side is not None and side != members[i].side:
+                            raise FormationError(f"{where}.assign", f"shape {name}: boat {i} in boat "
+                                                                    f"{result.takes[i]}'s role would sit on the mirror "
+                                                                    f"side of its neighbours")
+                shapes[name] = values
+            tree = Formation(members, shapes, [replace(e, assign="keep") for e in schedule], self.roots,
+                             self.trajectories, self.drift, self.separation)
+            eras.append(Era(k, c.at, dict(result.takes), tree, dict(old), new, result, repaired))
+        return eras
+
+    def _assigned_places(self, era: Era, s: float, ds: float, dds: float) -> dict:
+        """``_moving_places`` of an assigned change: every boat's centre on the straight line from its place
+        when the change began to its new one, all with the one smoothstep s (so the closest pass is the one
+        ``assignment.closest_pass`` found); leaders stay."""
+        key = (era.at, s, ds, dds)
+        if self._cache_key == key:
+            return self._cache
+        out: dict[int, tuple] = {}
+        for i, m in era.tree.members.items():
+            a, b = era.old[i], era.new[i]
+            d0 = (b[0] - a[0], b[1] - a[1])
+            com = ((a[0] + s * d0[0], a[1] + s * d0[1]), (ds * d0[0], ds * d0[1]), (dds * d0[0], dds * d0[1]))
+            out[i] = (((com[0][0] + m.d, com[0][1]), com[1], com[2]), com, None)
+        self._cache_key, self._cache = key, out
+        return out
+
+    def _assigned_change(self, era: Era, t: float) -> dict | None:
+        """The moving places at t while the assigned change of ``era`` is under way (None before or after it,
+        or for a step)."""
+        _, cur = self.active(t)
+        if cur.at != era.at or cur.profile == "step" or cur.over <= 0.0 or t >= cur.at + cur.over:
+            return None
+        s, ds, dds = smoothstep5((t - cur.at) / cur.over)
+        return self._assigned_places(era, s, ds / cur.over, dds / cur.over ** 2)
 
     # ---- desired values in time ---------------------------------------------------------------------------
     def active(self, t: float) -> tuple[ShapeChange | None, ShapeChange]:
@@ -247,6 +402,14 @@ class Formation:
 
     def desired(self, boat: int, t: float) -> tuple[Desired, Desired]:
         """The desired values of a follower's two outputs at time t, with their rates and accelerations."""
+        if self._eras or self._eras_for is not self.schedule:
+            era = self.era(t)
+            if era is not None:
+                places = self._assigned_change(era, t)
+                if places is None:
+                    return era.tree.desired(boat, t)
+                m = era.tree.members[boat]
+                return _from_places(places, boat, m.law, m.neighbours)
         prev, cur = self.active(t)
         m = self.members[boat]
         if prev is None or cur.profile == "step" or cur.over <= 0.0 or t >= cur.at + cur.over:
@@ -262,6 +425,12 @@ class Formation:
         the shape (or the transition) gives the boats at t: l-psi (distance and bearing of p from the
         neighbour's centre, the formation frame's headings being 0), l-l (the two distances). This is how
         a boat re-attaches to the formation when a neighbour is lost (``usvctl.core.controller``)."""
+        era = self.era(t)
+        if era is not None:
+            places = self._assigned_change(era, t)
+            if places is None:
+                return era.tree.desired_between(boat, law, neighbours, t)
+            return _from_places(places, boat, law, neighbours)
         prev, cur = self.active(t)
         if prev is None or cur.profile == "step" or cur.over <= 0.0 or t >= cur.at + cur.over:
             places = self._moving_places(cur.shape, cur.shape, 0.0, 0.0, 0.0)
@@ -340,6 +509,42 @@ class Formation:
         return out
 
 
+def _from_places(places: dict, boat: int, law: str, neighbours: tuple[int, ...]) -> tuple[Desired, Desired]:
+    """A follower's desired values from moving places: l-psi distance and bearing of its p from its neighbour's
+    centre (headings 0 in the formation frame), l-l the two distances."""
+    p = places[boat][0]
+    if law == "lpsi":
+        return _distance_and_angle(p, places[neighbours[0]][1])
+    return _distance_and_angle(p, places[neighbours[0]][1])[0], _distance_and_angle(p, places[neighbours[1]][1])[0]
+
+
+def _repair(members: dict[int, Member], old: dict, new: dict, roots: list[int]
+            ) -> tuple[dict[int, Member], tuple[int, ...]]:
+    """The relabelled members with every l-l boat whose |sin(alpha2 - alpha1)| (Eq. 32-33) falls below
+    ``ASSIGN_SIN_CHANGE``, or whose side flips, somewhere along the straight moves old -> new turned into l-psi
+    to the leader nearest its new place; and the ids of those boats."""
+    s = np.linspace(0.0, 1.0, ASSIGN_SAMPLES + 1)[:, None]
+
+    def path(i: int, d: float = 0.0) -> np.ndarray:
+        a, b = np.asarray(old[i], float) + (d, 0.0), np.asarray(new[i], float) + (d, 0.0)
+        return a + s * (b - a)
+
+    out, repaired = dict(members), []
+    for i, m in members.items():
+        if m.law != "ll":
+            continue
+        p, ca, cb = path(i, m.d), path(m.neighbours[0]), path(m.neighbours[1])
+        ra, rb = p - ca, p - cb
+        sin = (ra[:, 0] * rb[:, 1] - ra[:, 1] * rb[:, 0]) / np.maximum(np.hypot(*ra.T) * np.hypot(*rb.T), 1e-12)
+        want = 1.0 if m.side == "left" else -1.0
+        if np.min(sin * want) >= ASSIGN_SIN_CHANGE:
+            continue
+        r = min(roots, key=lambda j: (math.dist(new[i], new[j]), j))
+        out[i] = Member(i, "lpsi", (r,), m.d, None)
+        repaired.append(i)
+    return out, tuple(repaired)
+
+
 def _distance_and_angle(p, q) -> tuple[Desired, Desired]:
     """Distance and direction of p seen from q with their first and second derivatives (p, q moving)."""
     rx, ry = p[0][0] - q[0][0], p[0][1] - q[0][1]
@@ -353,10 +558,12 @@ def _distance_and_angle(p, q) -> tuple[Desired, Desired]:
     return Desired(l, l_dot, l_dd), Desired(math.atan2(ry, rx), ang_dot, ang_dd)
 
 
-def auto_over(formation: Formation, from_shape: str, to_shape: str, leader, at: float) -> float:
+def auto_over(formation: Formation, from_shape: str, to_shape: str, leader, at: float,
+              move: float | None = None) -> float:
     """``over: auto`` in seconds: AUTO_OVER_FACTOR * longest slot path / the leader's effective speed at the
-    change (``effective_speed``)."""
-    move = formation.transition_path_length(from_shape, to_shape)
+    change (``effective_speed``); ``move`` the longest path when it is known (an assigned change's)."""
+    if move is None:
+        move = formation.transition_path_length(from_shape, to_shape)
     return max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * move / effective_speed(leader.at(at), formation.drift))
 
 

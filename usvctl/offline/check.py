@@ -16,10 +16,13 @@ def check(scenario: Scenario) -> tuple[bool, list[str]]:
         if b.law == "virtual":
             continue
         problems = metrics.judge(result, b.id)
+        m = scenario.formation.member(b.id, scenario.duration)   # its role at the end (assign: auto changes it)
+        law = b.law if (m.law, tuple(m.neighbours)) == (b.law, tuple(b.neighbours)) else \
+            f"{b.law}, then {m.law} to {', '.join(map(str, m.neighbours))}"
         if not problems:
-            lines.append(f"boat {b.id} ({b.law}): ok")
+            lines.append(f"boat {b.id} ({law}): ok")
             continue
         failed = True
-        lines += [f"boat {b.id} ({b.law}): FAIL at t = {t:.1f} s: {kind}: {why}" for t, kind, why in problems]
+        lines += [f"boat {b.id} ({law}): FAIL at t = {t:.1f} s: {kind}: {why}" for t, kind, why in problems]
     lines.append("predicted failure" if failed else "maneuver looks sound")
     return not failed, lines

@@ -23,6 +23,7 @@ dynamics, heading and sway (seed Sec. 3.2, 3.4), which are only locally stable. 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -40,9 +41,21 @@ DEFAULT_MAX_SATURATED = 0.2
 CONVERGENCE_WINDOW_S = 2.0    # "converged" is judged on the RMS error over the run's last seconds
 
 
+def _flown(result: SimResult, boat_id: int):
+    """The boat as it flies at the end of the run: its role's law, neighbours and side after an ``assign: auto``
+    change (``Formation.member``), the file's otherwise."""
+    b = result.scenario.boat(boat_id)
+    if not len(result.t):
+        return b
+    m = result.scenario.formation.member(boat_id, float(result.t[-1]))
+    if (m.law, tuple(m.neighbours), m.side) == (b.law, tuple(b.neighbours), b.side):
+        return b
+    return replace(b, law=m.law, neighbours=tuple(m.neighbours), side=m.side)
+
+
 def _delta(result: SimResult, boat_id: int) -> np.ndarray | None:
     """Unwrapped heading difference wrap(theta_neighbour - theta_boat) against time, or None for leaders."""
-    b = result.scenario.boat(boat_id)
+    b = _flown(result, boat_id)
     if not b.neighbours:
         return None
     k, j = result.column(boat_id), result.column(b.neighbours[0])
@@ -55,7 +68,7 @@ def _off_equilibrium(result: SimResult, boat_id: int) -> np.ndarray:
     the moment (``zero_dynamics.steady_heading``: the velocity of its point p through the water, the
     formation turning at its first neighbour's rate). Where no equilibrium exists (p at rest, a turn too
     tight for d) the heading difference to that neighbour stands in, as the seed's Eq. 24 / 39 would."""
-    b = result.scenario.boat(boat_id)
+    b = _flown(result, boat_id)
     x = result.states[:, result.column(boat_id), :]
     th, u, v, r = x[:, 2], x[:, 3], x[:, 4], x[:, 5]
     c, s = np.cos(th), np.sin(th)
@@ -82,9 +95,10 @@ def settling_time(t: np.ndarray, errors: np.ndarray, tol: tuple[float, float]) -
 
 
 def judge(result: SimResult, boat_id: int) -> list[tuple[float, str, str]]:
-    """Problems of one boat as (time, kind, explanation), earliest first; empty when it is sound."""
+    """Problems of one boat as (time, kind, explanation), earliest first; empty when it is sound (judged in
+    the role it flies at the end, ``_flown``)."""
     sc = result.scenario
-    b = sc.boat(boat_id)
+    b = _flown(result, boat_id)
     if b.law == "virtual":
         return []
     k = result.column(boat_id)

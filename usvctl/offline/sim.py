@@ -9,8 +9,9 @@ run the very maneuver the daemons fly. Two evaluations:
 - ``continuous``: the controllers evaluated at every RK4 stage, the idealised closed loop the seed
   analyses (used by the proofs), with the forces the mixers make.
 
-Each tick visits the boats in topological order, so a follower sees its neighbours' accelerations for
-the forces they command at that same instant (what a neighbour publishes on the bus, seed Eq. 2).
+Each tick visits the boats in topological order (of the roles flown then: an ``assign: auto`` change gives
+boats new neighbours), so a follower sees its neighbours' accelerations for the forces they command at that
+same instant (what a neighbour publishes on the bus, seed Eq. 2).
 
 ``sim.warmup_s`` starts the run that much earlier, the boats moved back along the leader's path and
 flying the starting shape (``fleet up`` gives its daemons the same warm-up); only t >= 0 is recorded.
@@ -131,6 +132,7 @@ class _Fleet:
         self.ids = [b.id for b in sc.boats]
         index = {i: k for k, i in enumerate(self.ids)}
         self.order = [index[i] for i in sc.formation.order]
+        self._order_tree = sc.formation   # the roles whose order ``order`` is (``assign: auto`` changes them)
         policy = daemon_policy(sc)
         self.timeout, self.reattach = policy.neighbour_timeout_s, policy.reattach
         self.ctrls = [self._controller(b) for b in sc.boats]
@@ -219,6 +221,10 @@ class _Fleet:
         sample was lost (``received`` False) does not tick: its autopilot holds the last commands."""
         fresh: dict[int, tuple] = {}   # without a bus, the views: what the boats so far published this tick
         bus = self.bus
+        tree = self.sc.formation.tree(t)
+        if tree is not self._order_tree:   # new roles: neighbours first in their order
+            index = {i: k for k, i in enumerate(self.ids)}
+            self.order, self._order_tree = [index[i] for i in tree.order], tree
         for k in self.order:
             b, ctrl = self.sc.boats[k], self.ctrls[k]
             if bus is not None and self._killed(k, t):

@@ -296,6 +296,11 @@ class BoatDaemon:
                 log.warning("boat %d: formation command ignored: %s", self.boat.id, exc)
                 continue
             log.info("boat %d: shape %s at t = %.1f s over %.1f s", self.boat.id, change.shape, change.at, change.over)
+            if change.assign == "auto":
+                m = self.controller.formation.member(self.boat.id, change.at)
+                log.info("boat %d: assigned boat %d's place: %s to %s", self.boat.id,
+                         self.controller.formation.era(change.at).takes[self.boat.id], m.law,
+                         ", ".join(map(str, m.neighbours)))
 
     # ---- HOLD ALL -----------------------------------------------------------------------------------------
     def _start_hold(self, hold: dict) -> None:
@@ -442,7 +447,7 @@ class BoatDaemon:
         out = self.last
         errors = out.result.errors if out is not None else (math.nan, math.nan)
         reason = "autopilot link lost" if self.link_lost else (out.reason if out else "")
-        doc = {"boat": self.boat.id, "mode": self.mode, "law": self.boat.law, "failsafe": self._failsafe(),
+        doc = {"boat": self.boat.id, "mode": self.mode, "law": self.controller.boat.law, "failsafe": self._failsafe(),
                "reason": self.refusal if self.mode == "refused" else reason,
                "warning": self.warning, "autopilot_settings": self.settings_doc,
                "errors": [None if not math.isfinite(e) else e for e in errors],
@@ -456,9 +461,10 @@ class BoatDaemon:
         self.bus.publish_status(doc)
 
     def _flown_to(self) -> list[int]:
-        """The boat's own neighbours, and those it flies to while re-attached (the status reports them)."""
+        """The boat's own neighbours (its role's, after an ``assign: auto`` change), and those it flies to while
+        re-attached (the status reports them)."""
         a = self.controller.attachment
-        return list(dict.fromkeys(tuple(self.boat.neighbours) + (a.neighbours if a is not None else ())))
+        return list(dict.fromkeys(tuple(self.controller.boat.neighbours) + (a.neighbours if a is not None else ())))
 
     @staticmethod
     def _avoiding(out: ControlOutput | None) -> tuple[int, ...]:
@@ -489,5 +495,5 @@ class BoatDaemon:
         water = self._water()
         w = "" if water is None else (" current=[{:+.2f},{:+.2f}] force=[{:+.0f},{:+.0f}]N".format(
             *water["current"], *water["force"]))
-        return (f"boat {self.boat.id} t={now - self.start:7.1f}s {self.boat.law} e=[{errs}] F={F:6.0f}N T={T:6.0f}Nm "
+        return (f"boat {self.boat.id} t={now - self.start:7.1f}s {self.controller.boat.law} e=[{errs}] F={F:6.0f}N T={T:6.0f}Nm "
                 f"{'SAT ' if out and out.saturated else ''}failsafe={self._failsafe()}{w} nb[{nbs}]")

@@ -1,0 +1,326 @@
+"""Slot assignment at a shape change (issue 12 item 4): ``assign: auto`` and ``formation set --assign auto``.
+
+The assignment (``usvctl.core.assignment``) is checked against brute force over every permutation; the
+formation's tree after it (``Formation.eras``), the simulator (``usvctl sim`` / ``check``) and the live
+command (``BoatController.command``) on a line abreast whose two wing boats swap sides (keeping the roles
+makes them meet right behind the leader), and on a column whose boats swap roles (the neighbour order turns
+round). No processes, no wall clock.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import random
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from usvctl import config
+from usvctl.config.formation_command import parse_formation_command
+from usvctl.config.schema import SchemaViolation
+from usvctl.core.assignment import AssignmentError, closest_pass, crossing_pairs, optimal_assignment
+from usvctl.core.controller import BoatController
+from usvctl.core.formation import ASSIGN_SIN_CHANGE, ll_sin, topological_order
+from usvctl.offline.check import check
+from usvctl.offline.sim import simulate
+
+SEED_43A = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "seed-4.3a-rect-to-triangle.yaml"
+S = 5.0            # spacing of the test shapes [m]
+QUANTUM_SUM = 1e-5  # the assignment's integer costs are micrometres: n boats lose at most n micrometres
+
+
+def brute_force(old: dict, new: dict) -> tuple[float, list[dict]]:
+    """(least total travel, every permutation boat -> role within 1e-9 m of it) over all n! permutations."""
+    boats, roles = sorted(old), sorted(new)
+    best, arg = math.inf, []
+    for perm in itertools.permutations(roles):
+        total = sum(math.dist(old[i], new[j]) for i, j in zip(boats, perm))
+        if total < best - 1e-9:
+            best, arg = total, [dict(zip(boats, perm))]
+        elif total <= best + 1e-9:
+            arg.append(dict(zip(boats, perm)))
+    return best, arg
+
+
+def wing_swap(assign: str = "auto", safety: bool = False, separation: float | None = None) -> dict:
+    """A virtual leader with two wing boats abreast (l-psi to it, 5 m to either side) that change to a vee
+    5 m behind with the wings swapped: boat 2 (left) is given the right-hand place and boat 3 the left-hand
+    one (roles 2 and 3 swap sides). Keeping the roles, both swing behind the leader on their arcs and meet there
+    at the same instant; assigned, each boat stays on its side and moves 5 m back."""
+    doc = {
+        "name": "wing-swap", "duration": 70,
+        "defaults": {"d": 1.0, "lambda": [0.6, 0.6]},
+        "boats": [
+            {"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}},
+            {"id": 2, "law": "lpsi", "neighbours": [1]},
+            {"id": 3, "law": "lpsi", "neighbours": [1]},
+        ],
+        "shapes": {
+            "abreast": {2: {"slot": [0, S]}, 3: {"slot": [0, -S]}},
+            "swapped": {2: {"slot": [-S, -S]}, 3: {"slot": [-S, S]}},
+        },
+        "schedule": [{"at": 0, "shape": "abreast"}, {"at": 10, "shape": "swapped", "over": 30, "assign": assign}],
+        "safety": {"enabled": safety},
+    }
+    if separation is not None:
+        doc["safety"]["min_separation"] = separation
+    return doc
+
+
+def column_swap() -> dict:
+    """A column 1 <- 2 <- 3 (l-psi each to the one ahead) whose new shape puts the places of roles 2 and 3 where
+    boats 3 and 2 are: with assign auto nobody moves, boat 3 takes role 2 (l-psi to the leader) and boat 2 role
+    3 (l-psi to boat 3, ahead of it, as seed Table 1's boat 4 is of boat 2): the neighbour order turns round."""
+    return {
+        "name": "column-swap", "duration": 40,
+        "defaults": {"d": 1.0, "lambda": [0.6, 0.6]},
+        "boats": [
+            {"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}},
+            {"id": 2, "law": "lpsi", "neighbours": [1]},
+            {"id": 3, "law": "lpsi", "neighbours": [2]},
+        ],
+        "shapes": {
+            "column": {2: {"slot": [-S, 0]}, 3: {"slot": [-2 * S, 0]}},
+            "turned": {2: {"slot": [-2 * S, 0]}, 3: {"slot": [-S, 0]}},
+        },
+        "schedule": [{"at": 0, "shape": "column"}, {"at": 10, "shape": "turned", "over": 20, "assign": "auto"}],
+        "safety": {"enabled": False},
+    }
+
+
+def min_gap(result, a: int, b: int) -> float:
+    x = result.states
+    return float(np.min(np.hypot(*(x[:, result.column(a), :2] - x[:, result.column(b), :2]).T)))
+
+
+def keep_profile_closest(f, a: str, b: str, samples: int = 2000) -> float:
+    """The closest pass of the followers' desired centres along a kept-roles change (``Formation``'s own
+    slot profile: arcs about the leader), sampled finely."""
+    best = math.inf
+    for k in range(samples + 1):
+        places = f._moving_places(a, b, k / samples, 0.0, 0.0)
+        for i, j in itertools.combinations(sorted(places), 2):
+            best = min(best, math.dist(places[i][1][0], places[j][1][0]))
+    return best
+
+
+# ---- the assignment itself -----------------------------------------------------------------------------
+
+def test_assignment_is_the_brute_force_optimum_and_never_crosses():
+    rng = random.Random(12)
+    for n in range(1, 7):
+        for _ in range(30):
+            old = {10 + k: (rng.uniform(-20, 20), rng.uniform(-20, 20)) for k in range(n)}
+            new = {10 + k: (rng.uniform(-20, 20), rng.uniform(-20, 20)) for k in range(n)}
+            a = optimal_assignment(old, new)
+            best, optima = brute_force(old, new)
+            assert a.cost == "travel"
+            assert a.total == pytest.approx(sum(math.dist(old[i], new[r]) for i, r in a.takes.items()), abs=1e-9)
+            assert a.total <= best + n * 1e-6, (n, a.total, best)
+            if len(optima) == 1 and a.total < best + 1e-7:
+                assert a.takes == optima[0]
+            start = np.array([old[i] for i in sorted(old)])
+            end = np.array([new[a.takes[i]] for i in sorted(old)])
+            assert crossing_pairs(start, end) == []
+
+
+def test_crossing_and_closest_pass_of_hand_made_moves():
+    # two boats swapping through the middle: the paths cross, and they meet at s = 1/2
+    a, b = np.array([[0.0, 5.0], [0.0, -5.0]]), np.array([[-5.0, -5.0], [-5.0, 5.0]])
+    assert crossing_pairs(a, b) == [(0, 1)]
+    gap, i, k, s = closest_pass(a, b)
+    assert (gap, i, k) == (pytest.approx(0.0, abs=1e-12), 0, 1) and s == pytest.approx(0.5)
+    # side by side in step: never crossing, 3 m apart all along
+    a, b = np.array([[0.0, 0.0], [0.0, 3.0]]), np.array([[10.0, 0.0], [10.0, 3.0]])
+    assert crossing_pairs(a, b) == [] and closest_pass(a, b)[0] == pytest.approx(3.0)
+    # passing each other on parallel lanes 1 m apart, head-on: closest 1 m at s = 1/2, no crossing
+    a, b = np.array([[0.0, 0.0], [10.0, 1.0]]), np.array([[10.0, 0.0], [0.0, 1.0]])
+    gap, _, _, s = closest_pass(a, b)
+    assert crossing_pairs(a, b) == [] and gap == pytest.approx(1.0) and s == pytest.approx(0.5)
+
+
+def test_assignment_is_deterministic_and_keeps_roles_among_equals():
+    # two optimal permutations (both cost 2 sqrt 2): the one keeping the roles wins, whatever the dict order
+    old = {2: (1.0, 0.0), 3: (-1.0, 0.0)}
+    new = {2: (0.0, 1.0), 3: (0.0, -1.0)}
+    assert optimal_assignment(old, new).takes == {2: 2, 3: 3}
+    assert optimal_assignment(dict(reversed(old.items())), dict(reversed(new.items()))).takes == {2: 2, 3: 3}
+    rng = random.Random(3)
+    old = {k: (rng.uniform(-30, 30), rng.uniform(-30, 30)) for k in range(2, 32)}
+    new = {k: (rng.uniform(-30, 30), rng.uniform(-30, 30)) for k in range(2, 32)}
+    first = optimal_assignment(old, new)
+    keys = list(old)
+    rng.shuffle(keys)
+    again = optimal_assignment({k: old[k] for k in keys}, {k: new[k] for k in reversed(keys)})
+    assert again == first
+
+
+def test_assignment_refuses_what_it_cannot_do():
+    with pytest.raises(AssignmentError, match="differ"):
+        optimal_assignment({2: (0, 0)}, {3: (1, 1)})
+    with pytest.raises(AssignmentError, match="finite"):
+        optimal_assignment({2: (math.nan, 0)}, {2: (1, 1)})
+    # 5 m apart at the start: no assignment keeps 6 m, and the message names the pair
+    with pytest.raises(AssignmentError, match=r"separation 6 m.*boats 2 and 3"):
+        optimal_assignment({2: (0, 5), 3: (0, 0)}, {2: (-5, 5), 3: (-5, 0)}, {1: (20, 0)}, separation=6.0)
+
+
+# ---- the wing swap: keep crosses, auto does not ----------------------------------------------------------
+
+def test_wing_swap_auto_takes_the_uncrossed_places():
+    sc = config.scenario_from_dict(wing_swap("auto"))
+    f = sc.formation
+    (era,) = f.eras()
+    old = {i: era.old[i] for i in (2, 3)}
+    new_roles = {r: f.slots("swapped")[r] for r in (2, 3)}
+    best, optima = brute_force(old, new_roles)
+    assert era.takes == {2: 3, 3: 2} and [era.takes] == optima
+    assert era.assignment.total == pytest.approx(best, abs=QUANTUM_SUM) and best == pytest.approx(2 * S)
+    # keeping the roles, the straight paths cross and the slot profile brings the two centres together
+    keep_old, keep_new = np.array([old[2], old[3]]), np.array([new_roles[2], new_roles[3]])
+    assert crossing_pairs(keep_old, keep_new) == [(0, 1)]
+    assert keep_profile_closest(f, "abreast", "swapped") < sc.safety.min_separation
+    # the assigned paths: no crossing, never closer than the separation (leader included)
+    assert crossing_pairs(np.array([era.old[2], era.old[3]]), np.array([era.new[2], era.new[3]])) == []
+    assert era.assignment.closest >= sc.safety.min_separation
+    # the roles: boat 2 flies role 3 (l-psi to the leader) from t = 10 on, to the left-hand place
+    assert f.member(2, 9.9).neighbours == (1,) and f.member(2, 10.0).neighbours == (1,)
+    assert era.new[2] == pytest.approx(f.slots("swapped")[3]) and era.new[3] == pytest.approx(f.slots("swapped")[2])
+
+
+def test_wing_swap_in_sim_keep_meets_auto_keeps_clear():
+    """``usvctl sim`` with the safety layer off (so that only the assignment keeps the hulls apart): keeping the
+    roles the two hulls come within the separation; assign auto keeps them and the leader apart by more than it
+    all along, and every boat converges to the new shape (``usvctl check``: sound)."""
+    keep = config.scenario_from_dict(wing_swap("keep"))
+    auto = config.scenario_from_dict(wing_swap("auto"))
+    sep = auto.safety.min_separation
+    r_keep, r_auto = simulate(keep), simulate(auto)
+    assert min_gap(r_keep, 2, 3) < sep
+    for a, b in ((2, 3), (1, 2), (1, 3)):
+        assert min_gap(r_auto, a, b) >= sep, (a, b, min_gap(r_auto, a, b))
+    ok, lines = check(auto)
+    assert ok, lines
+    ok_keep, lines_keep = check(keep)
+    assert not ok_keep and any("close_quarters" in line for line in lines_keep), lines_keep
+    # converged where the new shape puts each boat: boat 2 (on the left) in role 3's left-hand place, boat 3 in
+    # role 2's right-hand one (the leader heads east on a straight line: the leader's frame is the world's), to
+    # the outputs' tolerances: l within tolerance_l, psi within tolerance_angle at l = |(-S + d, S)| < 7 m
+    lead = r_auto.states[-1, r_auto.column(1)]
+    tol = auto.tolerance_l + 7.0 * auto.tolerance_angle
+    for boat, slot in ((2, (-S, S)), (3, (-S, -S))):
+        x = r_auto.states[-1, r_auto.column(boat)]
+        assert math.dist((x[0] - lead[0], x[1] - lead[1]), slot) < tol, (boat, x[:2] - lead[:2])
+
+
+def test_wing_swap_live_command_equals_the_file():
+    """``formation set swapped --assign auto``: every boat's controller applies the same command to its own copy
+    of the formation and finds the same assignment as the file's schedule entry; the status document shows it."""
+    doc = wing_swap("keep")
+    doc["schedule"] = doc["schedule"][:1]
+    filed = config.scenario_from_dict(wing_swap("auto")).formation.eras()[0]
+    cmd = parse_formation_command({"shape": "swapped", "at": 10.0, "over": 30, "assign": "auto", "epoch": 1})
+    takes = []
+    for boat in (2, 3):
+        sc = config.scenario_from_dict(doc)
+        ctrl = BoatController(sc.boat(boat), sc.formation, 0.0)
+        change = ctrl.command(cmd)
+        assert change.assign == "auto"
+        era = sc.formation.eras()[0]
+        takes.append(era.takes)
+        entry = ctrl.formation_doc()["schedule"][1]
+        assert entry["assign"] == "auto" and entry["takes"] == {"2": 3, "3": 2}
+    assert takes[0] == takes[1] == filed.takes
+
+
+def test_live_command_refused_leaves_the_schedule():
+    doc = wing_swap("keep", separation=6.0)
+    doc["schedule"] = doc["schedule"][:1]
+    doc["shapes"]["near"] = {2: {"slot": [-S, 2.5]}, 3: {"slot": [-S, -2.5]}}
+    sc = config.scenario_from_dict(doc)
+    ctrl = BoatController(sc.boat(2), sc.formation, 0.0)
+    before = list(sc.formation.schedule)
+    with pytest.raises(ValueError, match=r"schedule\[1\]\.assign.*separation 6 m"):
+        ctrl.command({"shape": "near", "at": 5.0, "over": 20.0, "assign": "auto", "epoch": 1})
+    assert sc.formation.schedule == before and sc.formation.eras() == []
+    with pytest.raises(SchemaViolation) as info:
+        parse_formation_command({"shape": "near", "at": 5.0, "assign": "sometimes", "epoch": 1})
+    assert info.value.field == "assign"
+
+
+# ---- the tree after the change ---------------------------------------------------------------------------
+
+def test_column_swap_turns_the_neighbour_order_round():
+    """Nobody moves; boat 3 takes role 2 (l-psi to the leader) and boat 2 role 3 (l-psi to boat 3): the order
+    of the roles flown is 1, 3, 2 from t = 10 on, the failsafe watches the new neighbour, and the simulator
+    (which ticks boats in that order) flies it with no failsafe and converges."""
+    sc = config.scenario_from_dict(column_swap())
+    f = sc.formation
+    (era,) = f.eras()
+    assert era.takes == {2: 3, 3: 2} and era.assignment.total == pytest.approx(0.0, abs=QUANTUM_SUM)
+    assert f.member(2, 10.0).neighbours == (3,) and f.member(3, 10.0).neighbours == (1,)
+    assert f.member(2, 9.99).neighbours == (1,) and f.tree(10.0).order == [1, 3, 2]
+    ctrl = BoatController(sc.boat(2), f, 0.0)
+    ctrl._take_role(10.0)
+    assert ctrl.failsafe.neighbours == (3,) and ctrl.boat.neighbours == (3,) and ctrl.boat.id == 2
+    result = simulate(sc)
+    assert set(result.boats[2].modes) == {"none"} and set(result.boats[3].modes) == {"none"}
+    ok, lines = check(sc)
+    assert ok, lines
+
+
+def test_seed_rectangle_to_triangle_assigned_tree_is_valid():
+    """The seed's Sec. 4.3 change with assign auto: the tree after it is a DAG, and every l-l boat in it stays on
+    its side and at least ASSIGN_SIN_CHANGE from collinear with its new neighbours along the whole change (or
+    was turned into l-psi to the leader); the desired values at the end of the change are the new shape's."""
+    doc = yaml.safe_load(SEED_43A.read_text())
+    doc["schedule"][1]["assign"] = "auto"
+    sc = config.scenario_from_dict(doc)
+    (era,) = sc.formation.eras()
+    members = era.tree.members
+    topological_order(members)
+    for i, m in members.items():
+        if m.law != "ll":
+            continue
+        for s in np.linspace(0.0, 1.0, 101):
+            def at(j, d=0.0):
+                return (era.old[j][0] + s * (era.new[j][0] - era.old[j][0]) + d,
+                        era.old[j][1] + s * (era.new[j][1] - era.old[j][1]))
+            v = ll_sin(at(i, m.d), at(m.neighbours[0]), at(m.neighbours[1]))
+            assert v * (1 if m.side == "left" else -1) >= ASSIGN_SIN_CHANGE - 0.02, (i, s, v)
+    c = sc.formation.schedule[1]
+    end = c.at + c.over
+    for i in members:
+        if members[i].law in ("lpsi", "ll"):
+            got = sc.formation.desired(i, end + 1.0)
+            want = era.tree.desired(i, end + 1.0)
+            assert got == want
+
+
+# ---- the fleet file's errors ---------------------------------------------------------------------------
+
+def expect(doc, field, *fragments):
+    with pytest.raises(config.ConfigError) as info:
+        config.scenario_from_dict(doc, "assign.yaml")
+    err = info.value
+    assert err.field == field, (err.field, err.message)
+    for fragment in fragments:
+        assert fragment in err.message, (fragment, err.message)
+
+
+def test_fleet_file_errors_name_the_field():
+    doc = wing_swap()
+    doc["schedule"][1]["assign"] = "sometimes"
+    expect(doc, "schedule[1].assign")
+    doc = wing_swap()
+    doc["schedule"][0]["assign"] = "auto"
+    expect(doc, "schedule[0].assign", "starting shape")
+    doc = wing_swap()
+    doc["schedule"][1]["profile"] = "values"
+    expect(doc, "schedule[1].profile", "assign: auto")
+    doc = wing_swap(separation=6.0)
+    doc["shapes"]["abreast"] = {2: {"slot": [0, 2.5]}, 3: {"slot": [0, -2.5]}}
+    expect(doc, "schedule[1].assign", "separation 6 m")
