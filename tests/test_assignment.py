@@ -148,6 +148,9 @@ def test_assignment_is_deterministic_and_keeps_roles_among_equals():
     new = {2: (0.0, 1.0), 3: (0.0, -1.0)}
     assert optimal_assignment(old, new).takes == {2: 2, 3: 3}
     assert optimal_assignment(dict(reversed(old.items())), dict(reversed(new.items()))).takes == {2: 2, 3: 3}
+    # on one line: boat 3 already in its place, boat 2 moving 2 m past it; handing boat 3's place to boat 2 and
+    # boat 3 on is as short (1 + 1 m): the roles are kept (the solver alone would swap them)
+    assert optimal_assignment({2: (-1.0, -1.0), 3: (-1.0, 0.0)}, {2: (-1.0, 1.0), 3: (-1.0, 0.0)}).takes == {2: 2, 3: 3}
     rng = random.Random(3)
     old = {k: (rng.uniform(-30, 30), rng.uniform(-30, 30)) for k in range(2, 32)}
     new = {k: (rng.uniform(-30, 30), rng.uniform(-30, 30)) for k in range(2, 32)}
@@ -291,6 +294,8 @@ def test_seed_rectangle_to_triangle_assigned_tree_is_valid():
                         era.old[j][1] + s * (era.new[j][1] - era.old[j][1]))
             v = ll_sin(at(i, m.d), at(m.neighbours[0]), at(m.neighbours[1]))
             assert v * (1 if m.side == "left" else -1) >= ASSIGN_SIN_CHANGE - 0.02, (i, s, v)
+    ok, lines = check(sc)   # judged in the roles flown at the end (the file's would put 5 and 6 on the mirror side)
+    assert ok, lines
     c = sc.formation.schedule[1]
     end = c.at + c.over
     for i in members:
