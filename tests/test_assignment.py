@@ -127,6 +127,80 @@ def test_assignment_is_the_brute_force_optimum_and_never_crosses():
             assert crossing_pairs(start, end) == []
 
 
+def feasible_brute_force(old: dict, new: dict, roots: dict, sep: float) -> float:
+    """The least total travel over the permutations whose simultaneous straight moves neither cross nor bring
+    two centres (leaders included) closer than ``sep``; inf if none."""
+    boats = sorted(old)
+    a, r = np.array([old[i] for i in boats]), np.array([roots[i] for i in sorted(roots)]).reshape(-1, 2)
+    best = math.inf
+    for perm in itertools.permutations(sorted(new)):
+        goal = np.array([new[j] for j in perm])
+        total = float(np.hypot(*(goal - a).T).sum())
+        if total >= best or crossing_pairs(a, goal):
+            continue
+        if closest_pass(np.vstack([a, r]), np.vstack([goal, r]))[0] >= sep:
+            best = total
+    return best
+
+
+def test_search_finds_the_least_travel_that_keeps_the_separation():
+    """When the least-travel assignment passes too close, the search returns the least total travel among the
+    assignments with no crossing and no close pass: brute force over all permutations agrees (n = 5)."""
+    rng = random.Random(7)
+    searched = 0
+    for _ in range(60):
+        old = {k: (rng.uniform(-12, 12), rng.uniform(-12, 12)) for k in range(2, 7)}
+        new = {k: (rng.uniform(-12, 12), rng.uniform(-12, 12)) for k in range(2, 7)}
+        roots = {1: (0.0, 0.0)}
+        sep = 1.5
+        best = feasible_brute_force(old, new, roots, sep)
+        try:
+            a = optimal_assignment(old, new, roots, sep)
+        except AssignmentError:
+            a = None
+        if a is None or a.cost != "travel":   # the search gave up or found none: brute force finds none either
+            assert best == math.inf or a is not None, (old, new)
+            continue
+        assert a.total == pytest.approx(best, abs=QUANTUM_SUM), (old, new)
+        assert a.closest >= sep and a.crossings == 0
+        searched += a.searched > 0
+    assert searched >= 5   # the cases where the optimum itself was refused are the point of this test
+
+
+def test_squared_cost_keeps_followers_apart_by_the_capt_bound():
+    """The squared cost's optimum (CAPT): no two followers moving at once on straight lines come closer than
+    1/sqrt(2) of the smaller of their gaps at the two ends, whatever the places (Turpin et al. 2014)."""
+    rng = random.Random(5)
+    for _ in range(200):
+        n = rng.randint(2, 9)
+        old = {k: (rng.uniform(-15, 15), rng.uniform(-15, 15)) for k in range(n)}
+        new = {k: (rng.uniform(-15, 15), rng.uniform(-15, 15)) for k in range(n)}
+        a = np.array([old[k] for k in range(n)])
+        b = np.array([new[k] for k in range(n)])
+        cost = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1]) ** 2
+        from scipy.optimize import linear_sum_assignment
+        rows, cols = linear_sum_assignment(cost)
+        goal = b[cols[np.argsort(rows)]]
+        for i, k in itertools.combinations(range(n), 2):
+            gap = closest_pass(a[[i, k]], goal[[i, k]])[0]
+            bound = min(math.dist(a[i], a[k]), math.dist(goal[i], goal[k])) / math.sqrt(2)
+            assert gap >= bound - 1e-9, (gap, bound)
+
+
+def test_vee_folding_into_a_diamond_takes_the_squared_cost():
+    """19 followers from a vee into a diamond at 5 m: boats of one arm pass each other too close on their
+    least-travel moves, and no assignment within the search avoids it without a crossing; the squared cost's
+    (CAPT) keeps every pair at least 5 / sqrt 2 m apart, above the 2 m separation, its crossings reported."""
+    from usvctl.core.templates import template_slots
+    vee = template_slots({"kind": "vee", "spacing": S}, 19)
+    diamond = template_slots({"kind": "diamond", "spacing": S}, 19)
+    old = {k + 2: p for k, p in enumerate(vee)}
+    new = {k + 2: p for k, p in enumerate(diamond)}
+    a = optimal_assignment(old, new, {1: (0.0, 0.0)}, 2.0)
+    assert a.cost == "squared" and a.crossings > 0
+    assert a.closest >= S / math.sqrt(2) - 1e-9
+
+
 def test_crossing_and_closest_pass_of_hand_made_moves():
     # two boats swapping through the middle: the paths cross, and they meet at s = 1/2
     a, b = np.array([[0.0, 5.0], [0.0, -5.0]]), np.array([[-5.0, -5.0], [-5.0, 5.0]])
