@@ -12,6 +12,8 @@ from __future__ import annotations
 import itertools
 import math
 import random
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +29,8 @@ from usvctl.core.formation import ASSIGN_SIN_CHANGE, ll_sin, topological_order
 from usvctl.offline.check import check
 from usvctl.offline.sim import simulate
 
-SEED_43A = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "seed-4.3a-rect-to-triangle.yaml"
+ROOT = Path(__file__).resolve().parents[1]
+SEED_43A = ROOT / "config" / "scenarios" / "seed-4.3a-rect-to-triangle.yaml"
 S = 5.0            # spacing of the test shapes [m]
 QUANTUM_SUM = 1e-5  # the assignment's integer costs are micrometres: n boats lose at most n micrometres
 
@@ -403,3 +406,36 @@ def test_fleet_file_errors_name_the_field():
     doc = wing_swap(separation=6.0)
     doc["shapes"]["abreast"] = {2: {"slot": [0, 2.5]}, 3: {"slot": [0, -2.5]}}
     expect(doc, "schedule[1].assign", "separation 6 m")
+
+
+# ---- the command line --------------------------------------------------------------------------------
+
+def usvctl(*argv, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "usvctl", *map(str, argv)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_formation_show_prints_the_assignment(tmp_path):
+    fleet = tmp_path / "wing-swap.yaml"
+    fleet.write_text(yaml.safe_dump(wing_swap("auto")))
+    p = usvctl("formation", "--fleet", fleet, "show", "--local")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "assign auto at t = 10.0 s: total travel 10.00 m" in p.stdout, p.stdout
+    assert "boat   2 takes boat 3's place: lpsi 1" in p.stdout and "boat   3 takes boat 2's place: lpsi 1" in p.stdout
+
+
+def test_formation_set_assign_auto_refused_sends_nothing(tmp_path):
+    """``formation set near --assign auto`` on a fleet whose separation (6 m) no assignment keeps: the tool works
+    the assignment out as the daemons would (here from the file's schedule: no daemon answers on this isolated
+    bus), says why and exits 1, publishing nothing; a bad --assign is a usage error."""
+    doc = wing_swap("keep", separation=6.0)
+    doc["schedule"] = doc["schedule"][:1]
+    doc["shapes"]["near"] = {2: {"slot": [-S, 2.5]}, 3: {"slot": [-S, -2.5]}}
+    fleet = tmp_path / "wide-separation.yaml"
+    fleet.write_text(yaml.safe_dump(doc))
+    p = usvctl("formation", "--fleet", fleet, "--start", "1000", "set", "near", "--at", "5", "--assign", "auto")
+    assert p.returncode == 1, p.stdout + p.stderr
+    assert "refused, nothing sent" in p.stdout and "separation 6 m" in p.stdout, p.stdout
+    assert "Traceback" not in p.stderr and "formation near at" not in p.stdout
+    p = usvctl("formation", "--fleet", fleet, "set", "near", "--assign", "sideways")
+    assert p.returncode == 2 and "--assign" in p.stderr

@@ -105,6 +105,9 @@ def _parser() -> argparse.ArgumentParser:
     fset.add_argument("--over", default="auto", type=_over,
                       help="transition time [s] or 'auto' (default: from the leader's speed)")
     fset.add_argument("--profile", default="slots", choices=("slots", "values", "step"), help="transition profile")
+    fset.add_argument("--assign", default="keep", choices=("keep", "auto"),
+                      help="keep: every boat keeps its role (default); auto: usvctl chooses which boat takes which "
+                           "place (least total travel, no crossing, the fleet's separation kept; refused otherwise)")
     fshow = form_sub.add_parser("show", help="print the fleet file's shapes (slots and numbers) and each daemon's "
                                              "formation schedule")
     fshow.add_argument("--local", action="store_true", help="only the fleet file's shapes: ask no daemon")
@@ -496,7 +499,7 @@ def cmd_formation(args) -> int:
     scenario = load_scenario(args.fleet)
     if args.formation_command == "show":
         return formation_cmd.show(scenario, args.local, args.shape)
-    return formation_cmd.set_shape(scenario, args.shape, args.at, args.over, args.profile, args.start)
+    return formation_cmd.set_shape(scenario, args.shape, args.at, args.over, args.profile, args.start, args.assign)
 
 
 def cmd_formation_plan(args) -> int:

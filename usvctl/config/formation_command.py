@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from usvctl.config.schema import FORMATION_COMMAND, validate
+from usvctl.core.formation import ShapeChange
 
 
 def parse_formation_command(doc: Any) -> dict:
@@ -21,3 +22,11 @@ def parse_formation_command(doc: Any) -> dict:
     over = doc.get("over", "auto")
     return {"shape": doc["shape"], "at": float(doc["at"]), "over": over if over == "auto" else float(over),
             "profile": doc.get("profile", "slots"), "assign": doc.get("assign", "keep"), "epoch": int(doc["epoch"])}
+
+
+def schedule_of(doc: dict, start: float) -> list[ShapeChange]:
+    """The schedule of a daemon's formation answer (``BoatController.formation_doc``, fleet times) in schedule
+    time (``start`` the fleet time of t = 0); an ``assign: auto`` entry stays one (its ``takes`` is what the
+    daemon found: the same as any other copy of the formation finds from the same schedule)."""
+    return sorted((ShapeChange(float(c["at"]) - start, str(c["shape"]), float(c["over"]), str(c["profile"]),
+                               str(c.get("assign", "keep"))) for c in doc["schedule"]), key=lambda c: c.at)

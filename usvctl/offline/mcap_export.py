@@ -110,9 +110,10 @@ def _slots(result, laws: dict, members: dict) -> np.ndarray:
     for n, b in enumerate(ids):
         if laws[b] in FOLLOWERS:
             for i in range(K):
-                poses = {j: tuple(states[i][ids.index(j)]) for j in members[b].neighbours if j in ids}
+                m = sc.formation.member(b, float(result.t[i]))   # the role flown then (assign: auto changes it)
+                poses = {j: tuple(states[i][ids.index(j)]) for j in m.neighbours if j in ids}
                 th = states[i][n][2]
-                slot = desired_centre(members[b], sc.formation, float(result.t[i]), th, poses) \
+                slot = desired_centre(m, sc.formation, float(result.t[i]), th, poses) \
                     if math.isfinite(th) else None
                 if slot is not None:
                     out[i, n] = slot

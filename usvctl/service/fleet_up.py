@@ -429,13 +429,12 @@ def _apply_fault(procs: Processes, record: FleetRecord, index: int, action: str,
 
 def _take_flown_schedule(sc: Scenario, answers: dict, start: float) -> None:
     """The schedule the daemons report (it includes `usvctl formation set` changes) replaces the file's."""
-    from usvctl.core.formation import ShapeChange
+    from usvctl.config.formation_command import schedule_of
 
     for doc in answers.values():
-        sc.formation.schedule = [ShapeChange(c["at"] - start, c["shape"], c["over"], c["profile"])
-                                 for c in doc["schedule"]]
-        sc.raw["schedule"] = [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile}
-                              for c in sc.formation.schedule]
+        sc.formation.schedule = schedule_of(doc, start)
+        sc.raw["schedule"] = [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile,
+                               **({"assign": "auto"} if c.assign == "auto" else {})} for c in sc.formation.schedule]
         return
 
 

@@ -1,8 +1,11 @@
 """``usvctl formation``: change the fleet's shape at a common fleet time, or ask the boats what they fly.
 
-``set SHAPE [--at T] [--over S]`` publishes ``{"shape", "at", "over", "profile", "epoch"}`` on
-``usv/<fleet>/formation``; every daemon applies the same smooth transition from fleet time ``start + T``
-(default: 3 s from now on the fleet's clock, read from the daemons' statuses). ``show`` queries each
+``set SHAPE [--at T] [--over S] [--assign auto]`` publishes ``{"shape", "at", "over", "profile", "assign",
+"epoch"}`` on ``usv/<fleet>/formation``; every daemon applies the same smooth transition from fleet time
+``start + T`` (default: 3 s from now on the fleet's clock, read from the daemons' statuses). With ``--assign
+auto`` usvctl chooses which boat takes which place (``core.assignment``): the tool first works the
+assignment out on the schedule the daemons report, as each daemon will, prints it, and refuses (publishing
+nothing) when no assignment keeps the fleet's separation. ``show`` queries each
 daemon's ``usv/<fleet>/<boat>/formation`` and prints its schedule, after the fleet file's shapes in both
 forms (each boat's slot and its law's numbers, ``shape_lines``; ``--local`` prints only those). The tool joins the fleet's Zenoh
 network as a peer connecting to every boat's listen endpoint (or through the fleet's router).
@@ -10,6 +13,7 @@ network as a peer connecting to every boat's listen endpoint (or through the fle
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import time
@@ -18,6 +22,8 @@ from dataclasses import replace
 from usvctl.adapters.zenoh_bus import FleetLink
 from usvctl.config import ConfigError, Scenario, deploy
 from usvctl.config.bus import BusConfig
+from usvctl.config.formation_command import schedule_of
+from usvctl.core.formation import LAWS_ROOT, Formation
 
 LEAD_S = 3.0          # default: the change starts this long after the fleet's "now"
 LISTEN_S = 2.5        # how long to listen for statuses to learn the fleet's clock and epoch
@@ -34,8 +40,9 @@ def ground_config(sc: Scenario) -> BusConfig:
     return replace(base, mode="client" if base.mode == "client" else "peer", listen=(), connect=connect)
 
 
-def _fleet_clock(link: FleetLink) -> tuple[float | None, int]:
-    """(latest fleet time any daemon reported, highest formation epoch seen) after listening a moment."""
+def _fleet_clock(link: FleetLink) -> tuple[float | None, int, dict | None]:
+    """(latest fleet time any daemon reported, highest formation epoch seen, the formation answer of that epoch)
+    after listening a moment."""
     link.watch_statuses()
     latest = None
     deadline = time.monotonic() + LISTEN_S
@@ -45,21 +52,43 @@ def _fleet_clock(link: FleetLink) -> tuple[float | None, int]:
             t = doc.get("time")
             if isinstance(t, (int, float)) and (latest is None or t > latest):
                 latest = float(t)
-    epoch = 0
+    epoch, newest = 0, None
     try:
         for doc in link.query_formation(timeout=2.0).values():
-            epoch = max(epoch, int(doc.get("epoch", 0)))
-    except (OSError, ValueError, TypeError):
+            if newest is None or int(doc.get("epoch", 0)) > epoch:
+                epoch, newest = int(doc.get("epoch", 0)), doc
+    except (OSError, ValueError, TypeError, KeyError):
         pass
-    return latest, epoch
+    return latest, epoch, newest
 
 
-def set_shape(sc: Scenario, shape: str, at: float | None, over, profile: str, start: float | None) -> int:
+def assignment_lines(f: Formation, at: float) -> list[str]:
+    """What the ``assign: auto`` change at schedule time ``at`` does: each boat's new place (whose role, its law
+    and neighbours), the total and longest travel and the closest pass; [] when that change keeps the roles."""
+    era = next((e for e in f.eras() if e.at == at), None)
+    if era is None:
+        return []
+    a = era.assignment
+    lines = [f"assign auto at t = {at:.1f} s: total travel {a.total:.2f} m, longest {a.longest:.2f} m, closest pass "
+             f"{a.closest:.2f} m" + (f" (boats {a.closest_pair[0]} and {a.closest_pair[1]} at s = {a.closest_s:.2f})"
+                                     if a.closest_pair else "") + f", cost {a.cost}"]
+    for boat in sorted(era.takes):
+        m = era.tree.members[boat]
+        role = era.takes[boat]
+        lines.append(f"  boat {boat:>3} takes {'its own place' if role == boat else f'boat {role}' + chr(39) + 's place'}"
+                     f": {m.law} {','.join(map(str, m.neighbours))}" + (f" side {m.side}" if m.side else "")
+                     + (" (l-l too near collinear during the change: l-psi to the leader)" if boat in era.repaired
+                        else "") + f", {math.dist(era.old[boat], era.new[boat]):.2f} m")
+    return lines
+
+
+def set_shape(sc: Scenario, shape: str, at: float | None, over, profile: str, start: float | None,
+              assign: str = "keep") -> int:
     if shape not in sc.formation.shapes:
         raise ConfigError(sc.source, "shapes", f"no shape {shape!r} (shapes are {sorted(sc.formation.shapes)})")
     t0 = deploy.start_time(sc, start)
     with FleetLink(ground_config(sc)) as link:
-        now, epoch = _fleet_clock(link)
+        now, epoch, flown = _fleet_clock(link)
         if at is None:
             if now is None:
                 print("usvctl formation: no daemon answered: give --at (seconds after the fleet's start)")
@@ -67,9 +96,22 @@ def set_shape(sc: Scenario, shape: str, at: float | None, over, profile: str, st
             when = now + LEAD_S
         else:
             when = t0 + at
-        cmd = link.publish_formation({"shape": shape, "at": when, "over": over, "profile": profile,
+        if assign == "auto":   # what every daemon will work out, from the schedule they fly
+            f = copy.deepcopy(sc.formation)
+            if flown is not None:
+                f.schedule = schedule_of(flown, float(flown.get("start", t0)))
+            leader = next(i for i in f.order if f.members[i].law in LAWS_ROOT)
+            try:
+                change = f.command(shape, when - t0, over, profile, f.trajectories[leader], "auto")
+            except ValueError as exc:
+                print(f"usvctl formation: refused, nothing sent: {exc}")
+                return 1
+            for line in assignment_lines(f, change.at):
+                print(line)
+        cmd = link.publish_formation({"shape": shape, "at": when, "over": over, "profile": profile, "assign": assign,
                                       "epoch": (epoch + 1) % 65536})
-    print(f"formation {shape} at t = {when - t0:.1f} s (fleet time {when:.3f}), over {over}, epoch {cmd['epoch']}")
+    print(f"formation {shape} at t = {when - t0:.1f} s (fleet time {when:.3f}), over {over}, "
+          f"assign {assign}, epoch {cmd['epoch']}")
     return 0
 
 
@@ -105,6 +147,9 @@ def shape_lines(sc: Scenario, only: str | None = None) -> list[str]:
 def show(sc: Scenario, local: bool = False, only: str | None = None) -> int:
     for line in shape_lines(sc, only):
         print(line)
+    for c in sc.formation.schedule:   # the file's assigned changes
+        for line in assignment_lines(sc.formation, c.at):
+            print(line)
     if local:
         return 0
     print("the daemons' schedules:")

@@ -101,7 +101,8 @@ class FleetPicture:
         if best is None or not best.get("schedule"):
             return
         try:
-            sched = [ShapeChange(float(c["at"]) - self.start, str(c["shape"]), float(c["over"]), str(c["profile"]))
+            sched = [ShapeChange(float(c["at"]) - self.start, str(c["shape"]), float(c["over"]), str(c["profile"]),
+                                 str(c.get("assign", "keep")))
                      for c in best["schedule"] if c["shape"] in self.formation.shapes]
         except (KeyError, TypeError, ValueError):
             return
@@ -139,7 +140,7 @@ class FleetPicture:
                 self._change(wall, b, "seen", st, lambda: f"boat {b}: lost on the bus (no state for "
                              f"{age:.1f} s or its token gone)" if st == LOST and age is not None else
                              (f"boat {b}: lost on the bus" if st == LOST else None))
-            m = self.formation.members[b]
+            m = self.formation.member(b, t) if math.isfinite(t) else self.formation.members[b]   # its role now
             wall_doc = self.statuses.get(b)
             doc = wall_doc[1] if wall_doc else None
             recent = wall_doc is not None and wall - wall_doc[0] <= self.status_recent_s
@@ -161,7 +162,7 @@ class FleetPicture:
                 links.append({"from": b, "to": j, "status": worst,
                               "age": reported.get("age") if isinstance(reported, dict) else None})
         return {"type": "snapshot", "time": self.now, "t": t, "epoch": self.epoch,
-                "schedule": [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile}
+                "schedule": [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile, "assign": c.assign}
                              for c in self.formation.schedule],
                 "boats": boats, "links": links,
                 "alerts": [{"id": a.id, "boat": a.boat, "kind": a.kind, "text": a.text} for a in self.alerts]}

@@ -54,9 +54,9 @@ def load_run(run_dir: Path) -> dict:
     formation, members = sc.formation, sc.formation.members
     for b in ids:
         gx, gy = np.full(len(t), np.nan), np.full(len(t), np.nan)
-        m = members[b]
-        if m.law in ("lpsi", "ll"):
+        if members[b].law in ("lpsi", "ll"):
             for k in range(len(t)):
+                m = formation.member(b, float(t[k]))   # the role flown then (assign: auto changes it)
                 poses = {j: (boats[j]["x"][k], boats[j]["y"][k], boats[j]["theta"][k]) for j in m.neighbours}
                 g = desired_centre(m, formation, float(t[k]), float(boats[b]["theta"][k]), poses)
                 if g is not None:
@@ -64,8 +64,8 @@ def load_run(run_dir: Path) -> dict:
         boats[b]["gx"], boats[b]["gy"] = gx, gy
     info = fleet_info(sc, "replay")
     info["run"] = {"dir": str(run_dir), "t": _list(t), "step_rows": step,
-                   "schedule": [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile}
-                                for c in formation.schedule],
+                   "schedule": [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile,
+                                 "assign": c.assign} for c in formation.schedule],
                    "boats": {str(b): {k: _list(v) for k, v in cols.items()} for b, cols in boats.items()},
                    "metrics": {str(b): {k: m.get(k) for k in ("law", "final_errors", "settling_time_s", "diverged",
                                                               "max_abs_F", "max_abs_T")}
