@@ -115,8 +115,9 @@ def _outputs(sc: Scenario, b, row: np.ndarray, index: dict, t: float):
         q = b.trajectory.at(t)
         return (px, py), (q.x, q.y)
     want = sc.formation.desired(b.id, t)
-    nbs = [row[index[j]] for j in b.neighbours]
-    if b.law == "lpsi":
+    m = sc.formation.member(b.id, t)   # the role flown at t (an assign: auto change gives another)
+    nbs = [row[index[j]] for j in m.neighbours]
+    if m.law == "lpsi":
         nx, ny, nth = nbs[0][:3]
         l = math.hypot(px - nx, py - ny)
         return (l, wrap_pi(math.atan2(py - ny, px - nx) - nth)), (want[0].value, want[1].value)
