@@ -211,6 +211,53 @@ def test_formation_change_published_during_the_run(tmp_path):
     assert processes_mentioning(str(out)) == []
 
 
+@pytest.mark.timeout(1200)
+def test_formation_set_assign_auto_during_the_run(tmp_path):
+    """``formation set triangle --assign auto`` at t = 20 s to a fleet holding the rectangle: the tool prints the
+    assignment, every daemon finds the same one on its own copy and flies it (boats 3 and 6 swap places: 6 takes
+    3's l-l to 1 and 2, 3 takes 6's place on l-psi to the leader), and the fleet ends in the triangle."""
+    data = yaml.safe_load(FLEET.read_text())
+    data["schedule"] = [{"at": 0, "shape": "rectangle"}]
+    data["duration"] = 100
+    fleet = tmp_path / "hold-rectangle.yaml"
+    fleet.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    runner = subprocess.Popen([sys.executable, "-m", "usvctl", "fleet", "up", str(fleet), "--out", str(out),
+                               "--speedup", "3", "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        resolved = wait_fleet_running(runner, out)
+        p = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "set", "triangle",
+                            "--at", "20", "--assign", "auto"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=remaining())
+        assert p.returncode == 0, p.stdout + p.stderr
+        assert "boat   3 takes boat 6's place: lpsi 1" in p.stdout and "boat   6 takes boat 3's place: ll 1,2" in p.stdout
+        show = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "show"],
+                              cwd=ROOT, capture_output=True, text=True, timeout=remaining())
+        assert show.returncode == 0, show.stdout + show.stderr
+        takes = '"takes": {"2": 2, "3": 6, "4": 4, "5": 5, "6": 3}'
+        assert show.stdout.count(takes) == 5, show.stdout  # boats 2..6, the same assignment
+        stdout, _ = runner.communicate(timeout=remaining())
+    finally:
+        if runner.poll() is None:
+            runner.send_signal(signal.SIGINT)
+            runner.wait(60)
+    assert runner.returncode == 0, stdout
+    # judged in the roles flown (fleet up asked the daemons what they flew): every follower converged
+    errors = follower_errors(out)
+    for boat, (t, e) in errors.items():
+        assert last_seconds_rms(e, t, 5.0)[0] < 0.05, boat
+    sc = load_scenario(resolved)
+    header, table = read_trace(out / "trace.csv")
+    col = {n: k for k, n in enumerate(header)}
+    # boat 6 ends where boat 3 would have: its point p at the triangle's l13 from the virtual leader
+    tri = sc.formation.shapes["triangle"]
+    px = table[-1, col["x_6"]] + math.cos(table[-1, col["theta_6"]])
+    py = table[-1, col["y_6"]] + math.sin(table[-1, col["theta_6"]])
+    assert abs(math.hypot(px - table[-1, col["x_1"]], py - table[-1, col["y_1"]]) - tri[3]["l"][0]) < 0.05
+    assert processes_mentioning(str(out)) == []
+
+
 def test_sigint_stops_the_fleet_and_leaves_no_process(tmp_path):
     out = tmp_path / "interrupted"
     runner = subprocess.Popen([sys.executable, "-m", "usvctl", "fleet", "up", str(FLEET), "--out", str(out),
