@@ -352,6 +352,22 @@ def test_column_swap_turns_the_neighbour_order_round():
     assert ok, lines
 
 
+def test_column_swap_safety_layer_gives_way_in_the_new_order():
+    """Each pair of hulls has one boat that gives way, the later in the order of the roles flown (followers give
+    way to whom they follow): after the swap boat 2 follows boat 3, so boat 3 stands on and boat 2 gives way."""
+    from usvctl.config.deploy import safety_filter
+    doc = column_swap()
+    doc["safety"] = {"enabled": True}
+    sc = config.scenario_from_dict(doc)
+    ctrls = {i: BoatController(sc.boat(i), sc.formation, 0.0, safety=safety_filter(sc, i)) for i in (2, 3)}
+    for c in ctrls.values():
+        c._take_role(5.0)
+    assert ctrls[2].safety.stands_on == {3} and ctrls[3].safety.stands_on == frozenset()
+    for c in ctrls.values():
+        c._take_role(10.0)
+    assert ctrls[2].safety.stands_on == frozenset() and ctrls[3].safety.stands_on == {2}
+
+
 def test_seed_rectangle_to_triangle_assigned_tree_is_valid():
     """The seed's Sec. 4.3 change with assign auto: the tree after it is a DAG, and every l-l boat in it stays on
     its side and at least ASSIGN_SIN_CHANGE from collinear with its new neighbours along the whole change (or

@@ -250,6 +250,7 @@ class BoatController:
         self._rudder = isinstance(self.mixer, PropellerRudder)
         self.failsafe = Failsafe(tuple(boat.neighbours), neighbour_timeout_s)
         self.safety = None if self.virtual else safety
+        self._stands_on = safety.stands_on if safety is not None else frozenset()   # the file's roles' (deploy)
         self.reattach = reattach and boat.law in ("lpsi", "ll")
         self.attachment: Attachment | None = None
         self._flown_own = False   # re-attachment: have all its own neighbours been usable once (no blend before)
@@ -297,11 +298,17 @@ class BoatController:
         """The role the formation gives the boat at schedule time t (``Formation.member``: from an ``assign:
         auto`` change on, its assigned role's law, neighbours and side). On a new role the failsafe watches the
         new neighbours (how long one has been silent carried over), and what belonged to the old ones (a
-        re-attachment, the mirror side's memory) is dropped."""
+        re-attachment, the mirror side's memory) is dropped; on new roles the safety layer's pairs are given way
+        by the later boat in their order (``usvctl.core.safety``: followers give way to whom they follow), which
+        every boat works out alike."""
         tree = self.formation.tree(t)
         if tree is self._tree:
             return
         self._tree, self._slot_side = tree, {}
+        if self.safety is not None:   # who gives way: the later of each pair in the order of the roles flown
+            order = tree.order
+            self.safety.stands_on = self._stands_on if tree is self.formation else \
+                frozenset(order[order.index(self._config.id) + 1:])
         m, b = tree.members[self._config.id], self.boat
         if (m.law, tuple(m.neighbours), m.side) == (b.law, tuple(b.neighbours), b.side):
             return

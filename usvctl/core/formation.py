@@ -270,6 +270,8 @@ class Formation:
             change = replace(change, over=auto_over(self.tree(at), self.active(at)[1].shape, shape, leader, at, move))
             schedule = sorted(earlier + [change], key=lambda c: c.at)
         self.schedule = schedule
+        # the eras depend on the entries' times, shapes and assignments, not on over: no need to compute them again
+        self._eras, self._eras_key, self._eras_for = eras, tuple((c.at, c.shape, c.assign) for c in schedule), None
         return change
 
     # ---- assigning the places at a change (``assign: auto``) -----------------------------------------------
@@ -307,7 +309,8 @@ class Formation:
         """The eras of a schedule (``FormationError`` naming the entry when an assignment cannot be flown).
 
         At each ``assign: auto`` entry k the followers' centres in the shape of entry k - 1 (under the roles
-        then in force) are assigned to the places of the new shape's roles (``assignment.optimal_assignment``:
+        then in force; where they are once that change is over: a command given during a change starts from
+        there, as a kept change starts from the previous shape) are assigned to the places of the new shape's roles (``assignment.optimal_assignment``:
         least total travel, no crossing, no pair closer than ``separation``). Each boat then flies its role:
         the role's law and side, to the boats that now hold its role's neighbours (the file's tree, relabelled
         through the permutation, valid in every shape as the file's is), except an l-l role whose point would
@@ -354,8 +357,11 @@ class Formation:
                 for i in order:
                     if members[i].law in LAWS_FOLLOWER:
                         com[i] = self._slots[name][result.takes[i]]
-                        values[i], side = values_from_place(members[i], com[i], com,
-                                                            f"{where}.assign (shape {name}, boat {i})")
+                        try:
+                            values[i], side = values_from_place(members[i], com[i], com, f"{where}.assign")
+                        except FormationError as exc:
+                            raise FormationError(exc.field, f"shape {name}, boat {i} in boat {result.takes[i]}'s "
+                                                            f"role: {exc.message}") from None
                         if side is not None and side != members[i].side:
                             raise FormationError(f"{where}.assign", f"shape {name}: boat {i} in boat "
                                                                     f"{result.takes[i]}'s role would sit on the mirror "
