@@ -16,12 +16,15 @@ from usvctl.core.formation import ShapeChange
 
 
 def parse_formation_command(doc: Any) -> dict:
-    """The normalised command (defaults filled, numbers as float, epoch as int); ``SchemaViolation``
-    (a ``ValueError``) naming the field otherwise, unknown keys included."""
+    """The normalised command (defaults filled, numbers as float, epoch as int; ``assign`` only when auto);
+    ``SchemaViolation`` (a ``ValueError``) naming the field otherwise, unknown keys included."""
     validate(doc, FORMATION_COMMAND)
     over = doc.get("over", "auto")
-    return {"shape": doc["shape"], "at": float(doc["at"]), "over": over if over == "auto" else float(over),
-            "profile": doc.get("profile", "slots"), "assign": doc.get("assign", "keep"), "epoch": int(doc["epoch"])}
+    out = {"shape": doc["shape"], "at": float(doc["at"]), "over": over if over == "auto" else float(over),
+           "profile": doc.get("profile", "slots"), "epoch": int(doc["epoch"])}
+    if doc.get("assign", "keep") == "auto":   # keep is the default: a command keeping the roles stays as it was
+        out["assign"] = "auto"
+    return out
 
 
 def schedule_of(doc: dict, start: float) -> list[ShapeChange]:
