@@ -25,7 +25,8 @@ from usvctl.config.formation_command import parse_formation_command
 from usvctl.config.schema import SchemaViolation
 from usvctl.core.assignment import AssignmentError, closest_pass, crossing_pairs, optimal_assignment
 from usvctl.core.controller import BoatController
-from usvctl.core.formation import ASSIGN_SIN_CHANGE, ll_sin, topological_order
+from usvctl.core.formation import (ASSIGN_SIN_CHANGE, AUTO_OVER_FACTOR, AUTO_OVER_MIN, effective_speed, ll_sin,
+                                   topological_order)
 from usvctl.offline.check import check
 from usvctl.offline.sim import simulate
 
@@ -389,13 +390,28 @@ def test_seed_rectangle_to_triangle_assigned_tree_is_valid():
             assert v * (1 if m.side == "left" else -1) >= ASSIGN_SIN_CHANGE - 0.02, (i, s, v)
     ok, lines = check(sc)   # judged in the roles flown at the end (the file's would put 5 and 6 on the mirror side)
     assert ok, lines
+    # over: auto from the assignment's longest straight path (not the kept arcs'), at the leader's speed then
     c = sc.formation.schedule[1]
+    speed = effective_speed(sc.formation.trajectories[1].at(c.at), sc.formation.drift)
+    assert c.over == pytest.approx(max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * era.assignment.longest / speed), rel=1e-12)
+    assert c.over != pytest.approx(max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * sc.formation.transition_path_length(
+        "rectangle", "triangle") / speed), rel=1e-3)
+    # after the change each boat is asked for its role's numbers of the triangle (same geometry, same d = 1 m);
+    # the repaired boat for the distance and bearing of its role's place from the leader
     end = c.at + c.over
-    for i in members:
-        if members[i].law in ("lpsi", "ll"):
-            got = sc.formation.desired(i, end + 1.0)
-            want = era.tree.desired(i, end + 1.0)
-            assert got == want
+    tri = sc.formation.slots("triangle")
+    for i, m in members.items():
+        if m.law not in ("lpsi", "ll"):
+            continue
+        got = sc.formation.desired(i, end + 1.0)
+        if i in era.repaired:
+            place, lead = tri[era.takes[i]], tri[m.neighbours[0]]
+            want = (math.dist((place[0] + m.d, place[1]), lead),
+                    math.atan2(place[1] - lead[1], place[0] + m.d - lead[0]))
+        else:
+            v = sc.formation.shapes["triangle"][era.takes[i]]
+            want = (v["l"], v["psi"]) if m.law == "lpsi" else v["l"]
+        assert (got[0].value, got[1].value) == pytest.approx(want, abs=1e-9), (i, got, want)
 
 
 # ---- the fleet file's errors ---------------------------------------------------------------------------

@@ -17,6 +17,11 @@ A shape change at time ``at`` over ``over`` seconds is one of three profiles:
   keeps the desired values of all boats consistent with one geometry at every instant: an l-l boat
   is never asked for two distances that no point satisfies. How long ``over`` must be is a
   zero-dynamics question: see ``usvctl check``.
+
+A change with ``assign: auto`` also chooses which boat takes which place (``usvctl.core.assignment``: least
+total travel, no crossing, the separation kept) and from its ``at`` on every boat flies the role of the place
+it took (``Era``, ``Formation.tree`` / ``member``); its places move on straight lines with the same smoothstep,
+the desired values computed from them relative to the new neighbours.
 """
 
 from __future__ import annotations
