@@ -471,3 +471,43 @@ def test_formation_set_assign_auto_refused_sends_nothing(tmp_path):
     assert "Traceback" not in p.stderr and "formation near at" not in p.stdout
     p = usvctl("formation", "--fleet", fleet, "set", "near", "--assign", "sideways")
     assert p.returncode == 2 and "--assign" in p.stderr
+
+
+def test_column_swap_lost_neighbour_reattaches_in_the_new_tree():
+    """Boat 3 (now role 2, l-psi to the leader) dies at t = 20 s, after the swap: boat 2 (role 3, l-psi to boat 3)
+    re-attaches to the lost boat's neighbour in the roles flown, the leader (in the file's tree boat 3's
+    neighbour is boat 2 itself), and follows it round its turn (a circle of 60 m at 1 m/s, 40 degrees after the
+    death) at its slot: its role's l = 4 m, psi = 180 deg (the place S = 5 m behind the leader's centre, p
+    d = 1 m ahead of its own), to the file's tolerances (what check calls converged)."""
+    doc = column_swap()
+    doc["duration"] = 60
+    doc["boats"][0]["trajectory"] = {"kind": "circle", "center": [0, 60], "radius": 60, "speed": 1.0, "phase_deg": -90}
+    doc["faults"] = [{"boat": 3, "at": 20.0, "kind": "killed"}]
+    sc = config.scenario_from_dict(doc)
+    assert sc.formation.member(3, 20.0).neighbours == (1,) and sc.formation.members[3].neighbours == (2,)
+    result = simulate(sc)
+    modes = result.boats[2].modes
+    late = result.t >= 25.0
+    assert {m for m, keep in zip(modes, late) if keep} == {"reattached"}
+    lead, me = result.states[-1, result.column(1)], result.states[-1, result.column(2)]
+    px, py = me[0] + math.cos(me[2]), me[1] + math.sin(me[2])          # p, d = 1 m ahead
+    l = math.hypot(px - lead[0], py - lead[1])
+    psi = math.remainder(math.atan2(py - lead[1], px - lead[0]) - lead[2], 2 * math.pi)
+    assert abs(l - 4.0) < sc.tolerance_l, l
+    assert abs(math.remainder(psi - math.pi, 2 * math.pi)) < sc.tolerance_angle, math.degrees(psi)
+
+
+def test_a_trace_is_judged_in_the_roles_flown(tmp_path):
+    """``fleet up``'s evaluation (``offline.evaluate``: errors recomputed from a trace of positions) measures each
+    follower's outputs to the neighbours of its role at each instant: the column swap's own sim, written as a
+    trace and read back, has every follower's errors within the file's tolerances at the end."""
+    from usvctl.offline.evaluate import evaluate_trace
+    from usvctl.offline.trace import write_trace
+    sc = config.scenario_from_dict(column_swap())
+    r = simulate(sc)
+    path = tmp_path / "trace.csv"
+    write_trace(path, r.ids, r.t, r.states, r.F, r.T)
+    again = evaluate_trace(sc, path)
+    for boat in (2, 3):
+        e = np.asarray(again.boats[boat].errors)[-1]
+        assert abs(e[0]) < sc.tolerance_l and abs(e[1]) < sc.tolerance_angle, (boat, e)
