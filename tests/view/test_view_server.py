@@ -197,6 +197,39 @@ def test_with_a_token_commands_without_it_are_refused_and_logged_and_hold_all_re
         boat.close()
 
 
+def test_set_shape_with_assign_auto_is_worked_out_then_sent(fleet_file):
+    """The page's assign select: a bad value is refused naming it; auto is worked out on the schedule the view
+    knows (as every daemon will) and the command reaches the boat with assign auto."""
+    sc = load_scenario(fleet_file)
+    boat = Bus(deploy.bus_config(sc, 2), 2, [1])
+    server, feed = _server(fleet_file, token=TOKEN, loopback_only=False)
+
+    async def run():
+        ts = await _serving(server)
+        try:
+            async with aiohttp.ClientSession() as http:
+                op = await http.ws_connect(ts.make_url("/ws").with_query(token=TOKEN))
+                await _next(op, "welcome")
+                results = []
+                for assign in ("sideways", "auto"):
+                    await op.send_str(json.dumps({"type": "set_shape", "shape": "triangle", "at": 100,
+                                                  "assign": assign}))
+                    results.append(await _next(op, "result"))
+                await op.close()
+                return results
+        finally:
+            await ts.close()
+    try:
+        bad, sent = asyncio.run(run())
+        assert not bad["ok"] and "assign" in bad["result"], bad
+        assert sent["ok"] and sent["sent"]["assign"] == "auto", sent
+        cmds = wait_for(lambda: boat.take_formation_commands(), "the shape change on boat 2's bus", 0.05)
+        assert cmds[0]["shape"] == "triangle" and cmds[0]["assign"] == "auto", cmds
+    finally:
+        feed.close()
+        boat.close()
+
+
 def test_a_websocket_from_another_site_is_refused(fleet_file):
     server, feed = _server(fleet_file)
 

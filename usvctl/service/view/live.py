@@ -8,6 +8,7 @@ its timeout): call it off the event loop.
 
 from __future__ import annotations
 
+import copy
 import time
 
 import zenoh
@@ -15,6 +16,7 @@ import zenoh
 from usvctl.adapters.zenoh_bus import EVENT_QUEUE, STATE_QUEUE, FleetLink
 from usvctl.config import Scenario
 from usvctl.core.bus_messages import alive_key, boat_of_key, state_key
+from usvctl.core.formation import LAWS_ROOT
 from usvctl.service.formation_cmd import LEAD_S, ground_config
 from usvctl.service.view.picture import FleetPicture
 
@@ -57,9 +59,11 @@ class LiveFeed:
         ``picture.on_formation`` on the loop's thread, the picture's only one)."""
         return self.link.query_formation(timeout=timeout)
 
-    def set_shape(self, shape: str, at: float | None, over, profile: str) -> dict:
+    def set_shape(self, shape: str, at: float | None, over, profile: str, assign: str = "keep") -> dict:
         """Publish the shape change ``usvctl formation set`` would: at schedule time ``at`` (default: LEAD_S
-        after the fleet's now), epoch one above the newest the daemons reported. ``ValueError`` if invalid."""
+        after the fleet's now), epoch one above the newest the daemons reported. ``ValueError`` if invalid, or
+        (``assign`` auto) if no assignment keeps the separation on the schedule the daemons reported: worked
+        out first on a copy, as each daemon will, and nothing is sent."""
         pic = self.picture
         if shape not in self.sc.formation.shapes:
             raise ValueError(f"no shape {shape!r} (shapes are {sorted(self.sc.formation.shapes)})")
@@ -69,8 +73,13 @@ class LiveFeed:
             when = pic.now + LEAD_S
         else:
             when = pic.start + float(at)
+        if assign == "auto":
+            f = copy.deepcopy(self.sc.formation)
+            f.schedule = list(pic.formation.schedule)   # the daemons' (``on_formation``); read once, not changed
+            leader = next(i for i in f.order if f.members[i].law in LAWS_ROOT)
+            f.command(shape, when - pic.start, over, profile, f.trajectories[leader], "auto")
         return self.link.publish_formation({"shape": shape, "at": when, "over": over, "profile": profile,
-                                            "epoch": (pic.epoch + 1) % 65536})
+                                            "assign": assign, "epoch": (pic.epoch + 1) % 65536})
 
     def hold_all(self, hold_id: int, origin: str) -> dict:
         return self.link.publish_hold_all(hold_id, origin)

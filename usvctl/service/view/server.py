@@ -370,17 +370,21 @@ class ViewServer:
             else:
                 over = cmd.get("over", "auto")
                 profile = cmd.get("profile", "slots")
+                assign = cmd.get("assign", "keep")
+                if assign not in ("keep", "auto"):
+                    raise ValueError(f"assign: keep or auto, not {str(assign)[:20]!r}")
                 at = cmd.get("at")
                 if at is not None and not (isinstance(at, (int, float)) and math.isfinite(at)):
                     raise ValueError("at: a number of seconds after the fleet's start, or null")
-                doc = await loop.run_in_executor(None, self.feed.set_shape, cmd.get("shape"), at, over, profile)
+                doc = await loop.run_in_executor(None, self.feed.set_shape, cmd.get("shape"), at, over, profile,
+                                                 assign)
         except (ValueError, TypeError) as exc:
             return self._logged(client, cmd, False, str(exc))
         return self._logged(client, cmd, True, "sent", doc)
 
     def _logged(self, client: Client, cmd: dict, ok: bool, result: str, sent: dict | None = None) -> dict:
         entry = {"wall": time.time(), "origin": client.origin, "command": {k: cmd.get(k) for k in
-                 ("type", "shape", "over", "profile", "at")}, "ok": ok, "result": result}
+                 ("type", "shape", "over", "profile", "assign", "at")}, "ok": ok, "result": result}
         self.command_log.append(entry)
         (log.warning if ok else log.error)("view: command %s from %s: %s%s", cmd.get("type"), client.origin,
                                            "sent" if ok else "REFUSED: " + result,

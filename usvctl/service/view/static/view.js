@@ -339,9 +339,11 @@ $("set-shape").addEventListener("click", () => {
   const overText = $("over").value.trim() || "auto";
   const over = overText === "auto" ? "auto" : Number(overText);
   const atText = $("at").value.trim();
-  proposed = { type: "set_shape", shape: $("shape").value, over, profile: $("profile").value, at: atText === "" ? null : Number(atText) };
+  proposed = { type: "set_shape", shape: $("shape").value, over, profile: $("profile").value, assign: $("assign").value,
+               at: atText === "" ? null : Number(atText) };
   $("confirm-text").textContent = `Change every boat to ${proposed.shape} over ${overText}` +
-    ` (${proposed.profile}) at ${atText === "" ? "3 s from now" : "t = " + atText + " s"}?`;
+    ` (${proposed.profile}${proposed.assign === "auto" ? ", places assigned" : ""}) at ` +
+    `${atText === "" ? "3 s from now" : "t = " + atText + " s"}?`;
   $("confirm").hidden = false;
 });
 $("confirm-yes").addEventListener("click", () => { if (proposed) send(proposed); proposed = null; $("confirm").hidden = true; });
