@@ -470,8 +470,9 @@ class BoatController:
     def _replacements(self, lost: int, alive) -> list[int]:
         """Who stands in for a lost neighbour: the boat's ``reattach`` list, else the lost boat's own
         neighbours, and theirs in turn when they are lost too (all come before this boat in the
-        formation's order, so no cycle can form)."""
-        listed = tuple(getattr(self.boat, "reattach", ()) or ())
+        formation's order, so no cycle can form). In assigned roles (``assign: auto``) the list, written for
+        the file's roles, is not used: a listed boat may now follow this one."""
+        listed = tuple(getattr(self.boat, "reattach", ()) or ()) if self._tree is self.formation else ()
         if listed:
             return [k for k in listed if alive(k)]
         out, todo = [], list(self._tree.members[lost].neighbours)
