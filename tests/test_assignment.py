@@ -32,6 +32,7 @@ from usvctl.offline.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED_43A = ROOT / "config" / "scenarios" / "seed-4.3a-rect-to-triangle.yaml"
+LINE_EAST = {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}
 S = 5.0            # spacing of the test shapes [m]
 QUANTUM_SUM = 1e-5  # the assignment's integer costs are micrometres: n boats lose at most n micrometres
 
@@ -58,7 +59,7 @@ def wing_swap(assign: str = "auto", safety: bool = False, separation: float | No
         "name": "wing-swap", "duration": 70,
         "defaults": {"d": 1.0, "lambda": [0.6, 0.6]},
         "boats": [
-            {"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}},
+            {"id": 1, "law": "virtual", "trajectory": LINE_EAST},
             {"id": 2, "law": "lpsi", "neighbours": [1]},
             {"id": 3, "law": "lpsi", "neighbours": [1]},
         ],
@@ -82,7 +83,7 @@ def column_swap() -> dict:
         "name": "column-swap", "duration": 40,
         "defaults": {"d": 1.0, "lambda": [0.6, 0.6]},
         "boats": [
-            {"id": 1, "law": "virtual", "trajectory": {"kind": "line", "start": [0, 0], "heading_deg": 0, "speed": 1.0}},
+            {"id": 1, "law": "virtual", "trajectory": LINE_EAST},
             {"id": 2, "law": "lpsi", "neighbours": [1]},
             {"id": 3, "law": "lpsi", "neighbours": [2]},
         ],

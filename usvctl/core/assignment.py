@@ -15,13 +15,14 @@ this order:
   a_i -> b_i crossed boat k's a_k -> b_k at X, then by the triangle inequality |a_i b_k| + |a_k b_i| <
   |a_i X| + |X b_k| + |a_k X| + |X b_i| = |a_i b_i| + |a_k b_k| (strict unless the four points are
   collinear), so swapping the two goals would shorten the sum: a minimum-weight Euclidean bipartite matching
-  has no two crossing segments (the uncrossing argument, e.g. Atallah, "A matching problem in the plane",
-  JCSS 31, 1985; it is why the optimal tour of a travelling salesman never crosses itself).
+  has no two crossing segments (the classical uncrossing argument: it solves the 1979 Putnam problem A4, and
+  it is why an optimal travelling salesman's tour in the plane never crosses itself).
 - ``squared``: c(r) = r^2, only when no assignment of the first keeps the separation without a crossing
-  (a vee's arm folding into a diamond: boats of one arm pass each other too close). With every boat moving on its straight
-  line under one common profile s(t) (as ``Formation`` flies an assigned change), swap-optimality gives
-  (a_i - a_k) . (b_i - b_k) >= 0 for every pair, so the gap |(1 - s)(a_i - a_k) + s (b_i - b_k)|^2 >=
-  (1 - s)^2 |a_i - a_k|^2 + s^2 |b_i - b_k|^2 >= min(|a_i - a_k|, |b_i - b_k|)^2 / 2 at every s: no pair
+  (a vee's arm folding into a diamond: boats of one arm pass each other too close). With every boat moving
+  on its straight line under one common profile s(t) (as ``Formation`` flies an assigned change),
+  swap-optimality gives (a_i - a_k) . (b_i - b_k) >= 0 for every pair, so the gap
+  |(1 - s)(a_i - a_k) + s (b_i - b_k)|^2 >= (1 - s)^2 |a_i - a_k|^2 + s^2 |b_i - b_k|^2
+  >= min(|a_i - a_k|, |b_i - b_k|)^2 / 2 at every s: no pair
   ever closer than 1/sqrt(2) of its smaller gap at the two ends (Turpin, Michael, Kumar, "CAPT: Concurrent
   assignment and planning of trajectories for multiple robots", IJRR 33(1), 2014). Its paths may cross, at
   different times: what is checked for it is the closest pass alone, and the crossings are reported

@@ -315,8 +315,9 @@ class Formation:
 
         At each ``assign: auto`` entry k the followers' centres in the shape of entry k - 1 (under the roles
         then in force; where they are once that change is over: a command given during a change starts from
-        there, as a kept change starts from the previous shape) are assigned to the places of the new shape's roles (``assignment.optimal_assignment``:
-        least total travel, no crossing, no pair closer than ``separation``). Each boat then flies its role:
+        there, as a kept change starts from the previous shape) are assigned to the places of the new shape's
+        roles (``assignment.optimal_assignment``: least total travel, no crossing, no pair closer than
+        ``separation``). Each boat then flies its role:
         the role's law and side, to the boats that now hold its role's neighbours (the file's tree, relabelled
         through the permutation, valid in every shape as the file's is), except an l-l role whose point would
         come nearer collinear with its new neighbours than ``ASSIGN_SIN_CHANGE`` (or cross to the mirror side)
@@ -330,7 +331,7 @@ class Formation:
             if c.assign == "keep":
                 continue
             where = f"schedule[{k}]"
-            if c.assign != "auto":
+            if c.assign not in ASSIGNS:
                 raise FormationError(f"{where}.assign", f"must be keep or auto, got {c.assign!r}")
             if k == 0:
                 raise FormationError(f"{where}.assign", "the starting shape has no shape before it to assign from")

@@ -5,10 +5,11 @@
 ``start + T`` (default: 3 s from now on the fleet's clock, read from the daemons' statuses). With ``--assign
 auto`` usvctl chooses which boat takes which place (``core.assignment``): the tool first works the
 assignment out on the schedule the daemons report, as each daemon will, prints it, and refuses (publishing
-nothing) when no assignment keeps the fleet's separation. ``show`` queries each
-daemon's ``usv/<fleet>/<boat>/formation`` and prints its schedule, after the fleet file's shapes in both
-forms (each boat's slot and its law's numbers, ``shape_lines``; ``--local`` prints only those). The tool joins the fleet's Zenoh
-network as a peer connecting to every boat's listen endpoint (or through the fleet's router).
+nothing) when no assignment keeps the fleet's separation. ``show`` queries each daemon's
+``usv/<fleet>/<boat>/formation`` and prints its schedule, after the fleet file's shapes in both forms (each
+boat's slot and its law's numbers, ``shape_lines``; ``--local`` prints only those) and the assignments of
+its ``assign: auto`` entries. The tool joins the fleet's Zenoh network as a peer connecting to every boat's
+listen endpoint (or through the fleet's router).
 """
 
 from __future__ import annotations
@@ -75,10 +76,11 @@ def assignment_lines(f: Formation, at: float) -> list[str]:
     for boat in sorted(era.takes):
         m = era.tree.members[boat]
         role = era.takes[boat]
-        lines.append(f"  boat {boat:>3} takes {'its own place' if role == boat else f'boat {role}' + chr(39) + 's place'}"
-                     f": {m.law} {','.join(map(str, m.neighbours))}" + (f" side {m.side}" if m.side else "")
-                     + (" (l-l too near collinear during the change: l-psi to the leader)" if boat in era.repaired
-                        else "") + f", {math.dist(era.old[boat], era.new[boat]):.2f} m")
+        place = "its own place" if role == boat else f"boat {role}'s place"
+        side = f" side {m.side}" if m.side else ""
+        why = " (l-l too near collinear during the change: l-psi to the leader)" if boat in era.repaired else ""
+        lines.append(f"  boat {boat:>3} takes {place}: {m.law} {','.join(map(str, m.neighbours))}{side}{why}, "
+                     f"{math.dist(era.old[boat], era.new[boat]):.2f} m")
     return lines
 
 
