@@ -9,6 +9,7 @@ round). No processes, no wall clock.
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 import random
@@ -238,6 +239,21 @@ def test_assignment_is_deterministic_and_keeps_roles_among_equals():
     rng.shuffle(keys)
     again = optimal_assignment({k: old[k] for k in keys}, {k: new[k] for k in reversed(keys)})
     assert again == first
+
+
+def test_every_copy_of_the_file_finds_the_same_assignment():
+    """The seed's assigned change from the file as written, with the followers listed in reverse and with the
+    shapes' entries in reverse: the same permutation and the same tree (every daemon reads its own copy)."""
+    doc = yaml.safe_load(SEED_43A.read_text())
+    doc["schedule"][1]["assign"] = "auto"
+    first = config.scenario_from_dict(doc).formation.eras()[0]
+    shuffled = copy.deepcopy(doc)
+    shuffled["boats"] = shuffled["boats"][:1] + shuffled["boats"][:0:-1]
+    shuffled["shapes"] = {name: dict(reversed(list(v.items()))) for name, v in reversed(list(doc["shapes"].items()))}
+    again = config.scenario_from_dict(shuffled).formation.eras()[0]
+    assert again.takes == first.takes and again.repaired == first.repaired
+    assert {i: (m.law, m.neighbours, m.side) for i, m in again.tree.members.items()} == \
+        {i: (m.law, m.neighbours, m.side) for i, m in first.tree.members.items()}
 
 
 def test_assignment_refuses_what_it_cannot_do():
