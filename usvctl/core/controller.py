@@ -310,12 +310,15 @@ class BoatController:
             self.safety.stands_on = self._stands_on if tree is self.formation else \
                 frozenset(order[order.index(self._config.id) + 1:])
         m, b = tree.members[self._config.id], self.boat
-        if (m.law, tuple(m.neighbours), m.side) == (b.law, tuple(b.neighbours), b.side):
+        # the file's roles are the boat's own configuration; an assigned era's are its role's
+        role = self._config if tree is self.formation else \
+            replace(self._config, law=m.law, neighbours=tuple(m.neighbours), side=m.side)
+        if (role.law, tuple(role.neighbours), role.side) == (b.law, tuple(b.neighbours), b.side):
             return
-        self.boat = replace(self._config, law=m.law, neighbours=tuple(m.neighbours), side=m.side)
+        self.boat = role
         old = self.failsafe
-        self.failsafe = Failsafe(tuple(m.neighbours), old.timeout_s)
-        self.failsafe.stale_since = {j: since for j, since in old.stale_since.items() if j in m.neighbours}
+        self.failsafe = Failsafe(tuple(role.neighbours), old.timeout_s)
+        self.failsafe.stale_since = {j: since for j, since in old.stale_since.items() if j in role.neighbours}
         self.attachment, self._mirrored = None, False
 
     def _law(self, t: float, now: float, own: Own, views: Mapping, drift: Drift) -> tuple[LawResult, tuple]:
