@@ -300,7 +300,8 @@ class BoatDaemon:
         self.mode = "waiting"
         for wall, now in self._rounds():
             views = self.bus.table.views(now)
-            missing = [j for j in self.boat.neighbours if views.get(j, (None, LOST))[1] != FRESH]
+            own = self.controller.formation.member(self.boat.id, now - self.start).neighbours   # the role's, now
+            missing = [j for j in own if views.get(j, (None, LOST))[1] != FRESH]
             until = now + limit if math.isnan(until) else until
             if self.hold is not None or not missing:
                 return True
