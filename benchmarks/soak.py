@@ -3,6 +3,10 @@
     python benchmarks/soak.py                      # seed-6, 30 minutes of real time
     python benchmarks/soak.py --minutes 5 --fleet config/fleets/seed-6.yaml
 
+The virtual leaders fly a circle (--radius, default 100 m, 1 m/s, through their place and heading at t = 0) instead of
+their own path: seed-6's parabola is for 100 s, and its speed across the axis grows without bound (35 m/s after
+30 minutes, which no boat follows). ``--own-path`` keeps the file's.
+
 Every --every seconds it reads the resident memory (VmRSS, /proc) of each process of the run: every daemon, the
 leader and the SITL (found by the run's laid-out fleet file on their command lines). Per process: the RSS once the
 schedule has run --settle-s seconds (the imports, Zenoh's buffers and the first shape change are behind it), the
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import sys
@@ -23,10 +28,30 @@ import threading
 import time
 from pathlib import Path
 
+import yaml
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from usvctl.config import load_scenario  # noqa: E402
 from usvctl.service.fleet_up import fleet_up  # noqa: E402
+
+
+def on_a_circle(path: Path, radius: float, out: Path) -> Path:
+    """The fleet file with each virtual leader on a circle (counter-clockwise, 1 m/s) through its place and heading
+    at t = 0 of its own path; written to ``out``."""
+    sc = load_scenario(path)
+    doc = yaml.safe_load(path.read_text())
+    for raw in doc["boats"]:
+        if raw["law"] != "virtual":
+            continue
+        q = sc.boat(raw["id"]).trajectory.at(0.0)
+        heading = math.atan2(q.vy, q.vx)
+        cx, cy = q.x - radius * math.sin(heading), q.y + radius * math.cos(heading)   # the centre on its left
+        raw["trajectory"] = {"kind": "circle", "center": [cx, cy], "radius": radius, "speed": 1.0,
+                             "phase_deg": math.degrees(math.atan2(q.y - cy, q.x - cx))}
+    out.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return out
 
 
 def processes_of(fleet_file: str) -> dict[str, int]:
@@ -86,13 +111,16 @@ def main() -> None:
     ap.add_argument("--every", type=float, default=10.0, help="RSS sampling period, wall s (default 10)")
     ap.add_argument("--settle-s", type=float, default=120.0, help="RSS growth counted from this far into the run")
     ap.add_argument("--out", type=Path, help="keep the run folder here (default: a temporary one)")
+    ap.add_argument("--radius", type=float, default=100.0, help="the leaders' circle [m] (default 100)")
+    ap.add_argument("--own-path", action="store_true", help="keep the file's leader paths")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
         out = (args.out or Path(scratch) / "soak").resolve()
         sampler = Sampler(out / "fleet.resolved.yaml", args.every)
         sampler.start()
         t0 = time.monotonic()
-        rc = fleet_up(args.fleet, out, args.minutes * 60.0, 1.0, figures=False, progress=False)
+        fleet = args.fleet if args.own_path else on_a_circle(args.fleet, args.radius, Path(scratch) / "soak.yaml")
+        rc = fleet_up(fleet, out, args.minutes * 60.0, 1.0, figures=False, progress=False)
         wall = time.monotonic() - t0
         sampler.stop.set()
         sampler.join()
