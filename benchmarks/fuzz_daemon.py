@@ -34,8 +34,11 @@ def main() -> None:
     args = ap.parse_args()
     t0 = time.monotonic()
 
-    def progress(frames, payloads, status):
-        if frames % (args.per_tick * 2000) < args.per_tick:
+    shown = [0]
+
+    def progress(frames, payloads, status):   # called every 100 ticks (5 s): a line every 100 s
+        shown[0] += 1
+        if shown[0] % 20 == 1:
             print(f"  {time.monotonic() - t0:6.0f} s: {frames} frames, {payloads} payloads; daemon "
                   f"{status.get('mode')}, {status.get('ticks')} ticks, failsafe {status.get('failsafe')}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
