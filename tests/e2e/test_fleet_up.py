@@ -167,18 +167,24 @@ def test_seed_6_fleet_up_converges_and_stays_near_the_offline_sim(tmp_path):
     assert processes_mentioning(str(out)) == []
 
 
-@pytest.mark.timeout(1200)
-def test_formation_change_published_during_the_run(tmp_path):
-    """A fleet that would hold the rectangle is told to form the triangle at t = 20 s: every daemon applies it."""
+def hold_rectangle(tmp_path: Path, duration: float) -> tuple[subprocess.Popen, Path]:
+    """seed-6 told to hold the rectangle for ``duration`` s, started with `fleet up` at x3: (runner, out)."""
     data = yaml.safe_load(FLEET.read_text())
     data["schedule"] = [{"at": 0, "shape": "rectangle"}]
-    data["duration"] = 90
+    data["duration"] = duration
     fleet = tmp_path / "hold-rectangle.yaml"
     fleet.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"
     runner = subprocess.Popen([sys.executable, "-m", "usvctl", "fleet", "up", str(fleet), "--out", str(out),
                                "--speedup", "3", "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
+    return runner, out
+
+
+@pytest.mark.timeout(1200)
+def test_formation_change_published_during_the_run(tmp_path):
+    """A fleet that would hold the rectangle is told to form the triangle at t = 20 s: every daemon applies it."""
+    runner, out = hold_rectangle(tmp_path, 90)
     try:
         resolved = wait_fleet_running(runner, out)
         p = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "set", "triangle",
@@ -216,15 +222,7 @@ def test_formation_set_assign_auto_during_the_run(tmp_path):
     """``formation set triangle --assign auto`` at t = 20 s to a fleet holding the rectangle: the tool prints the
     assignment, every daemon finds the same one on its own copy and flies it (boats 3 and 6 swap places: 6 takes
     3's l-l to 1 and 2, 3 takes 6's place on l-psi to the leader), and the fleet ends in the triangle."""
-    data = yaml.safe_load(FLEET.read_text())
-    data["schedule"] = [{"at": 0, "shape": "rectangle"}]
-    data["duration"] = 100
-    fleet = tmp_path / "hold-rectangle.yaml"
-    fleet.write_text(yaml.safe_dump(data))
-    out = tmp_path / "run"
-    runner = subprocess.Popen([sys.executable, "-m", "usvctl", "fleet", "up", str(fleet), "--out", str(out),
-                               "--speedup", "3", "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
+    runner, out = hold_rectangle(tmp_path, 100)
     try:
         resolved = wait_fleet_running(runner, out)
         p = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "set", "triangle",
