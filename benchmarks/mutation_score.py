@@ -60,7 +60,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MUTMUT_VERSION = "3.8.1"
 
 CORE = ["laws", "model", "mixer", "frames", "formation", "state_codec", "ardupilot_motors", "ardupilot_rc",
-        "controller", "neighbours", "bus_messages", "plant", "estimator"]
+        "controller", "neighbours", "bus_messages", "plant", "estimator", "safety"]
 
 # The fast tests that exercise the core (no processes, no sockets). Missing files are skipped.
 TESTS = [
@@ -70,10 +70,16 @@ TESTS = [
     "tests/test_sim_faults.py", "tests/test_tick_clock.py", "tests/test_trajectory.py",
     "tests/links/test_links_codec.py", "tests/links/test_ardupilot_rc.py", "tests/links/test_autopilot_settings.py",
     "tests/sitl/test_sitl_motors_ugv.py",
-    "tests/test_mutation_kills.py",
+    "tests/test_mutation_kills.py", "tests/test_safety.py", "tests/test_reattach.py", "tests/test_mirror_side.py",
 ]
 # Closed-loop simulations of whole scenarios, seconds each (see the module docstring).
 SLOW = ["tests/test_closed_loop.py", "tests/test_scenarios.py", "tests/test_zero_dynamics.py"]
+# The same in files of TESTS: their closed-loop runs (2-3 s each, seconds more under the trampolines, paid by
+# every surviving controller or formation mutant), deselected unless --include-slow.
+SLOW_TESTS = [
+    "tests/test_reattach.py::test_followers_reattach_rejoin_and_converge",
+    "tests/test_mirror_side.py::test_seed6_with_boat_6_started_mirrored",
+]
 # Tests that rebuild laws.hold_heading / ll / _lpsi_short_range from inspect.getsource or spy through
 # laws._lpsi_short_range.__globals__: under mutmut the function is a trampoline (its source has mutmut's
 # decorator, its globals are mutmut's), so they fail on the unmutated code and would stop the stats run.
@@ -263,14 +269,14 @@ def sync_tests(repo: Path) -> None:
             shutil.copy2(src, dst)
 
 
-def mutmut_table(modules: list[str], tests: list[str]) -> str:
+def mutmut_table(modules: list[str], tests: list[str], deselect: list[str]) -> str:
     q = json.dumps
     return ("\n\n# Appended by benchmarks/mutation_score.py (a temporary copy only).\n[tool.mutmut]\n"
             f"source_paths = {q(['usvctl/'])}\n"
             f"only_mutate = {q([f'usvctl/core/{m}.py' for m in modules])}\n"
             f"also_copy = {q(['sitl/', 'config/'])}\n"
             f"pytest_add_cli_args = {q(['-p', 'no:cacheprovider', '-W', 'ignore::RuntimeWarning'])}\n"
-            f"pytest_add_cli_args_test_selection = {q(tests + [a for t in DESELECT for a in ('--deselect', t)])}\n")
+            f"pytest_add_cli_args_test_selection = {q(tests + [a for t in deselect for a in ('--deselect', t)])}\n")
 
 
 def configure(repo: Path, modules: list[str], include_slow: bool) -> None:
@@ -282,7 +288,7 @@ def configure(repo: Path, modules: list[str], include_slow: bool) -> None:
     elif "[tool.mutmut]" in text:
         sys.exit("the repository's pyproject.toml already has a [tool.mutmut] table: merge it into this script")
     tests = [t for t in TESTS + (SLOW if include_slow else []) if (repo / t).exists()]
-    new = text + mutmut_table(modules, tests)
+    new = text + mutmut_table(modules, tests, DESELECT + ([] if include_slow else SLOW_TESTS))
     if new != pyproject.read_text():
         pyproject.write_text(new)
         # mutmut's stats map each function to its tests; they are only valid for the configuration they were
