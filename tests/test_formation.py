@@ -766,3 +766,148 @@ def test_formation_error_carries_field_and_message():
     assert isinstance(e, ValueError)
     assert str(e) == "shapes.x.3: no values"
     assert (e.field, e.message) == ("shapes.x.3", "no values")
+
+
+# ==== desired_between, desired_centre, places -> values (survivors of the mutation run) ==========================
+
+def test_desired_between_before_any_change_is_the_first_shape_even_with_an_over():
+    """Formation.desired_between, ``prev is None or ...`` -> ``prev is None and ...``: before the second entry
+    there is nothing to blend from, whatever the first entry's over (a blend would read prev.shape of None).
+    Shape A: p3 = (-3, 0) is 3 from com1 = (0, 0) and sqrt 17 from com2 = (-4, 4); p2 = (-3, 4) seen from com1."""
+    f = three(schedule=[ShapeChange(0.0, "A", 5.0, "slots")])
+    l1, l2 = f.desired_between(3, "ll", (1, 2), 1.0)
+    assert close((l1.value, l1.rate, l1.accel), (3.0, 0.0, 0.0)) and close((l2.value, l2.rate), (math.sqrt(17.0), 0.0))
+    l, psi = f.desired_between(2, "lpsi", (1,), 1.0)
+    assert close((l.value, psi.value), (5.0, PSI_A))
+
+
+def test_desired_between_a_step_jumps_at_its_time_whatever_its_over():
+    """Formation.desired_between, ``cur.profile == "step"`` mutated ("XXstepXX", "STEP", ``and`` with the
+    over test): a step change with over 4 gives the new shape's values from its time on, never a blend.
+    Shape B: p3 = (-3, -3): l1 = sqrt 18, l2 = |(1, -7)| = sqrt 50."""
+    f = three(schedule=[ShapeChange(0.0, "A"), ShapeChange(10.0, "B", 4.0, "step")])
+    for t in (10.0, 11.0, 12.0, 13.9):
+        l1, l2 = f.desired_between(3, "ll", (1, 2), t)
+        assert close((l1.value, l1.rate, l2.value, l2.rate), (math.sqrt(18.0), 0.0, math.sqrt(50.0), 0.0)), t
+
+
+def test_desired_between_blends_a_one_second_change():
+    """Formation.desired_between, ``cur.over <= 0.0`` -> ``<= 1.0``: a change over 1 s is blended like any other.
+    Midway through A -> B (slots) p3 = (-3, -1.5) (test_slots_midpoint_ll_from_the_moving_places): l1 = sqrt 11.25,
+    the same geometry as ``desired`` for the boat's own neighbours."""
+    f = three(schedule=[ShapeChange(0.0, "A"), ShapeChange(10.0, "B", 1.0, "slots")])
+    l1, l2 = f.desired_between(3, "ll", (1, 2), 10.5)
+    assert l1.value == pytest.approx(math.sqrt(11.25), abs=EXACT) and abs(l1.rate) > 1.0
+    w1, w2 = f.desired(3, 10.5)
+    assert close((l1.value, l1.rate, l2.value, l2.rate), (w1.value, w1.rate, w2.value, w2.rate))
+
+
+@pytest.mark.parametrize("t", [14.0, 20.0])
+def test_desired_between_once_a_change_is_over_is_the_new_shape_exactly(t):
+    """Formation.desired_between, ``or t >= cur.at + cur.over`` -> ``and`` or ``t > ...``: from the end of a
+    change (t = at + over included) the places are the new shape's, bit for bit the values of a formation that
+    always flew it. Blending on with s = 1 is not: psi_a + 1.0 wrap_pi(psi_b - psi_a) = 0.7000000000000001 for
+    psi_a = 0.1, psi_b = 0.7 (the wrap's roundings), and the angle seen from the leader moves with it."""
+    changed = two(0.1, 0.7, schedule=[ShapeChange(0.0, "a"), ShapeChange(10.0, "b", 4.0, "slots")])
+    always = two(0.1, 0.7, schedule=[ShapeChange(0.0, "b")])
+    assert 0.1 + 1.0 * fm.wrap_pi(0.7 - 0.1) != 0.7                             # the rounding the test relies on
+    assert changed.desired_between(2, "lpsi", (1,), t) == always.desired_between(2, "lpsi", (1,), t)
+
+
+def _moved(p, phi, shift):
+    """p rotated by phi about the origin, then shifted: the formation frame placed in the world."""
+    c, s = math.cos(phi), math.sin(phi)
+    return shift[0] + c * p[0] - s * p[1], shift[1] + s * p[0] + c * p[1]
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_desired_centre_is_the_slot_carried_by_the_neighbours_poses(side):
+    """formation.desired_centre (its mutants had no test): with the neighbours on their slots of shape A rotated
+    by phi and shifted, every heading phi, a follower's desired centre is its slot moved the same way (l-psi:
+    l and psi from the neighbour's heading; l-l on its side); its own heading only sets where d behind p the
+    centre is. Closed forms of numbers of order 10: 1e-12."""
+    f = three(side=side, shapes={"A": SHAPES["A"]})
+    places = f.slot_places("A")
+    phi, shift = 0.6, (10.0, -3.0)
+    poses = {i: (*_moved(places[i], phi, shift), phi) for i in (1, 2)}
+    for i in (2, 3):
+        m = f.members[i]
+        assert close(fm.desired_centre(m, f, 0.0, phi, poses), _moved(places[i], phi, shift)), (side, i)
+        # another own heading: p is the same point (the slot's p = centre + d along phi), the centre d behind it
+        p = _moved((places[i][0] + m.d, places[i][1]), phi, shift)
+        own = phi + 0.4
+        assert close(fm.desired_centre(m, f, 0.0, own, poses), (p[0] - m.d * math.cos(own), p[1] - m.d * math.sin(own)))
+
+
+def test_desired_centre_of_a_leader_a_missing_or_unknown_neighbour_and_no_solution_is_none():
+    f = three()
+    places = f.slot_places("A")
+    poses = {i: (*places[i], 0.0) for i in (1, 2)}
+    assert fm.desired_centre(f.members[1], f, 0.0, 0.0, poses) is None                  # a leader
+    assert fm.desired_centre(f.members[3], f, 0.0, 0.0, {1: poses[1]}) is None          # neighbour 2 unknown
+    assert fm.desired_centre(f.members[3], f, 0.0, 0.0, {**poses, 2: (math.nan, 4.0, 0.0)}) is None
+    assert fm.desired_centre(f.members[3], f, 0.0, 0.0, {**poses, 2: (-4.0, 4.0, math.inf)}) is None
+    assert fm.desired_centre(f.members[2], f, 0.0, 0.0, {1: (0.0, math.nan, 0.0)}) is None
+    far = {1: (0.0, 0.0, 0.0), 2: (-40.0, 40.0, 0.0)}       # 3 + sqrt 17 < |(-40, 40)|: the circles do not meet
+    assert fm.desired_centre(f.members[3], f, 0.0, 0.0, far) is None
+    assert fm.desired_centre(f.members[2], f, 0.0, 0.0, far) is not None                # l-psi needs only 1
+
+
+def test_desired_centre_of_an_ll_member_without_a_side_takes_the_left_solution():
+    f = three()
+    places = f.slot_places("A")
+    poses = {i: (*places[i], 0.0) for i in (1, 2)}
+    sideless = Member(3, "ll", (1, 2), 1.0, None)
+    assert close(fm.desired_centre(sideless, f, 0.0, 0.0, poses), places[3])
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_values_from_place_inverts_slot_places(side):
+    """formation.values_from_place (reached by no test of the mutation run's selection): the places of shape A
+    give back its values and side; an l-psi place 0.5 m from its neighbour is fine (the refusal is below 1e-6)."""
+    f = three(side=side, shapes={"A": SHAPES["A"]})
+    places = f.slot_places("A")
+    v2, s2 = fm.values_from_place(f.members[2], places[2], places, "w")
+    assert s2 is None and close((v2["l"], v2["psi"]), (5.0, PSI_A))
+    v3, s3 = fm.values_from_place(f.members[3], places[3], places, "w")
+    assert s3 == side and close(v3["l"], (3.0, math.sqrt(17.0)))
+    near, _ = fm.values_from_place(f.members[2], (-0.5, 0.5 - 1.0), {1: (0.0, 0.0)}, "w")   # p = (0.5, -0.5)
+    assert close((near["l"], near["psi"]), (math.sqrt(0.5), -math.pi / 4))
+
+
+def test_values_from_place_names_why_a_place_cannot_be_flown():
+    f = three()
+    places = f.slot_places("A")
+    with pytest.raises(FormationError) as e:        # p on the leader's centre
+        fm.values_from_place(f.members[2], (-1.0, 0.0), places, "shapes.s.2")
+    assert e.value.field == "shapes.s.2" and "neighbour 1's centre: l-psi needs l > 0" in e.value.message
+    for j in (1, 2):                                # p on either neighbour of the l-l boat
+        with pytest.raises(FormationError) as e:
+            fm.values_from_place(f.members[3], (places[j][0] - 1.0, places[j][1]), places, "shapes.s.3")
+        assert e.value.field == "shapes.s.3" and f"sit on its neighbour {j}'s centre" in e.value.message
+    with pytest.raises(FormationError) as e:        # both neighbours at one place
+        fm.values_from_place(f.members[3], (-4.0, 0.0), {1: (0.0, 0.0), 2: (0.0, 0.0)}, "shapes.s.3")
+    assert "neighbours 1 and 2 sit at the same place" in e.value.message
+    # p = (2, 0.2) beside the line com1 = (0, 0) -> com2 = (4, 0): sin(alpha2 - alpha1) = cross / (|pa| |pb|)
+    s = 4.0 * 0.2 / (math.hypot(2.0, 0.2) ** 2)
+    assert s < fm.SIN_MIN_GEOMETRY
+    with pytest.raises(FormationError) as e:
+        fm.values_from_place(f.members[3], (1.0, 0.2), {1: (0.0, 0.0), 2: (4.0, 0.0)}, "shapes.s.3")
+    assert f"|sin(alpha2 - alpha1)| = {s:.3f} < {fm.SIN_MIN_GEOMETRY}" in e.value.message
+    # just outside the band it is accepted, on the left of 1 -> 2
+    y = 1.2
+    assert 4.0 * y / (4.0 + y * y) > fm.SIN_MIN_GEOMETRY
+    assert fm.values_from_place(f.members[3], (1.0, y), {1: (0.0, 0.0), 2: (4.0, 0.0)}, "w")[1] == "left"
+
+
+def test_ll_sin_and_side_of_the_directed_line():
+    """formation.ll_sin = sin(alpha2 - alpha1) = cross(p - ca, p - cb) / (|p - ca| |p - cb|) (an independent form)
+    and side_of: the sign of cross(cb - ca, p - ca)."""
+    ca, cb = (1.0, 2.0), (5.0, -1.0)
+    for p in [(3.0, 3.0), (2.0, -4.0), (-1.0, 0.5), (7.0, 1.0)]:
+        ux, uy, vx, vy = p[0] - ca[0], p[1] - ca[1], p[0] - cb[0], p[1] - cb[1]
+        want = (ux * vy - uy * vx) / (math.hypot(ux, uy) * math.hypot(vx, vy))
+        assert fm.ll_sin(p, ca, cb) == pytest.approx(want, abs=EXACT), p
+        cross = (cb[0] - ca[0]) * (p[1] - ca[1]) - (cb[1] - ca[1]) * (p[0] - ca[0])
+        assert fm.side_of(p, ca, cb) == ("left" if cross > 0 else "right") and abs(cross) > 1.0
+        assert (want > 0) == (fm.side_of(p, ca, cb) == "left")
