@@ -221,3 +221,96 @@ def test_the_screen_lets_the_usual_tick_through_without_obstacles():
     flt.obstacles = lambda *a: calls.append(a) or {}
     assert flt.apply(own, 150.0, 10.0, others, (0.0, 0.0)) == (150.0, 10.0, (), False)
     assert calls == []
+
+
+# ---- survivors of the mutation run (benchmarks/mutation_score.py) ----------------------------------------------
+
+def test_the_status_line_names_each_hull_its_distance_and_how_fast_it_closes():
+    """SafetyResult.reason: "" with nothing active; otherwise the head (keeping the separation, or boxed in) and
+    one entry per hull joined by ", ", the closing speed being -rho' floored at 0 (an opening hull closes at
+    0.00 m/s). Mutants: "XXXX" for "", parts None, another separator, +closing, a floor of 1, "boxed in" always."""
+    from usvctl.core.safety import Constraint, SafetyResult
+    assert SafetyResult(1.0, 2.0).reason(2.0) == ""
+    closing, opening = Constraint(3, 2.34, -0.5, 0.1), Constraint(4, 7.06, 0.25, 2.0)
+    assert (SafetyResult(1.0, 2.0, (closing, opening)).reason(2.0)
+            == "keeping 2 m: boat 3 at 2.3 m closing 0.50 m/s, boat 4 at 7.1 m closing 0.00 m/s")
+    assert (SafetyResult(1.0, 2.0, (closing,), True).reason(2.0)
+            == "boxed in, braking as hard as allowed: boat 3 at 2.3 m closing 0.50 m/s")
+
+
+# A box [-1, 0.5] x [1, 3] (rows g . z <= e) and a barrier -4 x + y <= e_b that no point of it satisfies: the least
+# common slack is t* = min over the box of (-4 x + y) - e_b, a linear function whose minimum is at the vertex
+# (0.5, 1) only, so the least-slack point is that vertex whatever z0. The bisection brackets t* in [0, hi0], hi0 the
+# barrier's violation at the first corner (0.5, 3) plus 1e-9, and ends within hi0 2^-40 (< 6e-12 here) above t*;
+# there the feasible set is a triangle at the vertex with legs (t - t*) and (t - t*) / 4, so the point found is
+# within 6e-12 of it, plus what the feasibility test admits beyond each row (_TOL (1 + |e|) <= 4e-9, 1.5e-9 past
+# x = 0.5 in fact), a few times over through the barrier's slope 4: 1e-8 bounds both. The first corner differs from the answer, so a bracket that misses t* (whose
+# bisection then ends on corners[0]) shows.
+_BOX = [(1.0, 0.0, 0.5), (-1.0, 0.0, 1.0), (0.0, 1.0, 3.0), (0.0, -1.0, -1.0)]
+
+
+@pytest.mark.parametrize("e_b", [-5.0, -1.5])     # t* = 4 and t* = 0.5 (below 1: a bracket from 1 up misses it)
+def test_least_slack_relaxes_every_barrier_by_the_least_common_slack(e_b):
+    """safety._least_slack, mutants of its bracket (hi from another point or with +e, lo = 1), its bisection
+    (mid, the feasibility test's sign) and its end (None, corners[0]), and of the missing-corners test."""
+    from usvctl.core.safety import _least_slack, _vertices
+    assert _vertices(_BOX)[0] == (0.5, 3.0)                         # the corner the bracket starts from
+    for z0 in [(0.0, 2.5), (-3.0, 0.0), (2.0, 5.0)]:
+        z = _least_slack(z0, _BOX, [(-4.0, 1.0, e_b)])
+        assert z == pytest.approx((0.5, 1.0), abs=1e-8), z0
+
+
+def test_on_a_barrier_is_within_its_tolerance():
+    """safety._on (which active barriers are reported): g . z >= e - 1e-7 (1 + |e|), exactly at that bound
+    included. Row 2 x - y <= 3 (tolerance 4e-7): on the line, 3e-7 inside and exactly at the bound of the row
+    x <= 0 (-1e-7, an exact float sum) are on it; 5e-7 and 1e-3 inside are not."""
+    from usvctl.core.safety import _on
+    row = (2.0, -1.0, 3.0)
+
+    def at(gap):       # the point of the line 2 x - y = 3 - gap at x = 0.7: y = 1.4 - 3 + gap
+        return (0.7, 1.4 - 3.0 + gap)
+    assert _on(row, at(0.0)) and _on(row, at(3e-7))
+    assert not _on(row, at(5e-7)) and not _on(row, at(1e-3))
+    assert _on((1.0, 0.0, 0.0), (-1e-7, 5.0)) and not _on((1.0, 0.0, 0.0), (-2e-7, 5.0))
+    assert _on((0.5, 0.25, -2.0), (-4.0, 0.0)) and not _on((0.5, 0.25, -2.0), (-4.0, -0.1))
+
+
+def test_apply_without_hulls_or_with_a_non_finite_law_output_passes_it():
+    """SafetyFilter.apply's first return (its fields): nobody around, or a law output that is not finite (the
+    law's neutral, which the controller handles): the output as it came, nothing active."""
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    own = Own(0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    assert flt.apply(own, 150.0, -20.0, {}, (0.0, 0.0)) == (150.0, -20.0, (), False)
+    near = {2: (Obstacle(2.5, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0)}
+    out = flt.apply(own, math.nan, -20.0, near, (0.0, 0.0))
+    assert math.isnan(out.F) and (out.T, out.active, out.infeasible) == (-20.0, (), False)
+
+
+# States where the screen's bound on |z_law| matters: with the drift's force and these (F, T), z_law = b + M u has
+# |z_law| = Z in (1.5, 5) while dropping the drift, doubling 1 / m11 or flipping one term of z gives at most 0.9 Z -
+# a_b (found by a search over random states, kept as inputs only). A hull moving with p (W = 0), not accelerating,
+# straight along z_law at rho = R + 0.9 Z^2 / (2 a_b gamma^2): there (C) binds (room = 0.95 Z / gamma < Z / gamma,
+# n . z_law = -Z < beta = -gamma room), and the screen must send the tick to the filter.
+_SCREEN_CASES = [
+    (Own(0.0, 0.0, 2.0, 0.772, 0.141, -0.0079), 492.5, -57.4, Drift(0.0, 0.0, 197.7, -159.5, 76.5)),
+    (Own(0.0, 0.0, 0.5, 1.056, -0.103, -0.0421), -147.8, -208.8, Drift(0.0, 0.0, 587.4, 292.6, 75.8)),
+    (Own(0.0, 0.0, 0.5, 0.983, 0.121, -0.1748), -258.5, 156.6, Drift(0.0, 0.0, -33.3, -144.5, -58.0)),
+    (Own(0.0, 0.0, -0.8, 0.334, 0.134, -0.0269), 514.7, -298.7, Drift(0.0, 0.0, -65.5, 265.8, -54.2)),
+]
+
+
+@pytest.mark.parametrize("case", range(len(_SCREEN_CASES)))
+def test_the_screen_sends_a_binding_tick_to_the_filter(case):
+    """SafetyFilter.apply, the screen's z_law (the drift in point_kinematics, g1 = 1 / m11, the signs of its
+    terms): ``apply`` is exactly ``filter`` on a tick whose barrier binds at the edge of the screen's reach."""
+    own, F, T, drift = _SCREEN_CASES[case]
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    z = _z(own, F, T, drift)
+    Z = math.hypot(*z)
+    k = point_kinematics(own, P, D, drift)
+    rho = flt.radius + 0.9 * Z * Z / (2.0 * CFG.brake_accel * CFG.gamma ** 2)
+    ob = Obstacle(k.px + rho * z[0] / Z, k.py + rho * z[1] / Z, k.pvx, k.pvy, 0.0, 0.0)
+    others = {2: (ob, 0.0)}
+    want = flt.filter(own, F, T, flt.obstacles(others, (0.0, 0.0)), drift)
+    assert (want.F, want.T) != (F, T)      # the filter changes the output: passing the law's would be wrong
+    assert flt.apply(own, F, T, others, (0.0, 0.0), drift) == want
