@@ -1208,3 +1208,469 @@ def test_a_timed_override_weighs_a_tick_later_than_two_periods_as_two():
     late, two = OutputShaper("skid", s, (curve, curve)), OutputShaper("skid", s, (curve, curve))
     assert ([late.override(*c, None if k == 0 else 3.0) for k, c in enumerate(commands)]
             == [two.override(*c, None if k == 0 else 2.0) for k, c in enumerate(commands)])
+
+
+# ---- survivors of the run with core.controller (re-attachment, the mirror side), formation and safety -----------
+
+import dataclasses  # noqa: E402
+import types  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import test_mirror_side as mirror_side  # noqa: E402   # its slot and mirror-image helpers
+
+from usvctl.config import load_scenario  # noqa: E402
+from usvctl.core.controller import (MIRROR_BAND, RECOVERING_SIDE, REATTACHED, REJOINING, Attachment,  # noqa: E402
+                                    _signed_distance, measured_outputs)
+from usvctl.core.formation import AUTO_OVER_FACTOR, AUTO_OVER_MIN, effective_speed  # noqa: E402
+
+SEED6 = Path(__file__).resolve().parents[1] / "config" / "fleets" / "seed-6.yaml"
+
+
+def _nb(x, y, theta=0.0, v=1.0):
+    return Neighbour(x, y, v * math.cos(theta), v * math.sin(theta), 0.0, 0.0, theta, 0.0, 0.0)
+
+
+def test_signed_distance_from_a_directed_line():
+    """controller._signed_distance: cross(c - a, p - a) / |c - a|, positive on the left; 0 for a line of no length.
+    a = (1, 2) -> c = (4, 6) has length 5 (hypot of both components); p = (5, 1): cross = 3 (-1) - 4 (4) = -19;
+    p = (0, 5): 3 3 - 4 (-1) = 13. A line of length 0.5 (below 1) still divides by its length."""
+    assert _signed_distance(5.0, 1.0, 1.0, 2.0, 4.0, 6.0) == pytest.approx(-19.0 / 5.0, abs=1e-15)
+    assert _signed_distance(0.0, 5.0, 1.0, 2.0, 4.0, 6.0) == pytest.approx(13.0 / 5.0, abs=1e-15)
+    assert _signed_distance(2.0, 3.0, 1.0, 2.0, 1.3, 2.4) == pytest.approx((0.3 * 1.0 - 0.4 * 1.0) / 0.5, abs=1e-14)
+    assert _signed_distance(2.0, 3.0, 1.0, 2.0, 1.0, 2.0) == 0.0
+
+
+def test_measured_view_angle_is_seen_from_the_neighbours_heading():
+    """controller.measured_outputs, ``- nb.theta`` -> ``+``: psi is the bearing of p from the neighbour less the
+    neighbour's heading (Eq. 9). p = (3, 4) + d (cos 0, sin 0), d = 1: (4, 4) from (0, 0): l = sqrt 32, bearing
+    pi / 4; with the neighbour heading 0.3, psi = pi / 4 - 0.3."""
+    own = Own(3.0, 4.0, 0.0, 1.0, 0.0, 0.0)
+    l, psi = measured_outputs(own, 1.0, "lpsi", (_nb(0.0, 0.0, 0.3),))
+    assert l == pytest.approx(math.sqrt(32.0), abs=1e-14) and psi == pytest.approx(math.pi / 4 - 0.3, abs=1e-15)
+
+
+def test_a_blend_of_no_length_is_its_target_and_one_of_a_second_is_blended():
+    """controller.Attachment.blend, ``self.over <= 0.0`` -> ``< 0.0`` (over 0 before since divides by zero) and
+    -> ``<= 1.0`` (a 1 s blend skipped): halfway through a 1 s blend from (4, 3) to a constant (6, -3) the value is
+    the midpoint (s(1/2) = 1/2 exactly) and its rate 1.875 / over times the gap (s'(1/2) = 1.875)."""
+    want = (Desired(6.0), Desired(-3.0))
+    assert Attachment("ll", (1, 2), "left", 10.0, (4.0, 3.0), 0.0).blend(9.0, want) == want
+    a = Attachment("ll", (1, 2), "left", 10.0, (4.0, 3.0), 1.0)
+    mid = a.blend(10.5, want)
+    assert (mid[0].value, mid[1].value) == (5.0, 0.0)
+    assert (mid[0].rate, mid[1].rate) == pytest.approx((1.875 * 2.0, 1.875 * -6.0), abs=1e-12)
+
+
+def _seed6():
+    return load_scenario(SEED6)
+
+
+def test_a_reattached_boat_with_nobody_left_holds_its_heading_with_the_drift_then_stops():
+    """controller.BoatController._attached, the hold branch (its result and desired values): boat 4 (l-psi to 2)
+    has flown its law; with 2 lost and 2's own neighbour 1 lost too there is nobody to fly to. It holds the heading
+    it had then (theta_hold, with the estimate's drift moment in hold_heading), attachment None; at u =
+    STOPPED_SPEED exactly it still holds, below it is stopped (F = T = 0, outputs (theta, u), desired
+    (theta_hold, 0))."""
+    sc = _seed6()
+    b = sc.boat(4)
+    ctrl = BoatController(b, sc.formation, 0.0, 1.0, reattach=True)
+    places = sc.formation.slots("rectangle")
+    views = {j: (_nb(*places[j]), "fresh") for j in (1, 2)}
+    ctrl.step(3.0, Measurement(places[4][0], places[4][1], 0.0, 1.0, 0.0, 0.0), views)
+    lost = {1: (None, "lost"), 2: (None, "lost")}
+    drift = Drift(0.1, -0.05, 3.0, -2.0, 4.0)
+    own = Own(places[4][0], places[4][1], 0.4, 1.0, 0.1, 0.05)
+    out = ctrl.step(3.05, Estimate(own, drift), lost)
+    assert out.mode == "hold_heading" and ctrl.attachment is None
+    assert out.result == laws.hold_heading(own, b.vessel, 0.4, b.lam[1], drift) and out.desired == (0.4, 0.0)
+    turned = own._replace(theta=0.9, u=STOPPED_SPEED)
+    out = ctrl.step(3.1, Estimate(turned, drift), lost)
+    assert out.result == laws.hold_heading(turned, b.vessel, 0.4, b.lam[1], drift) and out.desired == (0.4, 0.0)
+    slow = turned._replace(u=0.5 * STOPPED_SPEED)
+    out = ctrl.step(3.15, Estimate(slow, drift), lost)
+    assert out.result == LawResult(0.0, 0.0, (0.9, 0.5 * STOPPED_SPEED), (0.0, 0.0), (0.0, 0.0), "stopped")
+    assert out.desired == (0.4, 0.0) and ctrl.attachment is None
+
+
+def test_after_holding_the_heading_a_boat_reattaches_at_once():
+    """controller.BoatController._attached, ``if fs.mode != HOLD_HEADING`` -> ``or True``: a boat that held its
+    heading has no geometry to blend from: when 2's neighbour 1 is heard again (2 still lost) boat 4 flies l-psi
+    to 1 at its slot at once (an attachment of over 0, desired values those of the slot), not through a blend
+    from where it is (4 m off here)."""
+    sc = _seed6()
+    f = sc.formation
+    ctrl = BoatController(sc.boat(4), f, 0.0, 1.0, reattach=True)
+    places = f.slots("rectangle")
+    at = Measurement(places[4][0], places[4][1], 0.0, 1.0, 0.0, 0.0)
+    ctrl.step(3.0, at, {j: (_nb(*places[j]), "fresh") for j in (1, 2)})
+    assert ctrl.step(3.05, at, {1: (None, "lost"), 2: (None, "lost")}).mode == "hold_heading"
+    off = Measurement(places[4][0] - 4.0, places[4][1], 0.0, 1.0, 0.0, 0.0)
+    out = ctrl.step(3.1, off, {1: (_nb(*places[1]), "fresh"), 2: (None, "lost")})
+    assert out.mode == REATTACHED and ctrl.attachment.neighbours == (1,) and ctrl.attachment.over == 0.0
+    want = f.desired_between(4, "lpsi", (1,), 3.1)
+    assert out.desired == (want[0].value, want[1].value)
+
+
+def test_a_reattached_boat_keeps_its_blend_and_ends_on_the_replacements_geometry():
+    """controller.BoatController._attached: ``flying = (a.law, a.neighbours) if a is not None`` -> ``... and False``
+    (the blend restarted from where the boat is at every tick) and ``if original`` -> ``or True`` (the boat's own
+    desired values for the replacement's geometry): boat 5, 3 lost, re-attaches at t = 5; later ticks keep that
+    attachment (since 5), and once the blend is over its desired values are desired_between's for the pair."""
+    sc = _seed6()
+    f = sc.formation
+    ctrl = BoatController(sc.boat(5), f, 0.0, 1.0, reattach=True)
+    places = f.slots("rectangle")
+    views = {j: (_nb(*places[j]), "fresh") for j in (1, 2, 3, 4)}
+    m = Measurement(places[5][0] - 2.0, places[5][1] + 1.0, 0.0, 1.0, 0.0, 0.0)
+    ctrl.step(4.95, m, views)
+    views[3] = (None, "lost")
+    assert ctrl.step(5.0, m, views).mode == REATTACHED
+    a = ctrl.attachment
+    assert a.since == 5.0 and a.over > AUTO_OVER_MIN - 1e-9
+    ctrl.step(5.5, m, views)
+    assert ctrl.attachment == a
+    t = 5.0 + a.over + 1.0
+    out = ctrl.step(t, m, views)
+    want = f.desired_between(5, "ll", a.neighbours, t)
+    own = f.desired(5, t)
+    assert out.desired == (want[0].value, want[1].value)
+    assert abs(own[1].value - want[1].value) > 0.1 or abs(own[0].value - want[0].value) > 0.1
+
+
+def test_a_reattaching_boat_with_its_own_neighbours_follows_a_values_change():
+    """controller.BoatController._attached, ``self.formation.desired(b.id, t) if original`` -> ``... and False``:
+    with every own neighbour the boat flies the formation's own desired values, which for a ``values`` change
+    are the blend of the numbers (rectangle -> triangle: boat 5's l1 stays 6.4031), not the distances between
+    moving slots that desired_between gives."""
+    sc = _seed6()
+    f = sc.formation
+    f.command("triangle", 10.0, 10.0, "values", f.trajectories[1])
+    ctrl = BoatController(sc.boat(5), f, 0.0, 1.0, reattach=True)
+    places = f.slots("triangle")
+    views = {j: (_nb(*places[j]), "fresh") for j in (1, 2, 3, 4)}
+    m = Measurement(places[5][0], places[5][1], 0.0, 1.0, 0.0, 0.0)
+    ctrl.step(14.95, m, views)
+    out = ctrl.step(15.0, m, views)
+    want, between = f.desired(5, 15.0), f.desired_between(5, "ll", (3, 4), 15.0)
+    assert out.mode == "none" and out.desired == (want[0].value, want[1].value)
+    assert max(abs(w.value - x.value) for w, x in zip(want, between)) > 0.05
+
+
+def _blend_case(law, nbs, own, want, drift=(0.6, 0.2), t=12.0):
+    sc = _seed6()
+    f = sc.formation
+    f.drift = drift
+    boat = 5 if law == "ll" else 4
+    ctrl = BoatController(sc.boat(boat), f, 0.0, 1.0, reattach=True)
+    places = f.slots("rectangle")
+    states = tuple(_nb(*places[j], 0.2) for j in nbs)
+    a = ctrl._blend_from_here(t, own, law, nbs, "left" if law == "ll" else None, states, want)
+    p = (own.x + math.cos(own.theta), own.y + math.sin(own.theta))          # d = 1
+    y0 = [math.dist(p, (s.x, s.y)) for s in states]
+    if law == "lpsi":
+        y0.append(wrap_pi(math.atan2(p[1] - states[0].y, p[0] - states[0].x) - states[0].theta))
+    speed = effective_speed(f.trajectories[1].at(t), drift)
+    return a, y0, speed
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_a_blend_from_here_takes_the_longest_distance_over_the_leaders_effective_speed(which):
+    """controller.BoatController._blend_from_here, l-l: over = max(AUTO_OVER_MIN, AUTO_OVER_FACTOR gap / speed),
+    gap the larger change of the two distances (each case makes another one the larger), speed the leader's
+    effective speed with the formation's drift (0.6, 0.2) (not 1, so gap * speed differs); the side is kept.
+    Mutants: a sign or index slip in the gap, the l-psi formula for l-l, the drift dropped, * speed, side None."""
+    own = Own(-12.0, -3.0, 0.3, 1.0, 0.0, 0.0)
+    _, y0, _ = _blend_case("ll", (3, 4), own, (Desired(1.0), Desired(1.0)))
+    want = (Desired(y0[0] + 1.0), Desired(y0[1] + 10.0)) if which else (Desired(y0[0] + 10.0), Desired(y0[1] - 1.0))
+    a, y0, speed = _blend_case("ll", (3, 4), own, want)
+    gaps = [abs(want[0].value - y0[0]), abs(want[1].value - y0[1])]
+    assert gaps.index(max(gaps)) == which and abs(speed - 1.0) > 0.1
+    assert (a.law, a.neighbours, a.side, a.since) == ("ll", (3, 4), "left", 12.0)
+    assert a.start == pytest.approx(tuple(y0), abs=1e-12)
+    assert 4.0 * max(gaps) / speed > 5.0 and (AUTO_OVER_FACTOR, AUTO_OVER_MIN) == (4.0, 5.0)
+    assert a.over == pytest.approx(AUTO_OVER_FACTOR * max(gaps) / speed, rel=1e-12)
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_an_lpsi_blend_from_here_weighs_the_angle_by_the_desired_distance(which):
+    """controller.BoatController._blend_from_here, l-psi: gap = max(|l - l0|, l |wrap(psi - psi0)|) (the arc the
+    angle's change sweeps at the desired distance); each case makes another term the larger."""
+    own = Own(-12.0, -3.0, 0.3, 1.0, 0.0, 0.0)
+    _, y0, _ = _blend_case("lpsi", (2,), own, (Desired(1.0), Desired(0.0)))
+    want = (Desired(y0[0] + 0.5), Desired(y0[1] + 2.0)) if which else (Desired(y0[0] + 12.0), Desired(y0[1] - 0.1))
+    a, y0, speed = _blend_case("lpsi", (2,), own, want)
+    gaps = [abs(want[0].value - y0[0]), want[0].value * abs(wrap_pi(want[1].value - y0[1]))]
+    assert gaps.index(max(gaps)) == which and 4.0 * max(gaps) / speed > 5.0
+    assert a.start == pytest.approx(tuple(y0), abs=1e-12) and a.side is None
+    assert a.over == pytest.approx(AUTO_OVER_FACTOR * max(gaps) / speed, rel=1e-12)
+
+
+def test_a_mirrored_boat_keeps_its_recovery_blend():
+    """controller.BoatController._attached, ``(a.law, a.neighbours) != (law, nbs)`` -> ``==`` in the mirror-side
+    branch: on the second mirrored tick the recovery is the same attachment (since the first tick), not a new
+    blend from where the boat is then."""
+    sc = _seed6()
+    places, slot, mirror = mirror_side._slot_and_mirror(sc, 6, "rectangle")
+    views = {j: (_nb(*places[j]), "fresh") for j in (1, 2, 3, 4, 5)}
+    ctrl = BoatController(sc.boat(6), sc.formation, 0.0, 1.0, reattach=True)
+    assert ctrl.step(5.0, Measurement(*mirror, 0.0, 1.0, 0.0, 0.0), views).mode == RECOVERING_SIDE
+    a = ctrl.attachment
+    moved = (mirror[0] + 0.5, mirror[1] - 0.3)
+    assert ctrl.step(5.05, Measurement(*moved, 0.0, 1.0, 0.0, 0.0), views).mode == RECOVERING_SIDE
+    assert ctrl.attachment == a and a.since == 5.0
+
+
+def _mirror_ctrl(side="left"):
+    """Boat 6 (l-l to 3 and 5, left) with its neighbours put at (0, 0) and (8, 0): p's signed distance from the
+    line 3 -> 5 is p's y exactly (8 y / 8), and heading 0 makes p = (x + 1, y) exactly. band = MIRROR_BAND times
+    the slot's distance from its neighbours' line in the formation, computed as the controller does."""
+    sc = _seed6()
+    b = dataclasses.replace(sc.boat(6), side=side)
+    places = sc.formation.slots("rectangle")
+    (ax, ay), (cx, cy), (mx, my) = places[3], places[5], places[6]
+    band = MIRROR_BAND * abs(_signed_distance(mx + 1.0, my, ax, ay, cx, cy))
+    views = {j: (_nb(*places[j]), "fresh") for j in (1, 2, 4)}
+    views[3], views[5] = (_nb(0.0, 0.0), "fresh"), (_nb(8.0, 0.0), "fresh")
+    ctrl = BoatController(b, sc.formation, 0.0, 1.0, reattach=True)
+    return ctrl, views, band
+
+
+def _at(y):
+    return Measurement(3.0, y, 0.0, 1.0, 0.0, 0.0)
+
+
+def test_the_mirror_side_is_entered_beyond_the_band_and_left_at_the_band():
+    """controller.BoatController._on_mirror_side, ``on_side < -band`` -> ``<=`` and ``on_side < band`` ->
+    ``<=``: entered *beyond* the band on the wrong side, left *at* the band on the right side (the docstring's
+    hysteresis), both exactly at the boundary here."""
+    ctrl, views, band = _mirror_ctrl()
+    assert band > 1.0
+    assert ctrl.step(5.0, _at(-band), views).mode == "none"
+    assert ctrl.step(5.05, _at(-3.0 * band), views).mode == RECOVERING_SIDE
+    assert ctrl.step(5.1, _at(band), views).mode == REJOINING
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_inside_the_band_on_the_wrong_side_is_not_the_mirror_side(side):
+    """controller.BoatController._on_mirror_side, the side's sign 1 / -1 -> 2 / -2: three quarters of the band
+    on the wrong side (y = -0.75 band for a left boat, +0.75 band for a right one) is inside the band."""
+    ctrl, views, band = _mirror_ctrl(side)
+    y = -0.75 * band if side == "left" else 0.75 * band
+    assert ctrl.step(5.0, _at(y), views).mode == "none"
+    assert ctrl.step(5.05, _at(4.0 * y), views).mode == RECOVERING_SIDE       # beyond: recovered (it can fail)
+
+
+def test_an_ll_boat_without_a_side_is_never_on_the_mirror_side():
+    """controller.BoatController._on_mirror_side, ``return False`` -> ``True`` for a boat whose side is not
+    left or right (the l-l law itself needs none): far on either side it flies its own law."""
+    ctrl, views, band = _mirror_ctrl(None)
+    assert ctrl.step(5.0, _at(-3.0 * band), views).mode == "none"
+    assert ctrl.step(5.05, _at(3.0 * band), views).mode == "none"
+
+
+def test_replacements_of_a_lost_boat_whose_neighbour_is_lost_too_and_of_a_boat_without_a_list():
+    """controller.BoatController._replacements: ``todo.extend(neighbours)`` -> ``extend(None)`` (boat 5 with 3
+    and 3's neighbour 2 lost: 2's neighbour 1 stands in, so 5 flies l-l to 1 and 4) and ``getattr(boat,
+    "reattach", ())`` without its default (a boat object that has no reattach list at all)."""
+    sc = _seed6()
+    f = sc.formation
+    places = f.slots("rectangle")
+    fields = {k: v for k, v in vars(sc.boat(5)).items() if k != "reattach"}
+    for boat in (sc.boat(5), types.SimpleNamespace(**fields)):
+        ctrl = BoatController(boat, f, 0.0, 1.0, reattach=True)
+        views = {j: (_nb(*places[j]), "fresh") for j in (1, 2, 3, 4)}
+        m = Measurement(places[5][0], places[5][1], 0.0, 1.0, 0.0, 0.0)
+        ctrl.step(4.95, m, views)
+        views[3], views[2] = (None, "lost"), (None, "lost")
+        assert ctrl.step(5.0, m, views).mode == REATTACHED
+        assert ctrl.attachment.neighbours == (1, 4)
+
+
+def _seed6_at_slots(boat, shape="rectangle", **replace):
+    sc = _seed6()
+    b = dataclasses.replace(sc.boat(boat), **replace) if replace else sc.boat(boat)
+    ctrl = BoatController(b, sc.formation, 0.0, 1.0, reattach=True)
+    places = sc.formation.slots(shape)
+    views = {j: (_nb(*places[j]), "fresh") for j in range(1, 7) if j != boat}
+    return sc, ctrl, places, views
+
+
+def test_a_reattached_ll_boat_flies_the_replacements_geometry_with_the_drift_says_so_and_rejoins():
+    """controller.BoatController._attached / _attachment_for, l-l: boat 5 (to 3 and 4), 3 lost, re-attaches l-l
+    to (1, 4) on the side its slot is of the line 1 -> 4 (laws.ll_side of the slot's p), says which neighbour is
+    unusable and to whom it flies; once the blend is over it flies laws.ll to the pair's states with both desired
+    values of the pair and the estimate's drift; with 3 back it rejoins ("rejoining 3, 4") and is back to none at
+    t = since + over exactly (the blend's end included); with 3 and 4 lost it names both."""
+    sc, ctrl, places, views = _seed6_at_slots(5)
+    b, f = ctrl.boat, sc.formation
+    drift = Drift(0.1, -0.05, 3.0, -2.0, 4.0)
+    own = Own(places[5][0] - 1.0, places[5][1] + 0.5, 0.1, 1.0, 0.05, 0.02)
+    ctrl.step(4.95, Estimate(own, drift), views)
+    views[3] = (None, "lost")
+    out = ctrl.step(5.0, Estimate(own, drift), views)
+    a = ctrl.attachment
+    p = (places[5][0] + b.d, places[5][1])
+    assert (a.law, a.neighbours) == ("ll", (1, 4)) and a.side == laws.ll_side(*p, *places[1], *places[4])
+    assert out.mode == REATTACHED and out.reason == "neighbour 3 unusable: l-l to 1, 4 at its slot"
+    t = a.since + a.over + 0.5
+    out = ctrl.step(t, Estimate(own, drift), views)
+    want = f.desired_between(5, "ll", (1, 4), t)
+    assert want[0].value != want[1].value
+    ref = laws.ll(own, views[1][0], views[4][0], want[0], want[1], b.vessel, b.d, b.lam, drift=drift)
+    assert out.result == ref and out.desired == (want[0].value, want[1].value)
+    views[3] = (_nb(*places[3]), "fresh")
+    out = ctrl.step(t + 0.05, Estimate(own, drift), views)
+    assert out.mode == REJOINING and out.reason == "rejoining 3, 4"
+    back = ctrl.attachment
+    assert ctrl.step(back.since + back.over, Estimate(own, drift), views).mode == "none"
+    views[3], views[4] = (None, "lost"), (None, "lost")
+    out = ctrl.step(t + 60.0, Estimate(own, drift), views)
+    assert out.reason == "neighbour 3, 4 unusable: l-l to 1, 2 at its slot"
+
+
+def test_a_reattached_lpsi_boat_flies_with_the_drift_and_holds_its_heading_when_its_stand_in_goes_too():
+    """controller.BoatController._attached, l-psi: boat 4 (to 2), 2 lost, flies l-psi to 1 ("neighbour 2 unusable:
+    l-psi to 1 at its slot") with the drift; when 1 goes too it holds the heading it has *then* (the heading held
+    before is cleared while re-attached: ``fs.theta_hold = None``)."""
+    sc, ctrl, places, views = _seed6_at_slots(4)
+    b, f = ctrl.boat, sc.formation
+    drift = Drift(0.1, -0.05, 3.0, -2.0, 4.0)
+    own = Own(places[4][0] - 1.0, places[4][1] + 0.5, 0.1, 1.0, 0.05, 0.02)
+    ctrl.step(4.95, Estimate(own, drift), views)
+    views[2] = (None, "lost")
+    out = ctrl.step(5.0, Estimate(own, drift), views)
+    assert out.mode == REATTACHED and out.reason == "neighbour 2 unusable: l-psi to 1 at its slot"
+    a = ctrl.attachment
+    t = a.since + a.over + 0.5
+    out = ctrl.step(t, Estimate(own, drift), views)
+    want = f.desired_between(4, "lpsi", (1,), t)
+    assert out.result == laws.lpsi(own, views[1][0], want[0], want[1], b.vessel, b.d, b.lam, drift=drift)
+    views[1] = (None, "lost")
+    out = ctrl.step(t + 0.05, Estimate(own._replace(theta=0.7), drift), views)
+    assert out.mode == "hold_heading" and out.desired == (0.7, 0.0)
+
+
+@pytest.mark.parametrize("view", [(_nb(0.0, 0.0), "lost"), (None, "stale")])
+def test_a_stand_in_that_is_lost_or_has_no_state_is_not_taken(view):
+    """controller.BoatController._attachment_for's ``alive``: ``views[j][0] is not None and views[j][1] != LOST``
+    with ``and`` -> ``or`` or the status read for the state: boat 4's stand-in 1, reported lost with a state or
+    stale without one, cannot be flown to: the boat holds its heading."""
+    sc, ctrl, places, views = _seed6_at_slots(4)
+    m = Measurement(places[4][0], places[4][1], 0.0, 1.0, 0.0, 0.0)
+    ctrl.step(4.95, m, views)
+    views[2], views[1] = (None, "lost"), view
+    assert ctrl.step(5.0, m, views).mode == "hold_heading" and ctrl.attachment is None
+
+
+def test_an_lpsi_boat_with_two_stand_ins_stays_lpsi():
+    """controller.BoatController._attachment_for, ``if b.law == "lpsi"`` mutated: boat 4 told to re-attach to 1 or
+    3 flies l-psi to the first, never l-l to both."""
+    sc, ctrl, places, views = _seed6_at_slots(4, reattach=(1, 3))
+    m = Measurement(places[4][0], places[4][1], 0.0, 1.0, 0.0, 0.0)
+    ctrl.step(4.95, m, views)
+    views[2] = (None, "lost")
+    assert ctrl.step(5.0, m, views).mode == REATTACHED
+    assert (ctrl.attachment.law, ctrl.attachment.neighbours) == ("lpsi", (1,))
+
+
+def test_an_ll_boat_with_one_stand_in_flies_lpsi_to_it_and_with_none_holds():
+    """controller.BoatController._attachment_for's last line: boat 6 (to 3 and 5) with 2, 3, 4 and 5 lost has only
+    1 (through 3's and 5's neighbours): l-psi to 1; boat 3 (to 1 and 2) with both lost has nobody: hold."""
+    sc, ctrl, places, views = _seed6_at_slots(6)
+    m = Measurement(places[6][0], places[6][1], 0.0, 1.0, 0.0, 0.0)
+    ctrl.step(4.95, m, views)
+    for j in (2, 3, 4, 5):
+        views[j] = (None, "lost")
+    out = ctrl.step(5.0, m, views)
+    assert (ctrl.attachment.law, ctrl.attachment.neighbours) == ("lpsi", (1,))
+    assert out.reason == "neighbour 3, 5 unusable: l-psi to 1 at its slot"
+    sc, ctrl, places, views = _seed6_at_slots(3)
+    m = Measurement(places[3][0], places[3][1], 0.0, 1.0, 0.0, 0.0)
+    ctrl.step(4.95, m, views)
+    views[1], views[2] = (None, "lost"), (None, "lost")
+    assert ctrl.step(5.0, m, views).mode == "hold_heading"
+
+
+def test_from_holding_its_heading_an_ll_boat_takes_its_stand_ins_at_once_on_its_side():
+    """controller.BoatController._attached, the at-once attachment after holding the heading (its fields): boat 6
+    with everyone lost holds; 1 and 2 heard again (3, 4, 5 lost): l-l to (1, 2) at once (since now, over 0) on the
+    side of its slot, and the next tick keeps that very attachment (no blend started from it)."""
+    sc, ctrl, places, views = _seed6_at_slots(6)
+    m = Measurement(places[6][0], places[6][1], 0.0, 1.0, 0.0, 0.0)
+    ctrl.step(4.95, m, views)
+    lost = {j: (None, "lost") for j in range(1, 6)}
+    assert ctrl.step(5.0, m, lost).mode == "hold_heading"
+    back = {**lost, 1: views[1], 2: views[2]}
+    assert ctrl.step(5.05, m, back).mode == REATTACHED
+    a = ctrl.attachment
+    p = (places[6][0] + 1.0, places[6][1])
+    assert (a.law, a.neighbours, a.side, a.since, a.over) == ("ll", (1, 2), laws.ll_side(*p, *places[1], *places[2]),
+                                                               5.05, 0.0)
+    ctrl.step(5.1, m, back)
+    assert ctrl.attachment is a
+
+
+def _best_pair(f, boat, lost, shape):
+    """An independent statement of the docstring's choice: the stand-ins of each lost neighbour are its own
+    neighbours (theirs in turn when lost); l-l keeps the kept neighbour in its place (or pairs two stand-ins)
+    and takes the pair whose directions from the slot's p are furthest from collinear, if |sin| >= SIN_MIN."""
+    from itertools import combinations
+    m = f.members[boat]
+    places = f.slots(shape)
+    p = (places[boat][0] + m.d, places[boat][1])
+
+    def stand_ins(j):
+        out = []
+        for k in f.members[j].neighbours:
+            out += stand_ins(k) if k in lost else [k]
+        return out
+
+    kept = [j for j in m.neighbours if j not in lost]
+    spare = list(dict.fromkeys(k for j in m.neighbours if j in lost for k in stand_ins(j) if k not in kept))
+    if kept:
+        pairs = [((s, kept[0]) if m.neighbours.index(kept[0]) == 1 else (kept[0], s)) for s in spare]
+    else:
+        pairs = list(combinations(spare, 2))
+    best = None
+    for a, c in pairs:
+        ua = (places[a][0] - p[0], places[a][1] - p[1])
+        ub = (places[c][0] - p[0], places[c][1] - p[1])
+        sin = abs(math.sin(math.atan2(ub[1], ub[0]) - math.atan2(ua[1], ua[0])))
+        if sin >= formation_sin_min() and (best is None or sin > best[0]):
+            best = (sin, (a, c), laws.ll_side(*p, *places[a], *places[c]))
+    if best:
+        return "ll", best[1], best[2]
+    return ("lpsi", tuple((kept or spare)[:1]), None)
+
+
+def formation_sin_min():
+    from usvctl.core.formation import SIN_MIN_GEOMETRY
+    return SIN_MIN_GEOMETRY
+
+
+@pytest.mark.parametrize("shape,t", [("rectangle", 5.0), ("triangle", 90.0)])
+def test_every_loss_of_an_ll_boat_reattaches_to_the_best_conditioned_stand_ins(shape, t):
+    """controller.BoatController._attachment_for (the geometry: the slot's p, the pairs, sin, the side): for each
+    l-l boat of seed-6 and each loss of one or both of its neighbours (with or without their own neighbours), the
+    attachment is ``_best_pair``'s."""
+    sc = _seed6()
+    f = sc.formation
+    places = f.slots(shape)
+    cases = 0
+    for boat in (3, 5, 6):
+        own = f.members[boat].neighbours
+        for lost in ([own[0]], [own[1]], list(own), [own[0], 2], [own[1], 2], [*own, 4]):
+            lost = [j for j in dict.fromkeys(lost) if j != boat and j != 1 or j in own]
+            ctrl = BoatController(sc.boat(boat), f, 0.0, 1.0, reattach=True)
+            views = {j: (_nb(*places[j]), "fresh") for j in range(1, 7) if j != boat}
+            m = Measurement(places[boat][0], places[boat][1], 0.0, 1.0, 0.0, 0.0)
+            ctrl.step(t - 0.05, m, views)
+            for j in lost:
+                views[j] = (None, "lost")
+            ctrl.step(t, m, views)
+            want = _best_pair(f, boat, set(lost), shape)
+            a = ctrl.attachment
+            got = (a.law, a.neighbours, a.side) if a is not None else None
+            assert got == (want if want[1] else None), (boat, lost)
+            cases += 1
+    assert cases == 18
