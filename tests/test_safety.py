@@ -287,8 +287,8 @@ def test_apply_without_hulls_or_with_a_non_finite_law_output_passes_it():
 
 
 # States where the screen's bound on |z_law| matters: with the drift's force and these (F, T), z_law = b + M u has
-# |z_law| = Z in (1.5, 5) while dropping the drift, doubling 1 / m11 or flipping one term of z gives at most 0.9 Z -
-# a_b (found by a search over random states, kept as inputs only). A hull moving with p (W = 0), not accelerating,
+# |z_law| = Z in (1.5, 5) while dropping the drift, doubling 1 / m11, flipping one term of z or dividing by g2 gives
+# at most 0.9 Z - a_b (found by a search over random states, kept as inputs only). A hull moving with p (W = 0), not accelerating,
 # straight along z_law at rho = R + 0.9 Z^2 / (2 a_b gamma^2): there (C) binds (room = 0.95 Z / gamma < Z / gamma,
 # n . z_law = -Z < beta = -gamma room), and the screen must send the tick to the filter.
 _SCREEN_CASES = [
@@ -296,6 +296,8 @@ _SCREEN_CASES = [
     (Own(0.0, 0.0, 0.5, 1.056, -0.103, -0.0421), -147.8, -208.8, Drift(0.0, 0.0, 587.4, 292.6, 75.8)),
     (Own(0.0, 0.0, 0.5, 0.983, 0.121, -0.1748), -258.5, 156.6, Drift(0.0, 0.0, -33.3, -144.5, -58.0)),
     (Own(0.0, 0.0, -0.8, 0.334, 0.134, -0.0269), 514.7, -298.7, Drift(0.0, 0.0, -65.5, 265.8, -54.2)),
+    # (solved for, not searched: T small enough that s T / g2 cancels z_law's x, no drift) for ``k.s / g2 * T``
+    (Own(0.0, 0.0, 0.5, 1.0, 0.05, 0.02), 747.3, 0.0782, Drift()),
 ]
 
 
