@@ -48,6 +48,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -219,6 +220,61 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                              "over, is true whenever the change is active (t >= at)"),
     "usvctl.core.formation.xǁFormationǁ_moving_places__mutmut_128": ('pair = ""', "the pair is read only for l-psi "
                                                                      "boats (_blend_slots); this is the l-l branch"),
+    "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_10": ("cur.over < 0.0", "as desired's mutant 11: with "
+                                                                   "over 0 the next test, t >= at + over, is true "
+                                                                   "whenever the change is active"),
+    "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_25": ("cur.shape, cur.shape, 1.0, 0.0, 0.0)", "from a "
+                                                                   "shape to itself every difference that s, s' and "
+                                                                   "s'' multiply (d0, dl, wrap_pi(0)) is exactly 0.0"),
+    "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_26": ("cur.shape, cur.shape, 0.0, 1.0, 0.0)",
+                                                                   "as mutant 25"),
+    "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_27": ("cur.shape, cur.shape, 0.0, 0.0, 1.0)",
+                                                                   "as mutant 25"),
+    # controller, re-attachment and the mirror side
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_53": ("(j in usable) and False", "Failsafe.usable "
+                                                                     "takes each state from views (out[j] = s of "
+                                                                     "views.get(j)): usable[j] is views[j][0]"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_82": ("fresh_start = None", "fresh_start is true only "
+                                                                     "on the first call, made with every own neighbour "
+                                                                     "usable: the pick is then the boat's own law "
+                                                                     "(flying == pick unless holding, a branch of its "
+                                                                     "own) or the mirror side (the branch before)"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_95": ("nbs, None, states, want)   # also at a start",
+                                                                     "the mirror side's pick is ('lpsi', (n1,), None): "
+                                                                     "side is None already"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_114": ("Attachment(law, nbs, side, t, None, 0.0)",
+                                                                      "an attachment of over 0 returns its target "
+                                                                      "before reading start (Attachment.blend), and "
+                                                                      "nothing else reads it"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_122": ("Attachment(law, nbs, side, t, (1.0, 0.0), 0.0)",
+                                                                      "as mutant 114"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_123": ("Attachment(law, nbs, side, t, (0.0, 1.0), 0.0)",
+                                                                      "as mutant 114"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attachment_for__mutmut_24": ("self._mirrored = None", "_mirrored is only "
+                                                                           "tested for truth: None acts as False"),
+    "usvctl.core.controller.xǁBoatControllerǁ_on_mirror_side__mutmut_11": ("slot = None", "a cache miss: the slot's "
+                                                                           "distance is computed again from the same "
+                                                                           "fixed slots (Formation.slots), the same "
+                                                                           "float"),
+    "usvctl.core.controller.xǁBoatControllerǁ_on_mirror_side__mutmut_12": ("self._slot_side.get(None)",
+                                                                           "as mutant 11"),
+    "usvctl.core.controller.xǁBoatControllerǁ_on_mirror_side__mutmut_44": (") / (1.0 if b.side", "x / 1 = x * 1 and "
+                                                                           "x / -1 = x * -1 exactly"),
+    "usvctl.core.controller.xǁBoatControllerǁ_replacements__mutmut_6": ('getattr(self.boat, "reattach", None) or ()',
+                                                                        "None or () is ()"),
+    # safety
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_1": ("if not others and not", "filter makes the same checks and "
+                                                          "returns the same SafetyResult(F, T): with nobody around "
+                                                          "the screen's loop ends in its else (F, T), and a "
+                                                          "non-finite output reaches filter (NaN fails the reach "
+                                                          "test) or that else"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_4": ("(math.isfinite(F) or math.isfinite(T))", "as mutant 1"),
+    "usvctl.core.safety.x__least_slack__mutmut_41": ("(z is not None) or True", "z is never None: hi starts where "
+                                                     "corner 0 (a vertex of the box, kept by _vertices only if it "
+                                                     "satisfies the box) satisfies every relaxed barrier, so the "
+                                                     "combined rows have it as a vertex, and the bisection moves hi "
+                                                     "only to slacks it found feasible"),
+    "usvctl.core.safety.x__least_slack__mutmut_43": ("else corners[1]", "as mutant 41: the fallback is unreachable"),
 }
 
 KILLED, SURVIVED, NO_TESTS, TIMEOUT, SUSPICIOUS, NOT_CHECKED = (
@@ -526,9 +582,13 @@ def main() -> None:
                 log = base / "mutmut.log"
                 print(f"mutmut run --max-children {args.max_children} ({len(names) or 'all'} mutants), log: {log}",
                       flush=True)
+                # hypothesis's "ci" profile (deadline off, derandomized): under the trampolines on a loaded host
+                # a 200 ms deadline failed the stats run (test_ardupilot_rc's shaping test took 486 ms once);
+                # an environment variable, not a pytest option, so the mutmut results it keeps stay valid
+                env = {**os.environ, "CI": os.environ.get("CI", "1")}
                 with open(log, "w") as f:
                     rc = subprocess.run([python, "-c", MUTMUT_MAIN, "run", "--max-children", str(args.max_children),
-                                         *names], cwd=repo, stdout=f, stderr=subprocess.STDOUT).returncode
+                                         *names], cwd=repo, stdout=f, stderr=subprocess.STDOUT, env=env).returncode
                 if rc != 0:
                     print(f"mutmut exited {rc}; the end of {log}:")
                     print(log.read_text(errors="replace")[-3000:])
