@@ -338,3 +338,66 @@ def test_config_errors_name_field(base, path, value, field):
 def test_config_not_a_mapping():
     with pytest.raises(ValueError, match="mapping"):
         mixer_from_config(["skid"])
+
+
+# ---- the feasible sets the safety layer works in (halfplanes), and the survivors of a mutation run ------------
+
+def _inside(rows, F, T, tol):
+    return all(a * F + b * T <= e + tol for a, b, e in rows)
+
+
+@pytest.mark.parametrize("curve", [ThrustCurve(400.0, 200.0), ThrustCurve(300.0, 250.0, "quadratic")])
+def test_twin_halfplanes_are_the_set_of_forces_the_two_thrusters_make(curve):
+    """TwinThrusters.halfplanes: {a F + b T <= e} is the image of the thrust box [-rev, fwd]^2 under F = t_l + t_r,
+    T = (b/2)(t_r - t_l) (a parallelogram): every pair of thrusts in the box gives a point inside (to rounding),
+    and a thrust 1 N beyond either end of its range puts the point outside (1 N beyond at least one row: the
+    rows have |a| = 1). The separation 0.8 makes 2 / b differ from 2 b; u does not matter (fixed thrusters)."""
+    m = TwinThrusters(0.8, curve)
+    rows = m.halfplanes()
+    assert m.halfplanes(1.7) == rows
+    lo, hi = -curve.max_reverse, curve.max_forward
+    grid = np.linspace(lo, hi, 9)
+    for tl in grid:
+        for tr in grid:
+            F, T = tl + tr, 0.4 * (tr - tl)
+            assert _inside(rows, F, T, 1e-9)
+    for tl in grid:
+        for beyond in (lo - 1.0, hi + 1.0):
+            for a, b in ((tl, beyond), (beyond, tl)):
+                F, T = a + b, 0.4 * (b - a)
+                assert not _inside(rows, F, T, 0.5), (a, b)
+
+
+@pytest.mark.parametrize("u", [1.5, 0.5, -0.5, math.inf, math.nan])
+def test_rudder_halfplanes_are_the_propeller_range_and_the_rudder_s_torque_at_u(u):
+    """PropellerRudder.halfplanes: F in [-rev, fwd] and |T| <= k_r max(u, 0)^2 (0 astern and for a non-finite u):
+    the corners of that box are inside, each side moved out by 1 (N or N m) is outside. u = 1.5 and 0.5 tell
+    u^2 from 2 u, u^3 and max(u, 1)^2."""
+    m = PropellerRudder(ThrustCurve(400.0, 200.0), rudder_gain=60.0, wash_gain=0.3)
+    rows = m.halfplanes(u)
+    t_max = 60.0 * max(u, 0.0) ** 2 if math.isfinite(u) else 0.0
+    for F in (-200.0, 0.0, 400.0):
+        for T in (-t_max, 0.0, t_max):
+            assert _inside(rows, F, T, 1e-9), (F, T)
+    for F, T in ((-201.0, 0.0), (401.0, 0.0), (0.0, t_max + 1.0), (0.0, -t_max - 1.0), (400.0, t_max + 1.0),
+                 (-200.0, -t_max - 1.0)):
+        assert not _inside(rows, F, T, 0.5), (F, T)
+
+
+def test_scale_priority_keeps_the_direction_with_thrusters_weaker_than_a_newton():
+    """TwinThrusters.to_commands, priority scale, ``abs(D) - F > 0.0`` -> ``> 1.0``: the reverse bound s (|D| - F)
+    <= -2 lo applies however small |D| - F is. Thrusters of 0.3 N forward and 0.2 N astern, b = 1: F = 0, T = 0.4
+    asks D = 0.8, 0.4 beyond what reverse allows; s = 0.4 / 0.8 = 1/2 gives t_l = -0.2, t_r = 0.2: F = 0, T = 0.2
+    (the request scaled, its direction kept), not a lopsided F = 0.1."""
+    m = TwinThrusters(1.0, ThrustCurve(0.3, 0.2), "scale")
+    out = m.to_commands(0.0, 0.4)
+    assert out.saturated and out.F == pytest.approx(0.0, abs=1e-15) and out.T == pytest.approx(0.2, abs=1e-15)
+
+
+def test_force_priority_beyond_full_forward_is_saturated():
+    """TwinThrusters.to_commands, priority force, ``_clip(F, 2 lo, 2 hi)`` -> ``3.0 * hi``: 1.5 times what both
+    thrusters give together, no torque: both at full (F = 2 hi = 800 N) and saturated, the request not made (with
+    the mutant the commands are the same, but f = F and d = D = 0 say unsaturated)."""
+    m = TwinThrusters(1.0, ThrustCurve(400.0, 200.0), "force")
+    out = m.to_commands(1200.0, 0.0)
+    assert out.commands == (1.0, 1.0) and out.F == 800.0 and out.T == 0.0 and out.saturated
