@@ -25,8 +25,13 @@ What it does, never touching this working tree:
 The tests: the fast unit tests of the core (TESTS). Left out: the three closed-loop simulation files (SLOW,
 ~95 s of the ~120 s the selection takes under mutmut's trampolines: a surviving mutant runs every covering
 test, so they would make each survivor cost a minute and a full run a day; ``--include-slow`` puts them
-back), and the few tests that edit or spy on a core function through its source or its ``__globals__``
-(DESELECT), which mutmut's trampoline replaces: under mutmut they fail on the unmutated code.
+back), likewise the closed-loop runs inside test_reattach.py and test_mirror_side.py (SLOW_TESTS), and the
+few tests that edit or spy on a core function through its source or its ``__globals__`` (DESELECT), which
+mutmut's trampoline replaces: under mutmut they fail on the unmutated code. mutmut runs with ``CI=1``, so
+hypothesis loads its ``ci`` profile (no deadline, derandomized): under the trampolines on a loaded host its
+200 ms deadline failed the stats run. Changing TESTS, SLOW_TESTS or DESELECT changes mutmut's test
+selection, and mutmut then drops every result it keeps in a ``--workdir``: add tests to the files already
+selected when re-testing survivors.
 
 Time here (2 cores shared with other jobs, load ~4, ``--max-children 1``), measured on the 7 modules laws,
 model, mixer, frames, controller, state_codec, ardupilot_motors (2751 mutants): mutant generation ~1 min, the
@@ -36,8 +41,12 @@ each), so a full run of those 7 modules takes about 1 hour and one of all 13 mod
 hours. A second run with ``--workdir`` on the same directory keeps mutmut's results and re-tests only what is
 asked: ``--retest-survivors`` (after adding tests: tests/ is refreshed from this working tree and mutmut's
 stats collected again) took 4 min for 272 survivors; ``--sample K`` finishes an interrupted run on a sample.
+With safety in CORE (14 modules): controller, formation and safety have 3102 mutants; on a host loaded by other
+work the first 1340 took 23 min, and the rest (the mutants of BoatController.step and _law, of the formation's
+geometry and of the safety filter, each covered by a hundred tests or more) ran at about 10 s each: a full run
+of those three is several hours there; a sample of the remainder (``--sample K``) gives the estimate.
 
-Options: ``--modules laws mixer`` (a subset; default all 13), ``--max-children N`` (default 1), ``--workdir DIR``
+Options: ``--modules laws mixer`` (a subset; default all 14), ``--max-children N`` (default 1), ``--workdir DIR``
 (reuse or keep the copy; default a fresh temporary directory, removed at the end unless ``--keep``),
 ``--retest-survivors``, ``--include-slow``, ``--json FILE`` (the table and survivors as JSON),
 ``--report-only`` (print the tables of an existing ``--workdir`` without running).
@@ -165,6 +174,11 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.mixer.x__keys__mutmut_6": ("rstrip('XX.XX')", "the three callers pass where = '', 'thruster.' or "
                                             "'propeller.': stripping trailing 'X' and '.' leaves what stripping '.' "
                                             "does (no X before the dot)"),
+    "usvctl.core.mixer.xǁTwinThrustersǁhalfplanes__mutmut_1": ("u: float = 1.0", "u is not read (fixed thrusters)"),
+    "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_77": ("s = 2.0", "s only decides s >= 1 (the request "
+                                                                 "as it is) or scales by the smaller ratio below 1: "
+                                                                 "min(2, r) < 1 exactly when min(1, r) < 1, and "
+                                                                 "then they are equal"),
     # model
     "usvctl.core.model.x_derivatives__mutmut_31": ("reshape(-2, 2)", "numpy (2.4 here) takes any negative size as the "
                                                    "one to infer: the same (N, 2) array"),
@@ -242,6 +256,11 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_95": ("nbs, None, states, want)   # also at a start",
                                                                      "the mirror side's pick is ('lpsi', (n1,), None): "
                                                                      "side is None already"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_108": ("None if (original) and False else "
+                                                                      "Attachment", "an at-once attachment to the "
+                                                                      "boat's own neighbours is dropped by the next "
+                                                                      "test (original and t >= since + 0) before "
+                                                                      "anything reads it"),
     "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_114": ("Attachment(law, nbs, side, t, None, 0.0)",
                                                                       "an attachment of over 0 returns its target "
                                                                       "before reading start (Attachment.blend), and "
