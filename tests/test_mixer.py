@@ -401,3 +401,32 @@ def test_force_priority_beyond_full_forward_is_saturated():
     m = TwinThrusters(1.0, ThrustCurve(400.0, 200.0), "force")
     out = m.to_commands(1200.0, 0.0)
     assert out.commands == (1.0, 1.0) and out.F == 800.0 and out.T == 0.0 and out.saturated
+
+
+def test_thrust_clips_its_command_to_plus_minus_one():
+    """ThrustCurve.thrust, the clip's bounds 1 -> 2 and -1 -> -2: a command of 1.5 is full forward, -1.5 full
+    astern (the docstring: "clipped to [-1, 1]"), for both shapes."""
+    for kind in ("linear", "quadratic"):
+        c = ThrustCurve(400.0, 250.0, kind)
+        assert c.thrust(1.5) == 400.0 and c.thrust(-1.5) == -250.0
+        assert c.thrust(2.5) == 400.0 and c.thrust(-2.5) == -250.0
+
+
+def test_no_thrust_is_a_positive_zero_command():
+    """ThrustCurve.command, ``c if thrust >= 0 else -c`` -> ``thrust > 0``: no thrust (+0 or -0) is the command
+    +0.0, not -0.0 (which prints as "-0.00" in a status line or a log); unsaturated."""
+    c = ThrustCurve(400.0, 250.0)
+    for zero in (0.0, -0.0):
+        cmd, sat = c.command(zero)
+        assert cmd == 0.0 and math.copysign(1.0, cmd) == 1.0 and not sat
+
+
+def test_twin_thrusters_refusals_name_the_field():
+    """TwinThrusters.__post_init__: the error names what is wrong (separation, thruster, priority)."""
+    curve = ThrustCurve(400.0, 200.0)
+    with pytest.raises(ValueError, match=r"^separation must be a finite number > 0, got 0\.0$"):
+        TwinThrusters(0.0, curve)
+    with pytest.raises(ValueError, match=r"^thruster must be a ThrustCurve, got 'x'$"):
+        TwinThrusters(1.0, "x")
+    with pytest.raises(ValueError, match=r"^priority must be one of torque, force, scale, got 'both'$"):
+        TwinThrusters(1.0, curve, "both")

@@ -1674,3 +1674,15 @@ def test_every_loss_of_an_ll_boat_reattaches_to_the_best_conditioned_stand_ins(s
             assert got == (want if want[1] else None), (boat, lost)
             cases += 1
     assert cases == 18
+
+
+def test_a_coarse_rudder_shaper_reads_its_chain_with_its_own_settings():
+    """ardupilot_rc.OutputShaper._chain, ``rudder_outputs(ch1, ch3, s)`` -> without s: a rudder boat's shaper on the
+    coarse calibration predicts what its own chain (MOT_THST_EXPO 0.4, MOT_THR_MIN 5, RC3 trims) makes of the
+    override, not what the default settings would (0.14 instead of 0.294 throttle here)."""
+    from usvctl.core.ardupilot_rc import OutputShaper, rudder_outputs
+    s = AutopilotSettings.from_params(_COARSE, "rudder")
+    shaper = OutputShaper("rudder", s)
+    ch1, ch3 = shaper.override(0.3, 0.4)
+    assert shaper.output == rudder_outputs(ch1, ch3, s)
+    assert rudder_outputs(ch1, ch3, s) != rudder_outputs(ch1, ch3)
