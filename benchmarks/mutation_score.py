@@ -174,6 +174,13 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.mixer.x__keys__mutmut_6": ("rstrip('XX.XX')", "the three callers pass where = '', 'thruster.' or "
                                             "'propeller.': stripping trailing 'X' and '.' leaves what stripping '.' "
                                             "does (no X before the dot)"),
+    "usvctl.core.mixer.x__clip__mutmut_3": ("lo if x <= lo else", "at x = lo both return lo (the same float)"),
+    "usvctl.core.mixer.x__clip__mutmut_6": ("hi if x >= hi else", "at x = hi both return hi"),
+    "usvctl.core.mixer.xǁThrustCurveǁcommand__mutmut_9": ("self.max_forward if thrust > 0 else", "differs only at "
+                                                         "thrust = +-0, where x = 0 / either maximum = 0.0 (NaN "
+                                                         "has returned before)"),
+    "usvctl.core.mixer.xǁThrustCurveǁthrust__mutmut_26": ("self.max_forward if c > 0 else", "differs only at c = "
+                                                         "+-0, where shape * either maximum is the same zero"),
     "usvctl.core.mixer.xǁTwinThrustersǁhalfplanes__mutmut_1": ("u: float = 1.0", "u is not read (fixed thrusters)"),
     "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_77": ("s = 2.0", "s only decides s >= 1 (the request "
                                                                  "as it is) or scales by the smaller ratio below 1: "
