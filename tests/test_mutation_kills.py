@@ -1686,3 +1686,30 @@ def test_a_coarse_rudder_shaper_reads_its_chain_with_its_own_settings():
     ch1, ch3 = shaper.override(0.3, 0.4)
     assert shaper.output == rudder_outputs(ch1, ch3, s)
     assert rudder_outputs(ch1, ch3, s) != rudder_outputs(ch1, ch3)
+
+
+def test_a_shaper_without_settings_takes_its_frames_defaults():
+    """ardupilot_rc.OutputShaper.__init__, ``AutopilotSettings.default(frame)`` -> ``default(None)``: a skid shaper
+    without settings has the skid frame's defaults (default(None) is the rudder frame's)."""
+    from usvctl.core.ardupilot_rc import OutputShaper
+    assert OutputShaper("skid").settings == AutopilotSettings.default("skid") != AutopilotSettings.default("rudder")
+    assert OutputShaper("rudder").settings == AutopilotSettings.default("rudder")
+
+
+@pytest.mark.parametrize("kind,fwd,rev", [("linear", 400.0, 200.0), ("linear", 200.0, 400.0),
+                                          ("quadratic", 400.0, 200.0), ("quadratic", 250.0, 400.0)])
+def test_steepest_is_the_largest_slope_of_thrust_over_forward_thrust(kind, fwd, rev):
+    """ardupilot_rc._steepest: max |du/dc| of u = thrust(c) / max_forward on [-1, 1] (1 without a curve), against
+    central differences on a grid: u is linear or quadratic on each side of 0, so the differences are exact to
+    rounding inside a side; the largest slope is at c = +-1 (quadratic, 2 max(1, rev / fwd)) or anywhere on the
+    weaker side's line (linear, max(1, rev / fwd)). The grid's last points are h from +-1: slope error 2 h k."""
+    from usvctl.core.ardupilot_rc import _steepest
+    from usvctl.core.mixer import ThrustCurve
+    assert _steepest(None) == 1.0
+    curve = ThrustCurve(fwd, rev, kind)
+    h = 1e-4
+    cs = np.linspace(-1.0 + h, 1.0 - h, 2001)
+    cs = cs[np.abs(cs) > h]                                       # not across the kink at 0
+    slopes = [abs(curve.thrust(c + h) - curve.thrust(c - h)) / (2 * h) / fwd for c in cs]
+    k = max(1.0, rev / fwd)
+    assert _steepest(curve) == pytest.approx(max(slopes), abs=2 * h * 2 * k + 1e-9)
