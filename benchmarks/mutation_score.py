@@ -216,6 +216,8 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.ardupilot_rc.x_skid_controls__mutmut_17": ("right if right > 0 else", "as mutant 11, for right"),
     "usvctl.core.ardupilot_rc.x_unscaled_throttle__mutmut_11": ("output <= 0.0", "output = +-0 has returned before"
                                                               " (and NaN fails both tests)"),
+    "usvctl.core.ardupilot_rc.xǁAutopilotSettingsǁcurve_step__mutmut_12": ("if e >= 0:", "e = 0 has returned before "
+                                                                            "(_expo_on(0) is False)"),
     "usvctl.core.ardupilot_rc.xǁOutputShaperǁoverride__mutmut_52": ("min(_u(None, 1.0)", "_u(curve, 1.0) is "
                                                                    "thrust(1) / max_forward = 1.0 * max_forward / "
                                                                    "max_forward = 1.0 exactly for every curve (the "

@@ -1713,3 +1713,17 @@ def test_steepest_is_the_largest_slope_of_thrust_over_forward_thrust(kind, fwd, 
     slopes = [abs(curve.thrust(c + h) - curve.thrust(c - h)) / (2 * h) / fwd for c in cs]
     k = max(1.0, rev / fwd)
     assert _steepest(curve) == pytest.approx(max(slopes), abs=2 * h * 2 * k + 1e-9)
+
+
+@pytest.mark.parametrize("expo,delta", [(0.4, 0.05), (0.4, 1.5), (-0.3, 0.05), (-0.3, 0.6)])
+def test_curve_step_is_the_largest_change_of_the_esc_command(expo, delta):
+    """AutopilotSettings.curve_step: the most the ESC command f(p) (MOT_THST_EXPO's curve, p in [p0, 1], p0 =
+    MOT_THR_MIN / 100) changes when p moves by d = delta (100 - MOT_THR_MIN) / 100, the move clipped at p = 1:
+    brute force over a grid of p (f is concave for e > 0, convex for e < 0: the extreme is at an end, which the grid
+    contains, so the grid's maximum is exact to rounding). delta 1.5 runs past full output (the clip at 1)."""
+    from usvctl.core.ardupilot_rc import _curve
+    s = AutopilotSettings.from_params({"MOT_THST_EXPO": expo, "MOT_THR_MIN": 5}, "skid")
+    d, p0 = delta * 0.95, 0.05
+    ps = list(np.linspace(p0, 1.0, 2001)) + ([1.0 - d] if 1.0 - d > p0 else [])
+    best = max(_curve(min(1.0, p + d), expo) - _curve(p, expo) for p in ps)
+    assert s.curve_step(delta) == pytest.approx(best, abs=1e-12)
