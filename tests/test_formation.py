@@ -853,6 +853,16 @@ def test_desired_centre_of_a_leader_a_missing_or_unknown_neighbour_and_no_soluti
     assert fm.desired_centre(f.members[2], f, 0.0, 0.0, far) is not None                # l-psi needs only 1
 
 
+def test_desired_centre_reads_the_desired_values_at_its_time():
+    """desired_centre, ``formation.desired(member.id, t)`` -> ``desired(.., None)``: with a second entry in the
+    schedule the time matters (before the change, shape A's slot; after it, B's: p3 = (-3, -3))."""
+    f = three(schedule=[ShapeChange(0.0, "A"), ShapeChange(10.0, "B")])
+    places = f.slot_places("A")
+    poses = {i: (*places[i], 0.0) for i in (1, 2)}
+    assert close(fm.desired_centre(f.members[3], f, 5.0, 0.0, poses), places[3])
+    assert close(fm.desired_centre(f.members[3], f, 12.0, 0.0, poses), f.slot_places("B")[3])
+
+
 def test_desired_centre_of_an_ll_member_without_a_side_takes_the_left_solution():
     f = three()
     places = f.slot_places("A")
@@ -862,10 +872,12 @@ def test_desired_centre_of_an_ll_member_without_a_side_takes_the_left_solution()
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
-def test_values_from_place_inverts_slot_places(side):
+@pytest.mark.parametrize("root", [(0.0, 0.0), (10.0, -2.0)])
+def test_values_from_place_inverts_slot_places(side, root):
     """formation.values_from_place (reached by no test of the mutation run's selection): the places of shape A
-    give back its values and side; an l-psi place 0.5 m from its neighbour is fine (the refusal is below 1e-6)."""
-    f = three(side=side, shapes={"A": SHAPES["A"]})
+    (the leader at the origin or elsewhere, so no neighbour's coordinate is 0) give back its values and side; an
+    l-psi place 0.5 m from its neighbour is fine (the refusal is below 1e-6)."""
+    f = three(side=side, shapes={"A": SHAPES["A"]}, roots={1: root})
     places = f.slot_places("A")
     v2, s2 = fm.values_from_place(f.members[2], places[2], places, "w")
     assert s2 is None and close((v2["l"], v2["psi"]), (5.0, PSI_A))
@@ -873,6 +885,25 @@ def test_values_from_place_inverts_slot_places(side):
     assert s3 == side and close(v3["l"], (3.0, math.sqrt(17.0)))
     near, _ = fm.values_from_place(f.members[2], (-0.5, 0.5 - 1.0), {1: (0.0, 0.0)}, "w")   # p = (0.5, -0.5)
     assert close((near["l"], near["psi"]), (math.sqrt(0.5), -math.pi / 4))
+
+
+def test_values_from_place_takes_points_down_to_a_micrometre_from_a_neighbour_and_close_neighbours():
+    """values_from_place's refusals are strict: p exactly 1e-6 from a neighbour (d = 0: p is the place, the
+    distance exact) is flown, l-psi and l-l; an l-l point 0.8 m from one neighbour, neighbours 0.5 m apart, or
+    one above the other (the same x) are fine; neighbours 1e-9 apart are not "the same place" (the geometry is
+    refused as collinear instead)."""
+    lp, ll_ = Member(2, "lpsi", (1,), 0.0), Member(3, "ll", (1, 2), 0.0, "left")
+    com = {1: (0.0, 0.0), 2: (0.0, 5.0)}
+    assert fm.values_from_place(lp, (1e-6, 0.0), com, "w")[0]["l"] == 1e-6
+    assert fm.values_from_place(ll_, (1e-6, 0.0), com, "w")[0]["l"][0] == 1e-6
+    for place, c in [((0.8, 0.0), com), ((0.6, 0.8), {1: (0.0, 0.0), 2: (0.5, 0.0)}),
+                     ((-2.0, 1.0), {1: (0.0, 0.0), 2: (0.0, 4.0)})]:
+        values, side = fm.values_from_place(ll_, place, c, "w")
+        ls = values["l"]
+        assert close(ls, (math.dist(place, c[1]), math.dist(place, c[2]))) and side in ("left", "right"), place
+    with pytest.raises(FormationError) as e:
+        fm.values_from_place(ll_, (0.5, 2.0), {1: (0.0, 0.0), 2: (1e-9, 0.0)}, "w")
+    assert "collinear" in e.value.message
 
 
 def test_values_from_place_names_why_a_place_cannot_be_flown():
@@ -885,15 +916,17 @@ def test_values_from_place_names_why_a_place_cannot_be_flown():
         with pytest.raises(FormationError) as e:
             fm.values_from_place(f.members[3], (places[j][0] - 1.0, places[j][1]), places, "shapes.s.3")
         assert e.value.field == "shapes.s.3" and f"sit on its neighbour {j}'s centre" in e.value.message
-    with pytest.raises(FormationError) as e:        # both neighbours at one place
-        fm.values_from_place(f.members[3], (-4.0, 0.0), {1: (0.0, 0.0), 2: (0.0, 0.0)}, "shapes.s.3")
-    assert "neighbours 1 and 2 sit at the same place" in e.value.message
+    for here in [(0.0, 0.0), (2.0, 1.0)]:           # both neighbours at one place (off the origin too)
+        with pytest.raises(FormationError) as e:
+            fm.values_from_place(f.members[3], (-4.0, 0.0), {1: here, 2: here}, "shapes.s.3")
+        assert e.value.field == "shapes.s.3" and "neighbours 1 and 2 sit at the same place" in e.value.message
     # p = (2, 0.2) beside the line com1 = (0, 0) -> com2 = (4, 0): sin(alpha2 - alpha1) = cross / (|pa| |pb|)
     s = 4.0 * 0.2 / (math.hypot(2.0, 0.2) ** 2)
     assert s < fm.SIN_MIN_GEOMETRY
     with pytest.raises(FormationError) as e:
         fm.values_from_place(f.members[3], (1.0, 0.2), {1: (0.0, 0.0), 2: (4.0, 0.0)}, "shapes.s.3")
     assert f"|sin(alpha2 - alpha1)| = {s:.3f} < {fm.SIN_MIN_GEOMETRY}" in e.value.message
+    assert e.value.field == "shapes.s.3"
     # just outside the band it is accepted, on the left of 1 -> 2
     y = 1.2
     assert 4.0 * y / (4.0 + y * y) > fm.SIN_MIN_GEOMETRY
@@ -904,10 +937,13 @@ def test_ll_sin_and_side_of_the_directed_line():
     """formation.ll_sin = sin(alpha2 - alpha1) = cross(p - ca, p - cb) / (|p - ca| |p - cb|) (an independent form)
     and side_of: the sign of cross(cb - ca, p - ca)."""
     ca, cb = (1.0, 2.0), (5.0, -1.0)
-    for p in [(3.0, 3.0), (2.0, -4.0), (-1.0, 0.5), (7.0, 1.0)]:
+    # far from the line, and 0.05 m to either side of it at three places along it (|cross| = 0.25 there)
+    along = [(ca[0] + k * 4.0, ca[1] - k * 3.0) for k in (-0.5, 0.3, 1.4)]
+    beside = [(x + sgn * 0.05 * 3.0 / 5.0, y + sgn * 0.05 * 4.0 / 5.0) for x, y in along for sgn in (1, -1)]
+    for p in [(3.0, 3.0), (2.0, -4.0), (-1.0, 0.5), (7.0, 1.0)] + beside:
         ux, uy, vx, vy = p[0] - ca[0], p[1] - ca[1], p[0] - cb[0], p[1] - cb[1]
         want = (ux * vy - uy * vx) / (math.hypot(ux, uy) * math.hypot(vx, vy))
         assert fm.ll_sin(p, ca, cb) == pytest.approx(want, abs=EXACT), p
         cross = (cb[0] - ca[0]) * (p[1] - ca[1]) - (cb[1] - ca[1]) * (p[0] - ca[0])
-        assert fm.side_of(p, ca, cb) == ("left" if cross > 0 else "right") and abs(cross) > 1.0
+        assert fm.side_of(p, ca, cb) == ("left" if cross > 0 else "right") and abs(cross) > 0.2
         assert (want > 0) == (fm.side_of(p, ca, cb) == "left")
