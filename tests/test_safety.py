@@ -316,3 +316,118 @@ def test_the_screen_sends_a_binding_tick_to_the_filter(case):
     want = flt.filter(own, F, T, flt.obstacles(others, (0.0, 0.0)), drift)
     assert (want.F, want.T) != (F, T)      # the filter changes the output: passing the law's would be wrong
     assert flt.apply(own, F, T, others, (0.0, 0.0), drift) == want
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_screen_changes_nothing_at_the_edge_where_a_barrier_starts_to_bind(seed):
+    """SafetyFilter.apply's screen (its extrapolation of a fresh state over its age, the closing speed, the other
+    hull's acceleration, the slack, its age limits, a member without a state or one that gives way): ``apply`` is
+    exactly ``filter`` on both sides of the distance at which the filter starts to change the output (found by
+    bisection), where a screen that is not conservative would pass a tick the barrier binds. Random states with
+    the drift, gamma 0.5 or 2, an age up to the table's 0.5 s, the other hull closing and accelerating; every
+    other case in the screen's worst case (the hull dead along z_law, closing head on)."""
+    rng = random.Random(9000 + seed)
+    cfg = SafetyConfig(gamma=rng.choice([0.5, 2.0]))
+    own = _own(rng)
+    drift = Drift(rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(-300, 300), rng.uniform(-200, 200),
+                  rng.uniform(-50, 50))
+    flt = SafetyFilter(cfg, P, D, TWIN, stands_on=frozenset({4}))
+    F, T = rng.uniform(-300, 700), rng.uniform(-250, 250)
+    k = point_kinematics(own, P, D, drift)
+    age = rng.choice([0.0, 0.1, 0.3, 0.5])
+    if seed % 2:   # random geometry
+        ang = rng.uniform(0, 2 * math.pi)
+        w = (rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5))       # p' less the other hull's velocity
+        a = (rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8))
+    else:          # the screen's worst case: the hull straight along z_law, closing head on, pushing along n
+        z = _z(own, F, T, drift)
+        ang = math.atan2(-z[1], -z[0])
+        n = (math.cos(ang), math.sin(ang))
+        closing, push = rng.uniform(0.0, 1.5), rng.uniform(-0.8, 0.8)
+        w = (-closing * n[0], -closing * n[1])
+        a = (push * n[0], push * n[1])
+
+    def others_at(rho):
+        """The other hull at rho from p, now; its newest state ``age`` earlier (constant acceleration back)."""
+        cx, cy = k.px - rho * math.cos(ang), k.py - rho * math.sin(ang)
+        vx, vy = k.pvx - w[0] - a[0] * age, k.pvy - w[1] - a[1] * age
+        last = Obstacle(cx - vx * age - 0.5 * a[0] * age * age, cy - vy * age - 0.5 * a[1] * age * age, vx, vy, *a)
+        far = Obstacle(k.px + 3.0, k.py, k.pvx, k.pvy, 0.0, 0.0)      # gives way to this boat: left out
+        return {3: (None, 0.1), 4: (far, 0.1), 2: (last, age)}
+
+    def exact(rho):
+        others = others_at(rho)
+        return flt.filter(own, F, T, flt.obstacles(others, (0.0, 0.0)), drift), others
+
+    if (exact(flt.radius)[0].F, exact(flt.radius)[0].T) == (F, T):
+        pytest.skip("the barrier does not bind even at contact: no edge")
+    lo, hi = flt.radius, flt.radius + 400.0
+    assert (exact(hi)[0].F, exact(hi)[0].T) == (F, T)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        out = exact(mid)[0]
+        lo, hi = (mid, hi) if (out.F, out.T) != (F, T) else (lo, mid)
+    for rho in (lo, hi, lo - 1e-3, hi + 1e-3):
+        want, others = exact(rho)
+        assert flt.apply(own, F, T, others, (0.0, 0.0), drift) == want, rho
+
+
+def test_a_quiet_member_at_exactly_the_stale_age_is_still_extrapolated_as_fresh():
+    """safety.quiet_obstacle, ``age <= stale_after_s`` -> ``<``, and the y term ``0.5 ay tau^2`` -> ``1.5``: at the
+    table's stale age itself the state is still extrapolated at constant acceleration (the docstring's "up to"),
+    in both axes (ay != 0 here)."""
+    last = Obstacle(10.0, 5.0, 1.0, 0.2, 0.1, -0.3)
+    tau = 0.5
+    got = quiet_obstacle(last, tau, tau, P, (0.1, -0.05), CFG)
+    want = (10.0 + tau + 0.05 * tau * tau, 5.0 + 0.2 * tau - 0.15 * tau * tau, 1.0 + 0.1 * tau, 0.2 - 0.3 * tau,
+            0.1, -0.3, 0.0)
+    assert tuple(got) == pytest.approx(want, abs=1e-12)
+
+
+def test_a_drifting_quiet_member_accelerates_as_its_velocity_decays():
+    """safety.quiet_obstacle after the hold: its acceleration is the derivative of its velocity (central difference
+    in age, h = 1e-4: error ~ k^3 w h^2 / 6, far below 1e-8), in both axes (``-k * w`` -> ``-k / w`` mutated)."""
+    last = Obstacle(10.0, 5.0, 1.0, 0.6, 0.1, 0.0)
+    cur, h = (0.1, -0.05), 1e-4
+    age = AUTOPILOT_HOLD_S + 2.5
+    mid, lo, hi = (quiet_obstacle(last, a, 0.5, P, cur, CFG) for a in (age, age - h, age + h))
+    assert mid.ax == pytest.approx((hi.vx - lo.vx) / (2 * h), abs=1e-8)
+    assert mid.ay == pytest.approx((hi.vy - lo.vy) / (2 * h), abs=1e-8)
+    assert abs(mid.ax) > 1e-3 and abs(mid.ay) > 1e-3
+
+
+def test_on_the_boundary_a_barrier_asks_to_stop_closing_and_nothing_else():
+    """safety.barrier with no room (p at R): beta = a_b while closing, else only the other hull's acceleration
+    along n (``rdot < 0`` -> ``<=``: moving along the boundary, rdot = 0 exactly, asks no braking), and an opening
+    p (h = rho' > 0) is not pushed (``min(h, 0)`` -> ``min(h, 1)``)."""
+    R = 3.0
+    ob = Obstacle(0.0, 0.0, 0.0, 0.0, 0.2, -0.1)
+    nx, ny, beta, rho, rdot, h = barrier(R, 0.0, 0.0, 1.0, ob, R, CFG)          # tangential: rdot = 0 * 0 + 0 * 1
+    assert (nx, ny, rdot) == (1.0, 0.0, 0.0) and beta == pytest.approx(0.2, abs=1e-15)
+    *_, beta, rho, rdot, h = barrier(R, 0.0, 0.5, 0.0, ob, R, CFG)               # opening at 0.5 m/s
+    assert rdot == 0.5 and h == 0.5 and beta == pytest.approx(0.2, abs=1e-15)
+    *_, beta, rho, rdot, h = barrier(R, 0.0, -0.5, 0.0, ob, R, CFG)              # closing: brake, and h < 0
+    assert beta == pytest.approx(CFG.brake_accel + CFG.gamma * 0.5 + 0.2, abs=1e-15)
+
+
+def test_a_barrier_the_whole_actuator_set_satisfies_is_not_reported():
+    """SafetyFilter.filter / _binds (``corners = None``: every row would bind): on the fourth screen case the law's
+    output breaks the barrier but lies outside the actuators' set, and every point of that set satisfies the
+    barrier: the output is the set's nearest point, and no barrier is reported as having changed it."""
+    own, F, T, drift = _SCREEN_CASES[3]
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    z = _z(own, F, T, drift)
+    Z = math.hypot(*z)
+    k = point_kinematics(own, P, D, drift)
+    rho = flt.radius + 0.9 * Z * Z / (2.0 * CFG.brake_accel * CFG.gamma ** 2)
+    ob = Obstacle(k.px + rho * z[0] / Z, k.py + rho * z[1] / Z, k.pvx, k.pvy, 0.0, 0.0)
+    out = flt.filter(own, F, T, {2: ob}, drift)
+    assert (out.F, out.T) != (F, T) and out.active == () and not out.infeasible
+    assert not _inside_twin(F, T) and _inside_twin(out.F, out.T)
+
+
+def test_the_config_keeps_enabled_a_bool():
+    """SafetyConfig.from_config, ``k == "enabled"`` -> ``"XXenabledXX"`` (enabled made a float): the switch stays a
+    bool, every other key a float."""
+    cfg = SafetyConfig.from_config({"enabled": False, "gamma": 3})
+    assert cfg.enabled is False and cfg.gamma == 3.0 and type(cfg.gamma) is float
