@@ -1564,8 +1564,8 @@ def test_a_stand_in_that_is_lost_or_has_no_state_is_not_taken(view):
 
 def test_an_lpsi_boat_with_two_stand_ins_stays_lpsi():
     """controller.BoatController._attachment_for, ``if b.law == "lpsi"`` mutated: boat 4 told to re-attach to 1 or
-    3 flies l-psi to the first, never l-l to both."""
-    sc, ctrl, places, views = _seed6_at_slots(4, reattach=(1, 3))
+    5 flies l-psi to the first, never l-l to both (which its slot's geometry would allow: |sin| = 0.63)."""
+    sc, ctrl, places, views = _seed6_at_slots(4, reattach=(1, 5))
     m = Measurement(places[4][0], places[4][1], 0.0, 1.0, 0.0, 0.0)
     ctrl.step(4.95, m, views)
     views[2] = (None, "lost")
@@ -1727,3 +1727,22 @@ def test_curve_step_is_the_largest_change_of_the_esc_command(expo, delta):
     ps = list(np.linspace(p0, 1.0, 2001)) + ([1.0 - d] if 1.0 - d > p0 else [])
     best = max(_curve(min(1.0, p + d), expo) - _curve(p, expo) for p in ps)
     assert s.curve_step(delta) == pytest.approx(best, abs=1e-12)
+
+
+def test_a_boat_with_a_safety_layer_applies_it_when_hulls_are_around():
+    """controller.BoatController.step, ``if self.safety is not None and others`` -> ``is None``: with a safety
+    filter and a hull 0.5 m beyond the separation dead ahead, closing, the layer acts (out.safety active, the
+    output changed from the law's); without one the same tick has no safety result."""
+    from usvctl.core.safety import Obstacle, SafetyConfig, SafetyFilter
+    sc = _fleet2("virtual")
+    b = sc.boat(3)
+    nb1 = Neighbour(0.5, 0.1, 1.0, 0.05, 0.02, 0.01, 0.05, 0.1, 0.0)
+    nb2 = Neighbour(0.0, -4.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    views = {1: (nb1, "fresh"), 2: (nb2, "fresh")}
+    m = Measurement(-3.0, -2.0, 0.0, 1.0, 0.0, 0.0)
+    flt = SafetyFilter(SafetyConfig(), b.vessel, b.d, mixer_from_config(b.actuators))
+    ahead = Obstacle(-3.0 + b.d + flt.radius + 0.5, -2.0, -1.0, 0.0, 0.0, 0.0)
+    out = BoatController(b, sc.formation, safety=flt).step(1.0, m, views, {9: (ahead, 0.0)})
+    assert out.safety is not None and out.safety.active and (out.safety.F, out.safety.T) != (out.F_law, out.T_law)
+    plain = BoatController(b, sc.formation).step(1.0, m, views, {9: (ahead, 0.0)})
+    assert plain.safety is None and (plain.F_law, plain.T_law) == (out.F_law, out.T_law)
