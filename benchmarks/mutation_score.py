@@ -243,6 +243,12 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                              "over, is true whenever the change is active (t >= at)"),
     "usvctl.core.formation.xǁFormationǁ_moving_places__mutmut_128": ('pair = ""', "the pair is read only for l-psi "
                                                                      "boats (_blend_slots); this is the l-l branch"),
+    "usvctl.core.formation.x_desired_centre__mutmut_47": ("ll_point(a[:3]", "ll_point reads only [0] and [1] of its "
+                                                          "centres"),
+    "usvctl.core.formation.x_desired_centre__mutmut_48": ("b[:3], want2.value", "as mutant 47"),
+    "usvctl.core.formation.x_side_of__mutmut_21": ('"left" if cross >= 0', "differs only for p on the line (cross "
+                                                   "0); the one caller, values_from_place, refuses |sin| < "
+                                                   "SIN_MIN_GEOMETRY first"),
     "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_10": ("cur.over < 0.0", "as desired's mutant 11: with "
                                                                    "over 0 the next test, t >= at + over, is true "
                                                                    "whenever the change is active"),
@@ -265,6 +271,10 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_95": ("nbs, None, states, want)   # also at a start",
                                                                      "the mirror side's pick is ('lpsi', (n1,), None): "
                                                                      "side is None already"),
+    "usvctl.core.controller.xǁBoatControllerǁstep__mutmut_81": ("(math.isfinite(res.F) or math.isfinite(res.T))",
+                                                                 "every law returns guard non_finite (its _neutral) "
+                                                                 "whenever F or T is not finite, and the stopped "
+                                                                 "result is 0, 0: the first test decides"),
     "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_108": ("None if (original) and False else "
                                                                       "Attachment", "an at-once attachment to the "
                                                                       "boat's own neighbours is dropped by the next "
@@ -297,6 +307,24 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                           "non-finite output reaches filter (NaN fails the reach "
                                                           "test) or that else"),
     "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_4": ("(math.isfinite(F) or math.isfinite(T))", "as mutant 1"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_55": ("j in stands_on and age < stale:", "a more conservative screen: the tick goes to filter, which is exactly the answer, and where the screen passed no barrier binds (its bound), so filter returns the law's output too (a "
+                                                           "member that gives way, at the stale age exactly, is "
+                                                           "screened instead of skipped)"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_56": ("break", "as mutant 55: a member without a state or one "
+                                                           "that gives way sends the tick to filter"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_59": ("if not 0.0 < age <= stale:", "as mutant 55, at age 0"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_60": ("if not 0.0 <= age < stale:", "as mutant 55, at the stale "
+                                                           "age"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_92": ("1.5 * abs(lax * age * age)", "as mutant 55: a larger "
+                                                           "reach"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_97": ("1.5 * abs(lay * age * age)", "as mutant 92"),
+    "usvctl.core.safety.xǁSafetyFilterǁfilter__mutmut_1": ("if not obstacles and not", "with no obstacle the broken "
+                                                           "list is empty (SafetyResult(F, T)); a non-finite output "
+                                                           "makes every n . z NaN, never below beta: the same "
+                                                           "SafetyResult(F, T)"),
+    "usvctl.core.safety.x__vertices__mutmut_17": ("(abs(bx) + abs(by)) - 1e-300", "differs only where 1e-12 |a| |b| "
+                                                  "< 1e-300, rows of norm below 1e-144: the rows are unit barrier "
+                                                  "normals and the mixer's (1, +-2 / b), (0, 1)"),
     "usvctl.core.safety.x__least_slack__mutmut_41": ("(z is not None) or True", "z is never None: hi starts where "
                                                      "corner 0 (a vertex of the box, kept by _vertices only if it "
                                                      "satisfies the box) satisfies every relaxed barrier, so the "
