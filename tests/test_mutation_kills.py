@@ -1746,3 +1746,24 @@ def test_a_boat_with_a_safety_layer_applies_it_when_hulls_are_around():
     assert out.safety is not None and out.safety.active and (out.safety.F, out.safety.T) != (out.F_law, out.T_law)
     plain = BoatController(b, sc.formation).step(1.0, m, views, {9: (ahead, 0.0)})
     assert plain.safety is None and (plain.F_law, plain.T_law) == (out.F_law, out.T_law)
+
+
+def test_the_plain_failsafe_holds_its_heading_with_the_drift():
+    """controller.BoatController._law's hold (re-attachment off), ``hold_heading(.., drift)`` without the drift:
+    with no neighbour and an estimate whose drift has a yaw moment, the law is hold_heading with that drift."""
+    sc = _fleet2("virtual")
+    b = sc.boat(2)
+    own = Own(0.0, -4.0, 0.3, 1.0, 0.1, 0.05)
+    drift = Drift(0.1, -0.05, 3.0, -2.0, 4.0)
+    out = BoatController(b, sc.formation).step(1.0, Estimate(own, drift), {})
+    assert out.mode == "hold_heading" and out.result == laws.hold_heading(own, b.vessel, 0.3, b.lam[1], drift)
+
+
+def test_a_diverged_boat_still_reports_what_its_law_asked():
+    """controller.BoatController.step's diverged return (``res.T`` -> None): F_law and T_law are the law's result."""
+    sc = _fleet2("virtual")
+    c = BoatController(sc.boat(3), sc.formation)
+    nb1 = Neighbour(0.5, 0.1, 1.0, 0.05, 0.02, 0.01, 0.05, 0.1, 0.0)
+    nb2 = Neighbour(0.0, -4.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    out = c.step(1.0, Measurement(-3.0, -2.0, 0.1, math.nan, 0.0, 0.0), {1: (nb1, "fresh"), 2: (nb2, "fresh")})
+    assert (out.F_law, out.T_law) == (out.result.F, out.result.T) and out.T_law is not None

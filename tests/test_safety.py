@@ -431,3 +431,42 @@ def test_the_config_keeps_enabled_a_bool():
     bool, every other key a float."""
     cfg = SafetyConfig.from_config({"enabled": False, "gamma": 3})
     assert cfg.enabled is False and cfg.gamma == 3.0 and type(cfg.gamma) is float
+
+
+def test_a_reported_barrier_carries_the_hulls_distance_and_closing_speed():
+    """SafetyFilter.filter's hits (Constraint(boat, distance, closing, h)): in the boxed-in case each reported hull
+    carries the distance from p to its centre and rho' = n . (p' - v_j) (``seen`` / ``hits`` index slips put the
+    closing speed in the distance)."""
+    own = Own(0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    k = point_kinematics(own, P, D)
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    obs = {2: Obstacle(k.px + flt.radius + 0.2, k.py, -1.5, 0.0, 0.0, 0.0),
+           3: Obstacle(k.px - flt.radius - 0.2, k.py, 2.5, 0.0, 0.0, 0.0)}
+    out = flt.filter(own, 200.0, 0.0, obs)
+    for c in out.active:
+        ob = obs[c.boat]
+        rho = math.dist((k.px, k.py), (ob.x, ob.y))
+        n = ((k.px - ob.x) / rho, (k.py - ob.y) / rho)
+        assert c.distance == pytest.approx(rho, abs=1e-12)
+        assert c.closing == pytest.approx(n[0] * (k.pvx - ob.vx) + n[1] * (k.pvy - ob.vy), abs=1e-12)
+    assert {c.boat for c in out.active} == {2, 3}
+
+
+def test_obstacles_keep_a_fresh_members_acceleration_and_drop_one_it_could_not_say():
+    """SafetyFilter.obstacles, ``if not math.isfinite(ax + ay)`` -> ``if math.isfinite(..)``: a fresh member's
+    acceleration is extrapolated with (quiet_obstacle of its state); a NaN one is taken as none."""
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    st = Obstacle(10.0, 5.0, 1.0, 0.2, 0.3, -0.2)
+    got = flt.obstacles({2: (st, 0.3)}, (0.0, 0.0))[2]
+    assert got == quiet_obstacle(st, 0.3, 0.5, P, (0.0, 0.0), CFG) and (got.ax, got.ay) == (0.3, -0.2)
+    blind = flt.obstacles({2: (st._replace(ay=math.nan), 0.3)}, (0.0, 0.0))[2]
+    assert blind == quiet_obstacle(st._replace(ax=0.0, ay=0.0), 0.3, 0.5, P, (0.0, 0.0), CFG)
+
+
+def test_a_quiet_member_holding_its_last_velocity_does_not_accelerate():
+    """safety.quiet_obstacle between the stale age and the end of the autopilot's hold: the last velocity held, no
+    acceleration in either axis (``-k wy decay if drift_t > 0`` -> ``or True``)."""
+    last = Obstacle(10.0, 5.0, 1.0, 0.6, 0.1, 0.2)
+    held = quiet_obstacle(last, 1.0, 0.5, P, (0.1, -0.05), CFG)
+    assert (held.vx, held.vy, held.ax, held.ay) == (1.0, 0.6, 0.0, 0.0)
+    assert (held.x, held.y) == pytest.approx((11.0, 5.6), abs=1e-12)
