@@ -271,6 +271,9 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_95": ("nbs, None, states, want)   # also at a start",
                                                                      "the mirror side's pick is ('lpsi', (n1,), None): "
                                                                      "side is None already"),
+    "usvctl.core.controller.xǁBoatControllerǁ__init____mutmut_22": ("None if (self.virtual) and False else safety",
+                                                                     "a virtual vehicle's step returns before the "
+                                                                     "safety layer is read"),
     "usvctl.core.controller.xǁBoatControllerǁstep__mutmut_81": ("(math.isfinite(res.F) or math.isfinite(res.T))",
                                                                  "every law returns guard non_finite (its _neutral) "
                                                                  "whenever F or T is not finite, and the stopped "
