@@ -430,3 +430,12 @@ def test_twin_thrusters_refusals_name_the_field():
         TwinThrusters(1.0, "x")
     with pytest.raises(ValueError, match=r"^priority must be one of torque, force, scale, got 'both'$"):
         TwinThrusters(1.0, curve, "both")
+
+
+def test_scale_priority_keeps_the_direction_forward_with_thrusters_weaker_than_a_newton():
+    """TwinThrusters.to_commands, priority scale, ``abs(D) + F > 0.0`` -> ``> 1.0``: the forward bound s (|D| + F)
+    <= 2 hi applies however small the request. Thrusters of 0.3 N: F = 0.8 N straight ahead is scaled by 0.6 / 0.8
+    to both at full (F = 0.6 N) and reported saturated."""
+    m = TwinThrusters(1.0, ThrustCurve(0.3, 0.2), "scale")
+    out = m.to_commands(0.8, 0.0)
+    assert out.saturated and out.commands == (1.0, 1.0) and out.F == pytest.approx(0.6, abs=1e-15) and out.T == 0.0

@@ -1767,3 +1767,11 @@ def test_a_diverged_boat_still_reports_what_its_law_asked():
     nb2 = Neighbour(0.0, -4.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     out = c.step(1.0, Measurement(-3.0, -2.0, 0.1, math.nan, 0.0, 0.0), {1: (nb1, "fresh"), 2: (nb2, "fresh")})
     assert (out.F_law, out.T_law) == (out.result.F, out.result.T) and out.T_law is not None
+
+
+def test_a_servo_channels_command_error_is_one_microsecond_of_its_shorter_side():
+    """ardupilot_rc.ServoChannel.command_error, ``trim - servo_min`` -> ``trim + servo_min``: with the trim low
+    (1000 / 1400 / 2000) the shorter side is the lower one, 400 us: 1 / 400 of a command; with it high, 1 / 300."""
+    from usvctl.core.ardupilot_rc import ServoChannel
+    assert ServoChannel(1000, 2000, 1400).command_error() == 1.0 / 400
+    assert ServoChannel(1000, 2000, 1700).command_error() == 1.0 / 300
