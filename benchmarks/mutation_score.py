@@ -182,6 +182,11 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.mixer.xǁThrustCurveǁthrust__mutmut_26": ("self.max_forward if c > 0 else", "differs only at c = "
                                                          "+-0, where shape * either maximum is the same zero"),
     "usvctl.core.mixer.xǁTwinThrustersǁhalfplanes__mutmut_1": ("u: float = 1.0", "u is not read (fixed thrusters)"),
+    "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_108": ("if (s >= 1.0) and False else", "s starts at 1 and "
+                                                                  "only decreases: unscaled, s = 1.0 and 1.0 * F, "
+                                                                  "1.0 * D are F, D exactly"),
+    "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_110": ("if s > 1.0 else", "as mutant 108 (s is never above 1)"),
+    "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_111": ("if s >= 2.0 else", "as mutant 108"),
     "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_77": ("s = 2.0", "s only decides s >= 1 (the request "
                                                                  "as it is) or scales by the smaller ratio below 1: "
                                                                  "min(2, r) < 1 exactly when min(1, r) < 1, and "
