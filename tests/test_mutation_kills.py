@@ -1775,3 +1775,16 @@ def test_a_servo_channels_command_error_is_one_microsecond_of_its_shorter_side()
     from usvctl.core.ardupilot_rc import ServoChannel
     assert ServoChannel(1000, 2000, 1400).command_error() == 1.0 / 400
     assert ServoChannel(1000, 2000, 1700).command_error() == 1.0 / 300
+
+
+def test_a_rudder_boats_rounding_bound_adds_the_rudder_servos_microsecond():
+    """AutopilotSettings.rounding_bound("rudder"), ``ds + servo1.command_error()`` -> ``ds - ..``: the rudder's
+    output misses by its control's rounding plus one microsecond of its servo's shorter side (both add to the
+    miss). A rudder servo of +-50 us (1 / 50 of a command per microsecond) makes the steering side the larger."""
+    from usvctl.core.ardupilot_rc import STEERING_HIGH, THROTTLE_HIGH
+    s = AutopilotSettings.from_params({"SERVO1_MIN": 1450, "SERVO1_MAX": 1550, "SERVO1_TRIM": 1500}, "rudder")
+    ds = s.steering.control_error(STEERING_HIGH) / STEERING_HIGH
+    dt = s.throttle.control_error(THROTTLE_HIGH) / THROTTLE_HIGH
+    assert s.servo1.command_error() == 1.0 / 50
+    throttle_side = s.curve_step(dt) + s.servo3.command_error()          # no MOT_THR_MIN: no jump
+    assert s.rounding_bound("rudder") >= ds + 1.0 / 50 > throttle_side + 0.005
