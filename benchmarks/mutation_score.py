@@ -25,8 +25,13 @@ What it does, never touching this working tree:
 The tests: the fast unit tests of the core (TESTS). Left out: the three closed-loop simulation files (SLOW,
 ~95 s of the ~120 s the selection takes under mutmut's trampolines: a surviving mutant runs every covering
 test, so they would make each survivor cost a minute and a full run a day; ``--include-slow`` puts them
-back), and the few tests that edit or spy on a core function through its source or its ``__globals__``
-(DESELECT), which mutmut's trampoline replaces: under mutmut they fail on the unmutated code.
+back), likewise the closed-loop runs inside test_reattach.py and test_mirror_side.py (SLOW_TESTS), and the
+few tests that edit or spy on a core function through its source or its ``__globals__`` (DESELECT), which
+mutmut's trampoline replaces: under mutmut they fail on the unmutated code. mutmut runs with ``CI=1``, so
+hypothesis loads its ``ci`` profile (no deadline, derandomized): under the trampolines on a loaded host its
+200 ms deadline failed the stats run. Changing TESTS, SLOW_TESTS or DESELECT changes mutmut's test
+selection, and mutmut then drops every result it keeps in a ``--workdir``: add tests to the files already
+selected when re-testing survivors.
 
 Time here (2 cores shared with other jobs, load ~4, ``--max-children 1``), measured on the 7 modules laws,
 model, mixer, frames, controller, state_codec, ardupilot_motors (2751 mutants): mutant generation ~1 min, the
@@ -36,8 +41,12 @@ each), so a full run of those 7 modules takes about 1 hour and one of all 13 mod
 hours. A second run with ``--workdir`` on the same directory keeps mutmut's results and re-tests only what is
 asked: ``--retest-survivors`` (after adding tests: tests/ is refreshed from this working tree and mutmut's
 stats collected again) took 4 min for 272 survivors; ``--sample K`` finishes an interrupted run on a sample.
+With safety in CORE (14 modules): controller, formation and safety have 3102 mutants; on a host loaded by other
+work the first 1340 took 23 min, and the rest (the mutants of BoatController.step and _law, of the formation's
+geometry and of the safety filter, each covered by a hundred tests or more) ran at about 10 s each: a full run
+of those three is several hours there; a sample of the remainder (``--sample K``) gives the estimate.
 
-Options: ``--modules laws mixer`` (a subset; default all 13), ``--max-children N`` (default 1), ``--workdir DIR``
+Options: ``--modules laws mixer`` (a subset; default all 14), ``--max-children N`` (default 1), ``--workdir DIR``
 (reuse or keep the copy; default a fresh temporary directory, removed at the end unless ``--keep``),
 ``--retest-survivors``, ``--include-slow``, ``--json FILE`` (the table and survivors as JSON),
 ``--report-only`` (print the tables of an existing ``--workdir`` without running).
@@ -48,6 +57,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -60,7 +70,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MUTMUT_VERSION = "3.8.1"
 
 CORE = ["laws", "model", "mixer", "frames", "formation", "state_codec", "ardupilot_motors", "ardupilot_rc",
-        "controller", "neighbours", "bus_messages", "plant", "estimator"]
+        "controller", "neighbours", "bus_messages", "plant", "estimator", "safety"]
 
 # The fast tests that exercise the core (no processes, no sockets). Missing files are skipped.
 TESTS = [
@@ -70,10 +80,16 @@ TESTS = [
     "tests/test_sim_faults.py", "tests/test_tick_clock.py", "tests/test_trajectory.py",
     "tests/links/test_links_codec.py", "tests/links/test_ardupilot_rc.py", "tests/links/test_autopilot_settings.py",
     "tests/sitl/test_sitl_motors_ugv.py",
-    "tests/test_mutation_kills.py",
+    "tests/test_mutation_kills.py", "tests/test_safety.py", "tests/test_reattach.py", "tests/test_mirror_side.py",
 ]
 # Closed-loop simulations of whole scenarios, seconds each (see the module docstring).
 SLOW = ["tests/test_closed_loop.py", "tests/test_scenarios.py", "tests/test_zero_dynamics.py"]
+# The same in files of TESTS: their closed-loop runs (2-3 s each, seconds more under the trampolines, paid by
+# every surviving controller or formation mutant), deselected unless --include-slow.
+SLOW_TESTS = [
+    "tests/test_reattach.py::test_followers_reattach_rejoin_and_converge",
+    "tests/test_mirror_side.py::test_seed6_with_boat_6_started_mirrored",
+]
 # Tests that rebuild laws.hold_heading / ll / _lpsi_short_range from inspect.getsource or spy through
 # laws._lpsi_short_range.__globals__: under mutmut the function is a trampoline (its source has mutmut's
 # decorator, its globals are mutmut's), so they fail on the unmutated code and would stop the stats run.
@@ -158,6 +174,23 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.mixer.x__keys__mutmut_6": ("rstrip('XX.XX')", "the three callers pass where = '', 'thruster.' or "
                                             "'propeller.': stripping trailing 'X' and '.' leaves what stripping '.' "
                                             "does (no X before the dot)"),
+    "usvctl.core.mixer.x__clip__mutmut_3": ("lo if x <= lo else", "at x = lo both return lo (the same float)"),
+    "usvctl.core.mixer.x__clip__mutmut_6": ("hi if x >= hi else", "at x = hi both return hi"),
+    "usvctl.core.mixer.xǁThrustCurveǁcommand__mutmut_9": ("self.max_forward if thrust > 0 else", "differs only at "
+                                                         "thrust = +-0, where x = 0 / either maximum = 0.0 (NaN "
+                                                         "has returned before)"),
+    "usvctl.core.mixer.xǁThrustCurveǁthrust__mutmut_26": ("self.max_forward if c > 0 else", "differs only at c = "
+                                                         "+-0, where shape * either maximum is the same zero"),
+    "usvctl.core.mixer.xǁTwinThrustersǁhalfplanes__mutmut_1": ("u: float = 1.0", "u is not read (fixed thrusters)"),
+    "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_108": ("if (s >= 1.0) and False else", "s starts at 1 and "
+                                                                  "only decreases: unscaled, s = 1.0 and 1.0 * F, "
+                                                                  "1.0 * D are F, D exactly"),
+    "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_110": ("if s > 1.0 else", "as mutant 108 (s is never above 1)"),
+    "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_111": ("if s >= 2.0 else", "as mutant 108"),
+    "usvctl.core.mixer.xǁTwinThrustersǁto_commands__mutmut_77": ("s = 2.0", "s only decides s >= 1 (the request "
+                                                                 "as it is) or scales by the smaller ratio below 1: "
+                                                                 "min(2, r) < 1 exactly when min(1, r) < 1, and "
+                                                                 "then they are equal"),
     # model
     "usvctl.core.model.x_derivatives__mutmut_31": ("reshape(-2, 2)", "numpy (2.4 here) takes any negative size as the "
                                                    "one to infer: the same (N, 2) array"),
@@ -188,6 +221,8 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
     "usvctl.core.ardupilot_rc.x_skid_controls__mutmut_17": ("right if right > 0 else", "as mutant 11, for right"),
     "usvctl.core.ardupilot_rc.x_unscaled_throttle__mutmut_11": ("output <= 0.0", "output = +-0 has returned before"
                                                               " (and NaN fails both tests)"),
+    "usvctl.core.ardupilot_rc.xǁAutopilotSettingsǁcurve_step__mutmut_12": ("if e >= 0:", "e = 0 has returned before "
+                                                                            "(_expo_on(0) is False)"),
     "usvctl.core.ardupilot_rc.xǁOutputShaperǁoverride__mutmut_52": ("min(_u(None, 1.0)", "_u(curve, 1.0) is "
                                                                    "thrust(1) / max_forward = 1.0 * max_forward / "
                                                                    "max_forward = 1.0 exactly for every curve (the "
@@ -213,6 +248,97 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                              "over, is true whenever the change is active (t >= at)"),
     "usvctl.core.formation.xǁFormationǁ_moving_places__mutmut_128": ('pair = ""', "the pair is read only for l-psi "
                                                                      "boats (_blend_slots); this is the l-l branch"),
+    "usvctl.core.formation.x_desired_centre__mutmut_47": ("ll_point(a[:3]", "ll_point reads only [0] and [1] of its "
+                                                          "centres"),
+    "usvctl.core.formation.x_desired_centre__mutmut_48": ("b[:3], want2.value", "as mutant 47"),
+    "usvctl.core.formation.x_side_of__mutmut_21": ('"left" if cross >= 0', "differs only for p on the line (cross "
+                                                   "0); the one caller, values_from_place, refuses |sin| < "
+                                                   "SIN_MIN_GEOMETRY first"),
+    "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_10": ("cur.over < 0.0", "as desired's mutant 11: with "
+                                                                   "over 0 the next test, t >= at + over, is true "
+                                                                   "whenever the change is active"),
+    "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_25": ("cur.shape, cur.shape, 1.0, 0.0, 0.0)", "from a "
+                                                                   "shape to itself every difference that s, s' and "
+                                                                   "s'' multiply (d0, dl, wrap_pi(0)) is exactly 0.0"),
+    "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_26": ("cur.shape, cur.shape, 0.0, 1.0, 0.0)",
+                                                                   "as mutant 25"),
+    "usvctl.core.formation.xǁFormationǁdesired_between__mutmut_27": ("cur.shape, cur.shape, 0.0, 0.0, 1.0)",
+                                                                   "as mutant 25"),
+    # controller, re-attachment and the mirror side
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_53": ("(j in usable) and False", "Failsafe.usable "
+                                                                     "takes each state from views (out[j] = s of "
+                                                                     "views.get(j)): usable[j] is views[j][0]"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_82": ("fresh_start = None", "fresh_start is true only "
+                                                                     "on the first call, made with every own neighbour "
+                                                                     "usable: the pick is then the boat's own law "
+                                                                     "(flying == pick unless holding, a branch of its "
+                                                                     "own) or the mirror side (the branch before)"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_95": ("nbs, None, states, want)   # also at a start",
+                                                                     "the mirror side's pick is ('lpsi', (n1,), None): "
+                                                                     "side is None already"),
+    "usvctl.core.controller.xǁBoatControllerǁ__init____mutmut_22": ("None if (self.virtual) and False else safety",
+                                                                     "a virtual vehicle's step returns before the "
+                                                                     "safety layer is read"),
+    "usvctl.core.controller.xǁBoatControllerǁstep__mutmut_81": ("(math.isfinite(res.F) or math.isfinite(res.T))",
+                                                                 "every law returns guard non_finite (its _neutral) "
+                                                                 "whenever F or T is not finite, and the stopped "
+                                                                 "result is 0, 0: the first test decides"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_108": ("None if (original) and False else "
+                                                                      "Attachment", "an at-once attachment to the "
+                                                                      "boat's own neighbours is dropped by the next "
+                                                                      "test (original and t >= since + 0) before "
+                                                                      "anything reads it"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_114": ("Attachment(law, nbs, side, t, None, 0.0)",
+                                                                      "an attachment of over 0 returns its target "
+                                                                      "before reading start (Attachment.blend), and "
+                                                                      "nothing else reads it"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_122": ("Attachment(law, nbs, side, t, (1.0, 0.0), 0.0)",
+                                                                      "as mutant 114"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attached__mutmut_123": ("Attachment(law, nbs, side, t, (0.0, 1.0), 0.0)",
+                                                                      "as mutant 114"),
+    "usvctl.core.controller.xǁBoatControllerǁ_attachment_for__mutmut_24": ("self._mirrored = None", "_mirrored is only "
+                                                                           "tested for truth: None acts as False"),
+    "usvctl.core.controller.xǁBoatControllerǁ_on_mirror_side__mutmut_11": ("slot = None", "a cache miss: the slot's "
+                                                                           "distance is computed again from the same "
+                                                                           "fixed slots (Formation.slots), the same "
+                                                                           "float"),
+    "usvctl.core.controller.xǁBoatControllerǁ_on_mirror_side__mutmut_12": ("self._slot_side.get(None)",
+                                                                           "as mutant 11"),
+    "usvctl.core.controller.xǁBoatControllerǁ_on_mirror_side__mutmut_44": (") / (1.0 if b.side", "x / 1 = x * 1 and "
+                                                                           "x / -1 = x * -1 exactly"),
+    "usvctl.core.controller.xǁBoatControllerǁ_replacements__mutmut_6": ('getattr(self.boat, "reattach", None) or ()',
+                                                                        "None or () is ()"),
+    # safety
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_1": ("if not others and not", "filter makes the same checks and "
+                                                          "returns the same SafetyResult(F, T): with nobody around "
+                                                          "the screen's loop ends in its else (F, T), and a "
+                                                          "non-finite output reaches filter (NaN fails the reach "
+                                                          "test) or that else"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_4": ("(math.isfinite(F) or math.isfinite(T))", "as mutant 1"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_55": ("j in stands_on and age < stale:", "a more conservative screen: the tick goes to filter, which is exactly the answer, and where the screen passed no barrier binds (its bound), so filter returns the law's output too (a "
+                                                           "member that gives way, at the stale age exactly, is "
+                                                           "screened instead of skipped)"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_56": ("break", "as mutant 55: a member without a state or one "
+                                                           "that gives way sends the tick to filter"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_59": ("if not 0.0 < age <= stale:", "as mutant 55, at age 0"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_60": ("if not 0.0 <= age < stale:", "as mutant 55, at the stale "
+                                                           "age"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_92": ("1.5 * abs(lax * age * age)", "as mutant 55: a larger "
+                                                           "reach"),
+    "usvctl.core.safety.xǁSafetyFilterǁapply__mutmut_97": ("1.5 * abs(lay * age * age)", "as mutant 92"),
+    "usvctl.core.safety.xǁSafetyFilterǁfilter__mutmut_1": ("if not obstacles and not", "with no obstacle the broken "
+                                                           "list is empty (SafetyResult(F, T)); a non-finite output "
+                                                           "makes every n . z NaN, never below beta: the same "
+                                                           "SafetyResult(F, T)"),
+    "usvctl.core.safety.x__vertices__mutmut_17": ("(abs(bx) + abs(by)) - 1e-300", "differs only where 1e-12 |a| |b| "
+                                                  "< 1e-300, rows of norm below 1e-144: the rows are unit barrier "
+                                                  "normals and the mixer's (1, +-2 / b), (0, 1)"),
+    "usvctl.core.safety.x__least_slack__mutmut_41": ("(z is not None) or True", "z is never None: hi starts where "
+                                                     "corner 0 (a vertex of the box, kept by _vertices only if it "
+                                                     "satisfies the box) satisfies every relaxed barrier, so the "
+                                                     "combined rows have it as a vertex, and the bisection moves hi "
+                                                     "only to slacks it found feasible"),
+    "usvctl.core.safety.x__least_slack__mutmut_43": ("else corners[1]", "as mutant 41: the fallback is unreachable"),
 }
 
 KILLED, SURVIVED, NO_TESTS, TIMEOUT, SUSPICIOUS, NOT_CHECKED = (
@@ -263,14 +389,14 @@ def sync_tests(repo: Path) -> None:
             shutil.copy2(src, dst)
 
 
-def mutmut_table(modules: list[str], tests: list[str]) -> str:
+def mutmut_table(modules: list[str], tests: list[str], deselect: list[str]) -> str:
     q = json.dumps
     return ("\n\n# Appended by benchmarks/mutation_score.py (a temporary copy only).\n[tool.mutmut]\n"
             f"source_paths = {q(['usvctl/'])}\n"
             f"only_mutate = {q([f'usvctl/core/{m}.py' for m in modules])}\n"
             f"also_copy = {q(['sitl/', 'config/'])}\n"
             f"pytest_add_cli_args = {q(['-p', 'no:cacheprovider', '-W', 'ignore::RuntimeWarning'])}\n"
-            f"pytest_add_cli_args_test_selection = {q(tests + [a for t in DESELECT for a in ('--deselect', t)])}\n")
+            f"pytest_add_cli_args_test_selection = {q(tests + [a for t in deselect for a in ('--deselect', t)])}\n")
 
 
 def configure(repo: Path, modules: list[str], include_slow: bool) -> None:
@@ -282,7 +408,7 @@ def configure(repo: Path, modules: list[str], include_slow: bool) -> None:
     elif "[tool.mutmut]" in text:
         sys.exit("the repository's pyproject.toml already has a [tool.mutmut] table: merge it into this script")
     tests = [t for t in TESTS + (SLOW if include_slow else []) if (repo / t).exists()]
-    new = text + mutmut_table(modules, tests)
+    new = text + mutmut_table(modules, tests, DESELECT + ([] if include_slow else SLOW_TESTS))
     if new != pyproject.read_text():
         pyproject.write_text(new)
         # mutmut's stats map each function to its tests; they are only valid for the configuration they were
@@ -520,9 +646,13 @@ def main() -> None:
                 log = base / "mutmut.log"
                 print(f"mutmut run --max-children {args.max_children} ({len(names) or 'all'} mutants), log: {log}",
                       flush=True)
+                # hypothesis's "ci" profile (deadline off, derandomized): under the trampolines on a loaded host
+                # a 200 ms deadline failed the stats run (test_ardupilot_rc's shaping test took 486 ms once);
+                # an environment variable, not a pytest option, so the mutmut results it keeps stay valid
+                env = {**os.environ, "CI": os.environ.get("CI", "1")}
                 with open(log, "w") as f:
                     rc = subprocess.run([python, "-c", MUTMUT_MAIN, "run", "--max-children", str(args.max_children),
-                                         *names], cwd=repo, stdout=f, stderr=subprocess.STDOUT).returncode
+                                         *names], cwd=repo, stdout=f, stderr=subprocess.STDOUT, env=env).returncode
                 if rc != 0:
                     print(f"mutmut exited {rc}; the end of {log}:")
                     print(log.read_text(errors="replace")[-3000:])

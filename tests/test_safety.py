@@ -221,3 +221,252 @@ def test_the_screen_lets_the_usual_tick_through_without_obstacles():
     flt.obstacles = lambda *a: calls.append(a) or {}
     assert flt.apply(own, 150.0, 10.0, others, (0.0, 0.0)) == (150.0, 10.0, (), False)
     assert calls == []
+
+
+# ---- survivors of the mutation run (benchmarks/mutation_score.py) ----------------------------------------------
+
+def test_the_status_line_names_each_hull_its_distance_and_how_fast_it_closes():
+    """SafetyResult.reason: "" with nothing active; otherwise the head (keeping the separation, or boxed in) and
+    one entry per hull joined by ", ", the closing speed being -rho' floored at 0 (an opening hull closes at
+    0.00 m/s). Mutants: "XXXX" for "", parts None, another separator, +closing, a floor of 1, "boxed in" always."""
+    from usvctl.core.safety import Constraint, SafetyResult
+    assert SafetyResult(1.0, 2.0).reason(2.0) == ""
+    closing, opening = Constraint(3, 2.34, -0.5, 0.1), Constraint(4, 7.06, 0.25, 2.0)
+    assert (SafetyResult(1.0, 2.0, (closing, opening)).reason(2.0)
+            == "keeping 2 m: boat 3 at 2.3 m closing 0.50 m/s, boat 4 at 7.1 m closing 0.00 m/s")
+    assert (SafetyResult(1.0, 2.0, (closing,), True).reason(2.0)
+            == "boxed in, braking as hard as allowed: boat 3 at 2.3 m closing 0.50 m/s")
+
+
+# A box [-1, 0.5] x [1, 3] (rows g . z <= e) and a barrier -4 x + y <= e_b that no point of it satisfies: the least
+# common slack is t* = min over the box of (-4 x + y) - e_b, a linear function whose minimum is at the vertex
+# (0.5, 1) only, so the least-slack point is that vertex whatever z0. The bisection brackets t* in [0, hi0], hi0 the
+# barrier's violation at the first corner (0.5, 3) plus 1e-9, and ends within hi0 2^-40 (< 6e-12 here) above t*;
+# there the feasible set is a triangle at the vertex with legs (t - t*) and (t - t*) / 4, so the point found is
+# within 6e-12 of it, plus what the feasibility test admits beyond each row (_TOL (1 + |e|) <= 4e-9, 1.5e-9 past
+# x = 0.5 in fact), a few times over through the barrier's slope 4: 1e-8 bounds both. The first corner differs from the answer, so a bracket that misses t* (whose
+# bisection then ends on corners[0]) shows.
+_BOX = [(1.0, 0.0, 0.5), (-1.0, 0.0, 1.0), (0.0, 1.0, 3.0), (0.0, -1.0, -1.0)]
+
+
+@pytest.mark.parametrize("e_b", [-5.0, -1.5])     # t* = 4 and t* = 0.5 (below 1: a bracket from 1 up misses it)
+def test_least_slack_relaxes_every_barrier_by_the_least_common_slack(e_b):
+    """safety._least_slack, mutants of its bracket (hi from another point or with +e, lo = 1), its bisection
+    (mid, the feasibility test's sign) and its end (None, corners[0]), and of the missing-corners test."""
+    from usvctl.core.safety import _least_slack, _vertices
+    assert _vertices(_BOX)[0] == (0.5, 3.0)                         # the corner the bracket starts from
+    for z0 in [(0.0, 2.5), (-3.0, 0.0), (2.0, 5.0)]:
+        z = _least_slack(z0, _BOX, [(-4.0, 1.0, e_b)])
+        assert z == pytest.approx((0.5, 1.0), abs=1e-8), z0
+
+
+def test_on_a_barrier_is_within_its_tolerance():
+    """safety._on (which active barriers are reported): g . z >= e - 1e-7 (1 + |e|), exactly at that bound
+    included. Row 2 x - y <= 3 (tolerance 4e-7): on the line, 3e-7 inside and exactly at the bound of the row
+    x <= 0 (-1e-7, an exact float sum) are on it; 5e-7 and 1e-3 inside are not."""
+    from usvctl.core.safety import _on
+    row = (2.0, -1.0, 3.0)
+
+    def at(gap):       # the point of the line 2 x - y = 3 - gap at x = 0.7: y = 1.4 - 3 + gap
+        return (0.7, 1.4 - 3.0 + gap)
+    assert _on(row, at(0.0)) and _on(row, at(3e-7))
+    assert not _on(row, at(5e-7)) and not _on(row, at(1e-3))
+    assert _on((1.0, 0.0, 0.0), (-1e-7, 5.0)) and not _on((1.0, 0.0, 0.0), (-2e-7, 5.0))
+    assert _on((0.5, 0.25, -2.0), (-4.0, 0.0)) and not _on((0.5, 0.25, -2.0), (-4.0, -0.1))
+
+
+def test_apply_without_hulls_or_with_a_non_finite_law_output_passes_it():
+    """SafetyFilter.apply's first return (its fields): nobody around, or a law output that is not finite (the
+    law's neutral, which the controller handles): the output as it came, nothing active."""
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    own = Own(0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    assert flt.apply(own, 150.0, -20.0, {}, (0.0, 0.0)) == (150.0, -20.0, (), False)
+    near = {2: (Obstacle(2.5, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0)}
+    out = flt.apply(own, math.nan, -20.0, near, (0.0, 0.0))
+    assert math.isnan(out.F) and (out.T, out.active, out.infeasible) == (-20.0, (), False)
+
+
+# States where the screen's bound on |z_law| matters: with the drift's force and these (F, T), z_law = b + M u has
+# |z_law| = Z in (1.5, 5) while dropping the drift, doubling 1 / m11, flipping one term of z or dividing by g2 gives
+# at most 0.9 Z - a_b (found by a search over random states, kept as inputs only). A hull moving with p (W = 0), not accelerating,
+# straight along z_law at rho = R + 0.9 Z^2 / (2 a_b gamma^2): there (C) binds (room = 0.95 Z / gamma < Z / gamma,
+# n . z_law = -Z < beta = -gamma room), and the screen must send the tick to the filter.
+_SCREEN_CASES = [
+    (Own(0.0, 0.0, 2.0, 0.772, 0.141, -0.0079), 492.5, -57.4, Drift(0.0, 0.0, 197.7, -159.5, 76.5)),
+    (Own(0.0, 0.0, 0.5, 1.056, -0.103, -0.0421), -147.8, -208.8, Drift(0.0, 0.0, 587.4, 292.6, 75.8)),
+    (Own(0.0, 0.0, 0.5, 0.983, 0.121, -0.1748), -258.5, 156.6, Drift(0.0, 0.0, -33.3, -144.5, -58.0)),
+    (Own(0.0, 0.0, -0.8, 0.334, 0.134, -0.0269), 514.7, -298.7, Drift(0.0, 0.0, -65.5, 265.8, -54.2)),
+    # (solved for, not searched: T small enough that s T / g2 cancels z_law's x, no drift) for ``k.s / g2 * T``
+    (Own(0.0, 0.0, 0.5, 1.0, 0.05, 0.02), 747.3, 0.0782, Drift()),
+]
+
+
+@pytest.mark.parametrize("case", range(len(_SCREEN_CASES)))
+def test_the_screen_sends_a_binding_tick_to_the_filter(case):
+    """SafetyFilter.apply, the screen's z_law (the drift in point_kinematics, g1 = 1 / m11, the signs of its
+    terms): ``apply`` is exactly ``filter`` on a tick whose barrier binds at the edge of the screen's reach."""
+    own, F, T, drift = _SCREEN_CASES[case]
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    z = _z(own, F, T, drift)
+    Z = math.hypot(*z)
+    k = point_kinematics(own, P, D, drift)
+    rho = flt.radius + 0.9 * Z * Z / (2.0 * CFG.brake_accel * CFG.gamma ** 2)
+    ob = Obstacle(k.px + rho * z[0] / Z, k.py + rho * z[1] / Z, k.pvx, k.pvy, 0.0, 0.0)
+    others = {2: (ob, 0.0)}
+    want = flt.filter(own, F, T, flt.obstacles(others, (0.0, 0.0)), drift)
+    assert (want.F, want.T) != (F, T)      # the filter changes the output: passing the law's would be wrong
+    assert flt.apply(own, F, T, others, (0.0, 0.0), drift) == want
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_screen_changes_nothing_at_the_edge_where_a_barrier_starts_to_bind(seed):
+    """SafetyFilter.apply's screen (its extrapolation of a fresh state over its age, the closing speed, the other
+    hull's acceleration, the slack, its age limits, a member without a state or one that gives way): ``apply`` is
+    exactly ``filter`` on both sides of the distance at which the filter starts to change the output (found by
+    bisection), where a screen that is not conservative would pass a tick the barrier binds. Random states with
+    the drift, gamma 0.5 or 2, an age up to the table's 0.5 s, the other hull closing and accelerating; every
+    other case in the screen's worst case (the hull dead along z_law, closing head on)."""
+    rng = random.Random(9000 + seed)
+    cfg = SafetyConfig(gamma=rng.choice([0.5, 2.0]))
+    own = _own(rng)
+    drift = Drift(rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(-300, 300), rng.uniform(-200, 200),
+                  rng.uniform(-50, 50))
+    flt = SafetyFilter(cfg, P, D, TWIN, stands_on=frozenset({4}))
+    F, T = rng.uniform(-300, 700), rng.uniform(-250, 250)
+    k = point_kinematics(own, P, D, drift)
+    age = rng.choice([0.0, 0.1, 0.3, 0.5])
+    if seed % 2:   # random geometry
+        ang = rng.uniform(0, 2 * math.pi)
+        w = (rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5))       # p' less the other hull's velocity
+        a = (rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8))
+    else:          # the screen's worst case: the hull straight along z_law, closing head on, pushing along n
+        z = _z(own, F, T, drift)
+        ang = math.atan2(-z[1], -z[0])
+        n = (math.cos(ang), math.sin(ang))
+        closing, push = rng.uniform(0.0, 1.5), rng.uniform(-0.8, 0.8)
+        w = (-closing * n[0], -closing * n[1])
+        a = (push * n[0], push * n[1])
+
+    def others_at(rho):
+        """The other hull at rho from p, now; its newest state ``age`` earlier (constant acceleration back)."""
+        cx, cy = k.px - rho * math.cos(ang), k.py - rho * math.sin(ang)
+        vx, vy = k.pvx - w[0] - a[0] * age, k.pvy - w[1] - a[1] * age
+        last = Obstacle(cx - vx * age - 0.5 * a[0] * age * age, cy - vy * age - 0.5 * a[1] * age * age, vx, vy, *a)
+        far = Obstacle(k.px + 3.0, k.py, k.pvx, k.pvy, 0.0, 0.0)      # gives way to this boat: left out
+        return {3: (None, 0.1), 4: (far, 0.1), 2: (last, age)}
+
+    def exact(rho):
+        others = others_at(rho)
+        return flt.filter(own, F, T, flt.obstacles(others, (0.0, 0.0)), drift), others
+
+    if (exact(flt.radius)[0].F, exact(flt.radius)[0].T) == (F, T):
+        pytest.skip("the barrier does not bind even at contact: no edge")
+    lo, hi = flt.radius, flt.radius + 400.0
+    assert (exact(hi)[0].F, exact(hi)[0].T) == (F, T)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        out = exact(mid)[0]
+        lo, hi = (mid, hi) if (out.F, out.T) != (F, T) else (lo, mid)
+    for rho in (lo, hi, lo - 1e-3, hi + 1e-3):
+        want, others = exact(rho)
+        assert flt.apply(own, F, T, others, (0.0, 0.0), drift) == want, rho
+
+
+def test_a_quiet_member_at_exactly_the_stale_age_is_still_extrapolated_as_fresh():
+    """safety.quiet_obstacle, ``age <= stale_after_s`` -> ``<``, and the y term ``0.5 ay tau^2`` -> ``1.5``: at the
+    table's stale age itself the state is still extrapolated at constant acceleration (the docstring's "up to"),
+    in both axes (ay != 0 here)."""
+    last = Obstacle(10.0, 5.0, 1.0, 0.2, 0.1, -0.3)
+    tau = 0.5
+    got = quiet_obstacle(last, tau, tau, P, (0.1, -0.05), CFG)
+    want = (10.0 + tau + 0.05 * tau * tau, 5.0 + 0.2 * tau - 0.15 * tau * tau, 1.0 + 0.1 * tau, 0.2 - 0.3 * tau,
+            0.1, -0.3, 0.0)
+    assert tuple(got) == pytest.approx(want, abs=1e-12)
+
+
+def test_a_drifting_quiet_member_accelerates_as_its_velocity_decays():
+    """safety.quiet_obstacle after the hold: its acceleration is the derivative of its velocity (central difference
+    in age, h = 1e-4: error ~ k^3 w h^2 / 6, far below 1e-8), in both axes (``-k * w`` -> ``-k / w`` mutated)."""
+    last = Obstacle(10.0, 5.0, 1.0, 0.6, 0.1, 0.0)
+    cur, h = (0.1, -0.05), 1e-4
+    age = AUTOPILOT_HOLD_S + 2.5
+    mid, lo, hi = (quiet_obstacle(last, a, 0.5, P, cur, CFG) for a in (age, age - h, age + h))
+    assert mid.ax == pytest.approx((hi.vx - lo.vx) / (2 * h), abs=1e-8)
+    assert mid.ay == pytest.approx((hi.vy - lo.vy) / (2 * h), abs=1e-8)
+    assert abs(mid.ax) > 1e-3 and abs(mid.ay) > 1e-3
+
+
+def test_on_the_boundary_a_barrier_asks_to_stop_closing_and_nothing_else():
+    """safety.barrier with no room (p at R): beta = a_b while closing, else only the other hull's acceleration
+    along n (``rdot < 0`` -> ``<=``: moving along the boundary, rdot = 0 exactly, asks no braking), and an opening
+    p (h = rho' > 0) is not pushed (``min(h, 0)`` -> ``min(h, 1)``)."""
+    R = 3.0
+    ob = Obstacle(0.0, 0.0, 0.0, 0.0, 0.2, -0.1)
+    nx, ny, beta, rho, rdot, h = barrier(R, 0.0, 0.0, 1.0, ob, R, CFG)          # tangential: rdot = 0 * 0 + 0 * 1
+    assert (nx, ny, rdot) == (1.0, 0.0, 0.0) and beta == pytest.approx(0.2, abs=1e-15)
+    *_, beta, rho, rdot, h = barrier(R, 0.0, 0.5, 0.0, ob, R, CFG)               # opening at 0.5 m/s
+    assert rdot == 0.5 and h == 0.5 and beta == pytest.approx(0.2, abs=1e-15)
+    *_, beta, rho, rdot, h = barrier(R, 0.0, -0.5, 0.0, ob, R, CFG)              # closing: brake, and h < 0
+    assert beta == pytest.approx(CFG.brake_accel + CFG.gamma * 0.5 + 0.2, abs=1e-15)
+
+
+def test_a_barrier_the_whole_actuator_set_satisfies_is_not_reported():
+    """SafetyFilter.filter / _binds (``corners = None``: every row would bind): on the fourth screen case the law's
+    output breaks the barrier but lies outside the actuators' set, and every point of that set satisfies the
+    barrier: the output is the set's nearest point, and no barrier is reported as having changed it."""
+    own, F, T, drift = _SCREEN_CASES[3]
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    z = _z(own, F, T, drift)
+    Z = math.hypot(*z)
+    k = point_kinematics(own, P, D, drift)
+    rho = flt.radius + 0.9 * Z * Z / (2.0 * CFG.brake_accel * CFG.gamma ** 2)
+    ob = Obstacle(k.px + rho * z[0] / Z, k.py + rho * z[1] / Z, k.pvx, k.pvy, 0.0, 0.0)
+    out = flt.filter(own, F, T, {2: ob}, drift)
+    assert (out.F, out.T) != (F, T) and out.active == () and not out.infeasible
+    assert not _inside_twin(F, T) and _inside_twin(out.F, out.T)
+
+
+def test_the_config_keeps_enabled_a_bool():
+    """SafetyConfig.from_config, ``k == "enabled"`` -> ``"XXenabledXX"`` (enabled made a float): the switch stays a
+    bool, every other key a float."""
+    cfg = SafetyConfig.from_config({"enabled": False, "gamma": 3})
+    assert cfg.enabled is False and cfg.gamma == 3.0 and type(cfg.gamma) is float
+
+
+def test_a_reported_barrier_carries_the_hulls_distance_and_closing_speed():
+    """SafetyFilter.filter's hits (Constraint(boat, distance, closing, h)): in the boxed-in case each reported hull
+    carries the distance from p to its centre and rho' = n . (p' - v_j) (``seen`` / ``hits`` index slips put the
+    closing speed in the distance)."""
+    own = Own(0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    k = point_kinematics(own, P, D)
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    obs = {2: Obstacle(k.px + flt.radius + 0.2, k.py, -1.5, 0.0, 0.0, 0.0),
+           3: Obstacle(k.px - flt.radius - 0.2, k.py, 2.5, 0.0, 0.0, 0.0)}
+    out = flt.filter(own, 200.0, 0.0, obs)
+    for c in out.active:
+        ob = obs[c.boat]
+        rho = math.dist((k.px, k.py), (ob.x, ob.y))
+        n = ((k.px - ob.x) / rho, (k.py - ob.y) / rho)
+        assert c.distance == pytest.approx(rho, abs=1e-12)
+        assert c.closing == pytest.approx(n[0] * (k.pvx - ob.vx) + n[1] * (k.pvy - ob.vy), abs=1e-12)
+    assert {c.boat for c in out.active} == {2, 3}
+
+
+def test_obstacles_keep_a_fresh_members_acceleration_and_drop_one_it_could_not_say():
+    """SafetyFilter.obstacles, ``if not math.isfinite(ax + ay)`` -> ``if math.isfinite(..)``: a fresh member's
+    acceleration is extrapolated with (quiet_obstacle of its state); a NaN one is taken as none."""
+    flt = SafetyFilter(CFG, P, D, TWIN)
+    st = Obstacle(10.0, 5.0, 1.0, 0.2, 0.3, -0.2)
+    got = flt.obstacles({2: (st, 0.3)}, (0.0, 0.0))[2]
+    assert got == quiet_obstacle(st, 0.3, 0.5, P, (0.0, 0.0), CFG) and (got.ax, got.ay) == (0.3, -0.2)
+    blind = flt.obstacles({2: (st._replace(ay=math.nan), 0.3)}, (0.0, 0.0))[2]
+    assert blind == quiet_obstacle(st._replace(ax=0.0, ay=0.0), 0.3, 0.5, P, (0.0, 0.0), CFG)
+
+
+def test_a_quiet_member_holding_its_last_velocity_does_not_accelerate():
+    """safety.quiet_obstacle between the stale age and the end of the autopilot's hold: the last velocity held, no
+    acceleration in either axis (``-k wy decay if drift_t > 0`` -> ``or True``)."""
+    last = Obstacle(10.0, 5.0, 1.0, 0.6, 0.1, 0.2)
+    held = quiet_obstacle(last, 1.0, 0.5, P, (0.1, -0.05), CFG)
+    assert (held.vx, held.vy, held.ax, held.ay) == (1.0, 0.6, 0.0, 0.0)
+    assert (held.x, held.y) == pytest.approx((11.0, 5.6), abs=1e-12)
