@@ -48,7 +48,6 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 COSTS = ("travel", "squared")
 MAX_SEARCH = 64      # assignments the search may look at per cost (``_search``) before it gives up
@@ -141,6 +140,7 @@ def _search(ints: np.ndarray, conflict, limit: int) -> tuple[np.ndarray | None, 
     those two moves only), so the first conflict-free one popped is the optimum of all that have none.
     Returns (columns or None, nodes popped, the first refusal's words); at most ``limit`` nodes. Ties go to
     the node made first: the same search on every host."""
+    from scipy.optimize import linear_sum_assignment   # here: scipy costs a daemon 40 MB, needed only to assign
     base = np.asarray(ints, float)
 
     def solve(banned: frozenset):
