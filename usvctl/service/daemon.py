@@ -54,6 +54,12 @@ from usvctl.core.neighbours import FRESH, LOST
 from usvctl.core.state_codec import NeighbourState
 from usvctl.service.signals import stop_on_signals
 
+# scipy (core.assignment's solver, imported there only when an assignment is solved) is loaded before the boat
+# flies: a live `assign: auto` command must not stall a flying daemon for the second its import takes (measured
+# in CI: every daemon of seed-6 importing it at the command's instant at x3 lost its neighbours and boat 5 turned
+# over). It costs each daemon about 40 MB of RSS.
+import scipy.optimize  # noqa: E402,F401
+
 log = logging.getLogger("usvctl.run")
 OPEN_RETRY_LOG_EVERY = 30      # a link that cannot be opened is logged at the first attempt, then every 30th
 REFUSED_RETRY_S = 5.0          # a refused autopilot's parameters are read again this often (wall time)
