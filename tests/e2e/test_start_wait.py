@@ -63,7 +63,9 @@ def test_a_boat_waits_for_its_neighbours_before_its_daemon_takes_it(tmp_path):
         d2 = f.status.latest(2)
         assert d2["mode"] == "waiting" and d2["reason"] == "waiting for neighbour(s) 1" and d2["ticks"] == 0, d2
         assert f.monitor.armed(f.sysid(2)) is False, "boat 2 was armed before its neighbour was heard"
-        assert f.monitor.armed(f.sysid(3)) is True
+        # boat 3 armed: its daemon says so at once, the autopilot's heartbeat up to a heartbeat period later
+        wait_for(lambda: f.assert_alive() or f.monitor.armed(f.sysid(3)), "boat 3 armed behind the waiting boat 2", 0.1)
+        assert f.monitor.armed(f.sysid(2)) is False, "boat 2 was armed before its neighbour was heard"
 
         # the leader comes: boat 2 is taken and flies its own law, boat 4 leaves the failsafe
         f.start_withheld("leader")
