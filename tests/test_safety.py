@@ -301,17 +301,22 @@ _SCREEN_CASES = [
 ]
 
 
+def _hull_at_the_screen_edge(own, F, T, drift, flt) -> Obstacle:
+    """A still hull (relative to p) dead along z_law, at 0.9 of the screen's reach beyond the barrier's radius."""
+    z = _z(own, F, T, drift)
+    Z = math.hypot(*z)
+    k = point_kinematics(own, P, D, drift)
+    rho = flt.radius + 0.9 * Z * Z / (2.0 * CFG.brake_accel * CFG.gamma ** 2)
+    return Obstacle(k.px + rho * z[0] / Z, k.py + rho * z[1] / Z, k.pvx, k.pvy, 0.0, 0.0)
+
+
 @pytest.mark.parametrize("case", range(len(_SCREEN_CASES)))
 def test_the_screen_sends_a_binding_tick_to_the_filter(case):
     """SafetyFilter.apply, the screen's z_law (the drift in point_kinematics, g1 = 1 / m11, the signs of its
     terms): ``apply`` is exactly ``filter`` on a tick whose barrier binds at the edge of the screen's reach."""
     own, F, T, drift = _SCREEN_CASES[case]
     flt = SafetyFilter(CFG, P, D, TWIN)
-    z = _z(own, F, T, drift)
-    Z = math.hypot(*z)
-    k = point_kinematics(own, P, D, drift)
-    rho = flt.radius + 0.9 * Z * Z / (2.0 * CFG.brake_accel * CFG.gamma ** 2)
-    ob = Obstacle(k.px + rho * z[0] / Z, k.py + rho * z[1] / Z, k.pvx, k.pvy, 0.0, 0.0)
+    ob = _hull_at_the_screen_edge(own, F, T, drift, flt)
     others = {2: (ob, 0.0)}
     want = flt.filter(own, F, T, flt.obstacles(others, (0.0, 0.0)), drift)
     assert (want.F, want.T) != (F, T)      # the filter changes the output: passing the law's would be wrong
@@ -416,11 +421,7 @@ def test_a_barrier_the_whole_actuator_set_satisfies_is_not_reported():
     barrier: the output is the set's nearest point, and no barrier is reported as having changed it."""
     own, F, T, drift = _SCREEN_CASES[3]
     flt = SafetyFilter(CFG, P, D, TWIN)
-    z = _z(own, F, T, drift)
-    Z = math.hypot(*z)
-    k = point_kinematics(own, P, D, drift)
-    rho = flt.radius + 0.9 * Z * Z / (2.0 * CFG.brake_accel * CFG.gamma ** 2)
-    ob = Obstacle(k.px + rho * z[0] / Z, k.py + rho * z[1] / Z, k.pvx, k.pvy, 0.0, 0.0)
+    ob = _hull_at_the_screen_edge(own, F, T, drift, flt)
     out = flt.filter(own, F, T, {2: ob}, drift)
     assert (out.F, out.T) != (F, T) and out.active == () and not out.infeasible
     assert not _inside_twin(F, T) and _inside_twin(out.F, out.T)
