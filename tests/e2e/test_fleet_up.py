@@ -14,6 +14,7 @@ and a command to the running fleet waits for every daemon's status instead of a 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -167,8 +168,10 @@ def test_seed_6_fleet_up_converges_and_stays_near_the_offline_sim(tmp_path):
     assert processes_mentioning(str(out)) == []
 
 
-def hold_rectangle(tmp_path: Path, duration: float) -> tuple[subprocess.Popen, Path]:
-    """seed-6 told to hold the rectangle for ``duration`` s, started with `fleet up` at x3: (runner, out)."""
+@contextlib.contextmanager
+def hold_rectangle(tmp_path: Path, duration: float):
+    """seed-6 told to hold the rectangle for ``duration`` s, flown with `fleet up` at x3: yields (runner, out);
+    a run still going when the block ends is interrupted (SIGINT, as Ctrl-C) and waited for."""
     data = yaml.safe_load(FLEET.read_text())
     data["schedule"] = [{"at": 0, "shape": "rectangle"}]
     data["duration"] = duration
@@ -178,14 +181,18 @@ def hold_rectangle(tmp_path: Path, duration: float) -> tuple[subprocess.Popen, P
     runner = subprocess.Popen([sys.executable, "-m", "usvctl", "fleet", "up", str(fleet), "--out", str(out),
                                "--speedup", "3", "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
-    return runner, out
+    try:
+        yield runner, out
+    finally:
+        if runner.poll() is None:
+            runner.send_signal(signal.SIGINT)
+            runner.wait(60)
 
 
 @pytest.mark.timeout(1200)
 def test_formation_change_published_during_the_run(tmp_path):
     """A fleet that would hold the rectangle is told to form the triangle at t = 20 s: every daemon applies it."""
-    runner, out = hold_rectangle(tmp_path, 90)
-    try:
+    with hold_rectangle(tmp_path, 90) as (runner, out):
         resolved = wait_fleet_running(runner, out)
         p = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "set", "triangle",
                             "--at", "20"], cwd=ROOT, capture_output=True, text=True, timeout=remaining())
@@ -196,10 +203,6 @@ def test_formation_change_published_during_the_run(tmp_path):
         assert show.returncode == 0, show.stdout + show.stderr
         assert show.stdout.count('"shape": "triangle"') == 5, show.stdout  # boats 2..6
         stdout, _ = runner.communicate(timeout=remaining())
-    finally:
-        if runner.poll() is None:
-            runner.send_signal(signal.SIGINT)
-            runner.wait(60)
     assert runner.returncode == 0, stdout
     # the evaluation knows the change (fleet up asked the daemons what they flew): errors are against the triangle
     errors = follower_errors(out)
@@ -222,8 +225,7 @@ def test_formation_set_assign_auto_during_the_run(tmp_path):
     """``formation set triangle --assign auto`` at t = 20 s to a fleet holding the rectangle: the tool prints the
     assignment, every daemon finds the same one on its own copy and flies it (boats 3 and 6 swap places: 6 takes
     3's l-l to 1 and 2, 3 takes 6's place on l-psi to the leader), and the fleet ends in the triangle."""
-    runner, out = hold_rectangle(tmp_path, 100)
-    try:
+    with hold_rectangle(tmp_path, 100) as (runner, out):
         resolved = wait_fleet_running(runner, out)
         p = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "set", "triangle",
                             "--at", "20", "--assign", "auto"], cwd=ROOT, capture_output=True, text=True,
@@ -236,10 +238,6 @@ def test_formation_set_assign_auto_during_the_run(tmp_path):
         takes = '"takes": {"2": 2, "3": 6, "4": 4, "5": 5, "6": 3}'
         assert show.stdout.count(takes) == 5, show.stdout  # boats 2..6, the same assignment
         stdout, _ = runner.communicate(timeout=remaining())
-    finally:
-        if runner.poll() is None:
-            runner.send_signal(signal.SIGINT)
-            runner.wait(60)
     assert runner.returncode == 0, stdout
     # judged in the roles flown (fleet up asked the daemons what they flew): every follower converged
     errors = follower_errors(out)
