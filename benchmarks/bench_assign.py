@@ -1,7 +1,7 @@
 """Slot assignment figures (issue 12 item 4): ``assign: auto`` against keeping the roles.
 
 1. Planning time of an assigned change, what every daemon does on ``formation set SHAPE --assign auto``
-   (``Formation.command``: the assignment, the relabelled tree, its check along the change, the new shapes'
+   (``Formation.command``: the assignment, the tree planned again for the places taken, the new shapes'
    numbers), and of ``core.assignment.optimal_assignment`` alone, for 10, 20, 30 and 100 boats on
    vee -> diamond at 5 m (the tree planned by ``usvctl formation plan`` for both shapes);
 2. per ordered pair of template kinds (10 boats, 5 m, the tree planned for the pair): the longest path, the
@@ -10,7 +10,9 @@
    (straight, simultaneous); the closest pass kept is sampled on 400 steps of the change, the assigned one
    exact (``assignment.closest_pass``).
 
-Prints figures, asserts nothing:  python benchmarks/bench_assign.py [--sizes 10,20,30,100] [--boats 10]
+3. with --check, ``usvctl check`` on every pair's change, kept and assigned.
+
+Prints figures, asserts nothing:  python benchmarks/bench_assign.py [--sizes 10,20,30,100] [--boats 10] [--check]
 """
 
 from __future__ import annotations
@@ -45,10 +47,15 @@ def planned(n: int, a: str, b: str):
     return scenario_from_dict(doc, "bench"), at
 
 
+def lpsi(era) -> int:
+    """How many boats the tree planned after an assigned change flies on l-psi (to a leader)."""
+    return sum(c.law == "lpsi" for c in era.plan.choices.values())
+
+
 def timing(sizes: list[int], repeat: int = 3) -> None:
     print(f"planning time of an assigned change vee -> diamond at {SPACING:g} m [s] (best of {repeat})")
     print(f"{'boats':>6} {'Formation.command':>18} {'assignment alone':>17} {'cost':>8} {'searched':>8} "
-          f"{'crossings':>9} {'repaired':>9} {'total m':>8} {'closest m':>9}")
+          f"{'crossings':>9} {'l-psi':>6} {'depth':>6} {'total m':>8} {'closest m':>9}")
     for n in sizes:
         sc, at = planned(n, "vee", "diamond")
         leader = next(i for i in sc.formation.order if sc.formation.members[i].law in LAWS_ROOT)
@@ -67,7 +74,7 @@ def timing(sizes: list[int], repeat: int = 3) -> None:
             best_core = min(best_core, time.perf_counter() - t)
         a = era.assignment
         print(f"{n:>6} {best_cmd:>18.3f} {best_core:>17.4f} {a.cost:>8} {a.searched:>8} {a.crossings:>9} "
-              f"{len(era.repaired):>9} {a.total:>8.1f} {a.closest:>9.2f}", flush=True)
+              f"{lpsi(era):>6} {era.plan.depth():>6} {a.total:>8.1f} {a.closest:>9.2f}", flush=True)
 
 
 def kept(f, a: str, b: str, samples: int = 400) -> tuple[float, float, float]:
@@ -85,11 +92,35 @@ def kept(f, a: str, b: str, samples: int = 400) -> tuple[float, float, float]:
     return max(lengths.values()), sum(lengths.values()), closest
 
 
+def checked(n: int) -> None:
+    """``usvctl check`` on every template pair's change, the roles kept and assigned (the tree planned again)."""
+    from usvctl.offline.check import check
+    print(f"\nusvctl check per template pair, {n} boats at {SPACING:g} m: roles kept | assign auto")
+    print(f"{'change':<26} {'keep':<6} {'auto':<6} problems (auto)")
+    bad = 0
+    for a, b in itertools.permutations(KINDS, 2):
+        if n - 1 < max(MIN_FOLLOWERS[a], MIN_FOLLOWERS[b]):
+            continue
+        verdicts, problems = [], ""
+        for assign in ("keep", "auto"):
+            sc, at = planned(n, a, b)
+            f = sc.formation
+            leader = next(i for i in f.order if f.members[i].law in LAWS_ROOT)
+            f.command(b, at, "auto", "slots", f.trajectories[leader], assign)
+            ok, lines = check(sc)
+            verdicts.append("ok" if ok else "FAIL")
+            if assign == "auto" and not ok:
+                bad += 1
+                problems = "; ".join(line for line in lines if "FAIL" in line)[:120]
+        print(f"{a + ' -> ' + b:<26} {verdicts[0]:<6} {verdicts[1]:<6} {problems}", flush=True)
+    print(f"assigned changes check finds unsound: {bad}")
+
+
 def pairs(n: int) -> None:
     print(f"\nper template pair, {n} boats at {SPACING:g} m: longest path / total travel / closest pass [m], "
           f"keeping the roles vs assign auto (separation 2 m)")
     print(f"{'change':<26} {'keep longest':>12} {'total':>7} {'closest':>8} | {'auto longest':>12} {'total':>7} "
-          f"{'closest':>8} {'moved':>6} {'repaired':>8} {'cost':>8} {'crossings':>9}")
+          f"{'closest':>8} {'moved':>6} {'l-psi':>6} {'depth':>6} {'cost':>8} {'crossings':>9}")
     for a, b in itertools.permutations(KINDS, 2):
         if n - 1 < max(MIN_FOLLOWERS[a], MIN_FOLLOWERS[b]):
             continue
@@ -111,7 +142,8 @@ def pairs(n: int) -> None:
         x = era.assignment
         moved = sum(1 for i, r in era.takes.items() if i != r)
         print(f"{name:<26} {k_long:>12.1f} {k_total:>7.1f} {k_close:>8.2f} | {x.longest:>12.1f} {x.total:>7.1f} "
-              f"{x.closest:>8.2f} {moved:>6} {len(era.repaired):>8} {x.cost:>8} {x.crossings:>9}", flush=True)
+              f"{x.closest:>8.2f} {moved:>6} {lpsi(era):>6} {era.plan.depth():>6} {x.cost:>8} {x.crossings:>9}",
+              flush=True)
 
 
 def main() -> None:
@@ -119,10 +151,16 @@ def main() -> None:
     ap.add_argument("--sizes", default="10,20,30,100", help="fleet sizes (boats, the leader included)")
     ap.add_argument("--boats", type=int, default=10, help="fleet size of the template-pair table")
     ap.add_argument("--no-pairs", action="store_true")
+    ap.add_argument("--no-timing", action="store_true")
+    ap.add_argument("--check", action="store_true", help="also run usvctl check on every pair, kept and assigned "
+                                                         "(a few minutes)")
     args = ap.parse_args()
-    timing([int(s) for s in args.sizes.split(",")])
+    if not args.no_timing:
+        timing([int(s) for s in args.sizes.split(",")])
     if not args.no_pairs:
         pairs(args.boats)
+    if args.check:
+        checked(args.boats)
 
 
 if __name__ == "__main__":

@@ -48,12 +48,13 @@ def timing(sizes: list[int], repeat: int = 3) -> None:
                   f"{len(p.choices) - lpsi:>5} {p.depth():>6}", flush=True)
 
 
-def sweep() -> None:
-    print("\nevery template, N = 2..30, open (8 m) -> close (5 m), usvctl check on the plan")
+def sweep(kinds: list[str], sizes: range) -> None:
+    print(f"\ntemplates {', '.join(kinds)}, N = {sizes.start}..{sizes.stop - 1}, open (8 m) -> close (5 m), "
+          "usvctl check on the plan")
     print(f"{'kind':<13} {'N':>3} {'verdict':<8} {'l-psi':>6} {'l-l':>5} {'over s':>7} {'check s':>8}  problems")
     fails = 0
-    for kind in KINDS:
-        for n in range(2, 31):
+    for kind in kinds:
+        for n in sizes:
             if n - 1 < MIN_FOLLOWERS[kind]:
                 print(f"{kind:<13} {n:>3} {'refused':<8} (a {kind} needs {MIN_FOLLOWERS[kind]} followers)")
                 continue
@@ -73,10 +74,24 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="10,30,100")
     ap.add_argument("--sweep", action="store_true", help="also every template for N = 2..30 through usvctl check")
+    ap.add_argument("--kinds", default=",".join(KINDS), help="the sweep's template kinds (default all)")
+    ap.add_argument("--sweep-sizes", default="2-30", metavar="A-B", help="the sweep's fleet sizes N (default 2-30)")
+    ap.add_argument("--no-timing", action="store_true", help="skip the planning-time table")
     args = ap.parse_args()
-    timing([int(x) for x in args.sizes.split(",")])
+    kinds = args.kinds.split(",")
+    unknown = sorted(set(kinds) - set(KINDS))
+    if unknown:
+        ap.error(f"--kinds: unknown kind(s) {', '.join(unknown)} (kinds are {', '.join(KINDS)})")
+    try:
+        a, b = (int(x) for x in args.sweep_sizes.split("-"))
+    except ValueError:
+        ap.error(f"--sweep-sizes: expected A-B, e.g. 2-30, got {args.sweep_sizes!r}")
+    if not 2 <= a <= b:
+        ap.error(f"--sweep-sizes: need 2 <= A <= B, got {args.sweep_sizes!r}")
+    if not args.no_timing:
+        timing([int(x) for x in args.sizes.split(",")])
     if args.sweep:
-        sweep()
+        sweep(kinds, range(a, b + 1))
 
 
 if __name__ == "__main__":

@@ -26,8 +26,9 @@ from usvctl.config.formation_command import parse_formation_command
 from usvctl.config.schema import SchemaViolation
 from usvctl.core.assignment import AssignmentError, closest_pass, crossing_pairs, optimal_assignment
 from usvctl.core.controller import BoatController
-from usvctl.core.formation import (ASSIGN_SIN_CHANGE, AUTO_OVER_FACTOR, AUTO_OVER_MIN, effective_speed, ll_sin,
-                                   topological_order)
+from usvctl.core.formation import (AUTO_OVER_FACTOR, AUTO_OVER_MIN, LAWS_ROOT, SIN_MIN_GEOMETRY, effective_speed,
+                                   ll_sin, side_of, topological_order)
+from usvctl.core.plan import SIN_CHANGE, SAMPLES, SIN_SHAPE, plan_tree
 from usvctl.offline.check import check
 from usvctl.offline.sim import simulate
 
@@ -95,6 +96,21 @@ def column_swap() -> dict:
         "schedule": [{"at": 0, "shape": "column"}, {"at": 10, "shape": "turned", "over": 20, "assign": "auto"}],
         "safety": {"enabled": False},
     }
+
+
+def seed_auto() -> dict:
+    """The seed's Sec. 4.3 rectangle -> triangle (Table 1's tree, depth 4) with ``assign: auto`` at t = 30 s:
+    boats 3 and 6 swap places, the others keep theirs (``test_every_copy_of_the_file_finds_the_same_assignment``)."""
+    doc = yaml.safe_load(SEED_43A.read_text())
+    doc["schedule"][1]["assign"] = "auto"
+    return doc
+
+
+def depths(members) -> dict[int, int]:
+    out = {}
+    for i in topological_order(members):
+        out[i] = 1 + max((out[j] for j in members[i].neighbours), default=-1)
+    return out
 
 
 def min_gap(result, a: int, b: int) -> float:
@@ -251,7 +267,7 @@ def test_every_copy_of_the_file_finds_the_same_assignment():
     shuffled["boats"] = shuffled["boats"][:1] + shuffled["boats"][:0:-1]
     shuffled["shapes"] = {name: dict(reversed(list(v.items()))) for name, v in reversed(list(doc["shapes"].items()))}
     again = config.scenario_from_dict(shuffled).formation.eras()[0]
-    assert again.takes == first.takes and again.repaired == first.repaired
+    assert again.takes == first.takes
     assert {i: (m.law, m.neighbours, m.side) for i, m in again.tree.members.items()} == \
         {i: (m.law, m.neighbours, m.side) for i, m in first.tree.members.items()}
 
@@ -351,83 +367,115 @@ def test_live_command_refused_leaves_the_schedule():
 
 # ---- the tree after the change ---------------------------------------------------------------------------
 
-def test_column_swap_turns_the_neighbour_order_round():
-    """Nobody moves; boat 3 takes role 2 (l-psi to the leader) and boat 2 role 3 (l-psi to boat 3): the order
-    of the roles flown is 1, 3, 2 from t = 10 on, the failsafe watches the new neighbour, and the simulator
-    (which ticks boats in that order) flies it with no failsafe and converges."""
+def test_column_swap_plans_the_tree_again_for_the_places_taken():
+    """Nobody moves; boat 3 takes role 2's place (5 m behind the leader) and boat 2 role 3's (10 m behind). The tree
+    is planned again for those places, not relabelled: relabelled, boat 2 would fly role 3's l-psi to the holder
+    of role 2 (boat 3), but the planner hangs l-psi only on a leader (a follower's heading wobbles at the lever
+    arm l) and a column has no well-conditioned l-l pair, so both fly l-psi to the leader from t = 10 on. The
+    failsafe watches the new neighbour, and the simulator flies it with no failsafe and converges."""
     sc = config.scenario_from_dict(column_swap())
     f = sc.formation
     (era,) = f.eras()
     assert era.takes == {2: 3, 3: 2} and era.assignment.total == pytest.approx(0.0, abs=QUANTUM_SUM)
-    assert f.member(2, 10.0).neighbours == (3,) and f.member(3, 10.0).neighbours == (1,)
-    assert f.member(2, 9.99).neighbours == (1,) and f.tree(10.0).order == [1, 3, 2]
-    ctrl = BoatController(sc.boat(2), f, 0.0)
+    assert f.member(3, 9.99).neighbours == (2,) and f.member(2, 9.99).neighbours == (1,)
+    for boat in (2, 3):
+        m = f.member(boat, 10.0)
+        assert (m.law, m.neighbours) == ("lpsi", (1,)), (boat, m)
+        assert era.plan.choices[boat].depth == 1 and "l-psi to leader 1" in era.plan.choices[boat].reason
+    ctrl = BoatController(sc.boat(3), f, 0.0)
+    assert ctrl.failsafe.neighbours == (2,)
     ctrl._take_role(10.0)
-    assert ctrl.failsafe.neighbours == (3,) and ctrl.boat.neighbours == (3,) and ctrl.boat.id == 2
+    assert ctrl.failsafe.neighbours == (1,) and ctrl.boat.neighbours == (1,) and ctrl.boat.id == 3
     result = simulate(sc)
     assert set(result.boats[2].modes) == {"none"} and set(result.boats[3].modes) == {"none"}
     ok, lines = check(sc)
     assert ok, lines
 
 
-def test_column_swap_safety_layer_gives_way_in_the_new_order():
+def test_safety_layer_gives_way_in_the_order_of_the_planned_tree():
     """Each pair of hulls has one boat that gives way, the later in the order of the roles flown (followers give
-    way to whom they follow): after the swap boat 2 follows boat 3, so boat 3 stands on and boat 2 gives way."""
+    way to whom they follow): in the seed's file boat 6 follows boat 3 and gives way to it; after the assigned
+    change the planned tree puts boat 6 (in boat 3's old place, l-psi to the leader) before boat 3, and boat 3
+    gives way to it. Every boat works the same order out."""
     from usvctl.config.deploy import safety_filter
-    doc = column_swap()
+    doc = seed_auto()
     doc["safety"] = {"enabled": True}
     sc = config.scenario_from_dict(doc)
-    ctrls = {i: BoatController(sc.boat(i), sc.formation, 0.0, safety=safety_filter(sc, i)) for i in (2, 3)}
+    f = sc.formation
+    ids = (2, 3, 4, 5, 6)
+    ctrls = {i: BoatController(sc.boat(i), f, 0.0, safety=safety_filter(sc, i)) for i in ids}
     for c in ctrls.values():
         c._take_role(5.0)
-    assert ctrls[2].safety.stands_on == {3} and ctrls[3].safety.stands_on == frozenset()
+    assert 6 in ctrls[3].safety.stands_on and 3 not in ctrls[6].safety.stands_on
     for c in ctrls.values():
-        c._take_role(10.0)
-    assert ctrls[2].safety.stands_on == frozenset() and ctrls[3].safety.stands_on == {2}
+        c._take_role(30.0)
+    order = f.tree(30.0).order
+    assert order.index(6) < order.index(3)
+    for i in ids:
+        assert ctrls[i].safety.stands_on == frozenset(order[order.index(i) + 1:]), (i, order)
+    assert 3 in ctrls[6].safety.stands_on and 6 not in ctrls[3].safety.stands_on
 
 
-def test_seed_rectangle_to_triangle_assigned_tree_is_valid():
-    """The seed's Sec. 4.3 change with assign auto: the tree after it is a DAG, and every l-l boat in it stays on
-    its side and at least ASSIGN_SIN_CHANGE from collinear with its new neighbours along the whole change (or
-    was turned into l-psi to the leader); the desired values at the end of the change are the new shape's."""
-    doc = yaml.safe_load(SEED_43A.read_text())
-    doc["schedule"][1]["assign"] = "auto"
-    sc = config.scenario_from_dict(doc)
-    (era,) = sc.formation.eras()
+def test_seed_assigned_tree_is_the_planners_for_the_places_taken():
+    """The seed's Sec. 4.3 change with assign auto. The tree after it is ``core.plan``'s for the places the boats
+    took (planned here again from those places alone): depth 2 where the file's is 4, l-psi only to the leader,
+    every l-l boat at |sin(alpha2 - alpha1)| >= SIN_SHAPE and on its side in every shape, and along the
+    straight moves of the change >= SIN_CHANGE at the planner's samples and, between them, never as near
+    collinear as the refusal (SIN_MIN_GEOMETRY). check finds the change sound; over: auto is the assignment's
+    longest path's; at the end each boat is asked for its new neighbours' distances (and bearing) of the
+    triangle place it took."""
+    sc = config.scenario_from_dict(seed_auto())
+    f = sc.formation
+    (era,) = f.eras()
     members = era.tree.members
-    topological_order(members)
-    for i, m in members.items():
-        if m.law != "ll":
+    roots = [i for i in f.order if f.members[i].law in LAWS_ROOT]
+    followers = [i for i in f.order if i not in roots]
+    places = {name: {b: f.slots(name)[era.takes[b]] for b in followers} for name in f.shapes}
+    again = plan_tree({r: f.slots("triangle")[r] for r in roots}, followers, places,
+                      {b: f.members[b].d for b in followers}, moves=[(era.old, "triangle")])
+    assert {b: (c.law, c.neighbours, c.side) for b, c in again.choices.items()} == \
+        {b: (m.law, m.neighbours, m.side) for b, m in members.items() if b in followers}
+    assert max(depths(f.members).values()) == 4 and max(depths(members).values()) == 2
+    for i in followers:
+        m = members[i]
+        if m.law == "lpsi":
+            assert m.neighbours[0] in roots, (i, m)
             continue
-        for s in np.linspace(0.0, 1.0, 101):
-            def at(j, d=0.0):
-                return (era.old[j][0] + s * (era.new[j][0] - era.old[j][0]) + d,
-                        era.old[j][1] + s * (era.new[j][1] - era.old[j][1]))
-            v = ll_sin(at(i, m.d), at(m.neighbours[0]), at(m.neighbours[1]))
-            assert v * (1 if m.side == "left" else -1) >= ASSIGN_SIN_CHANGE - 0.02, (i, s, v)
-    ok, lines = check(sc)   # judged in the roles flown at the end (the file's would put 5 and 6 on the mirror side)
+        want = 1 if m.side == "left" else -1
+        for name in f.shapes:
+            p = (places[name][i][0] + m.d, places[name][i][1])
+            com = {j: places[name][j] if j in places[name] else f.slots(name)[j] for j in m.neighbours}
+            assert ll_sin(p, com[m.neighbours[0]], com[m.neighbours[1]]) * want >= SIN_SHAPE, (i, name)
+            assert side_of(p, com[m.neighbours[0]], com[m.neighbours[1]]) == m.side
+
+        def at(j, s, d=0.0):
+            return (era.old[j][0] + s * (era.new[j][0] - era.old[j][0]) + d,
+                    era.old[j][1] + s * (era.new[j][1] - era.old[j][1]))
+
+        for s in np.linspace(0.0, 1.0, SAMPLES + 1)[:-1]:     # the planner's samples of a move
+            assert ll_sin(at(i, s, m.d), at(m.neighbours[0], s), at(m.neighbours[1], s)) * want >= SIN_CHANGE
+        for s in np.linspace(0.0, 1.0, 1001):
+            assert ll_sin(at(i, s, m.d), at(m.neighbours[0], s), at(m.neighbours[1], s)) * want > SIN_MIN_GEOMETRY
+    ok, lines = check(sc)
     assert ok, lines
     # over: auto from the assignment's longest straight path (not the kept arcs'), at the leader's speed then
-    c = sc.formation.schedule[1]
-    speed = effective_speed(sc.formation.trajectories[1].at(c.at), sc.formation.drift)
+    c = f.schedule[1]
+    speed = effective_speed(f.trajectories[1].at(c.at), f.drift)
     assert c.over == pytest.approx(max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * era.assignment.longest / speed), rel=1e-12)
-    assert c.over != pytest.approx(max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * sc.formation.transition_path_length(
+    assert c.over != pytest.approx(max(AUTO_OVER_MIN, AUTO_OVER_FACTOR * f.transition_path_length(
         "rectangle", "triangle") / speed), rel=1e-3)
-    # after the change each boat is asked for its role's numbers of the triangle (same geometry, same d = 1 m);
-    # the repaired boat for the distance and bearing of its role's place from the leader
-    end = c.at + c.over
-    tri = sc.formation.slots("triangle")
-    for i, m in members.items():
-        if m.law not in ("lpsi", "ll"):
-            continue
-        got = sc.formation.desired(i, end + 1.0)
-        if i in era.repaired:
-            place, lead = tri[era.takes[i]], tri[m.neighbours[0]]
-            want = (math.dist((place[0] + m.d, place[1]), lead),
-                    math.atan2(place[1] - lead[1], place[0] + m.d - lead[0]))
+    # after the change: the geometry of the triangle places taken, relative to the new neighbours' places
+    tri = f.slots("triangle")
+    for i in followers:
+        m = members[i]
+        got = f.desired(i, c.at + c.over + 1.0)
+        place = tri[era.takes[i]]
+        p = (place[0] + m.d, place[1])
+        nb = [tri[era.takes.get(j, j)] for j in m.neighbours]
+        if m.law == "lpsi":
+            want = (math.dist(p, nb[0]), math.atan2(p[1] - nb[0][1], p[0] - nb[0][0]))
         else:
-            v = sc.formation.shapes["triangle"][era.takes[i]]
-            want = (v["l"], v["psi"]) if m.law == "lpsi" else v["l"]
+            want = (math.dist(p, nb[0]), math.dist(p, nb[1]))
         assert (got[0].value, got[1].value) == pytest.approx(want, abs=1e-9), (i, got, want)
 
 
@@ -490,28 +538,35 @@ def test_formation_set_assign_auto_refused_sends_nothing(tmp_path):
     assert p.returncode == 2 and "--assign" in p.stderr
 
 
-def test_column_swap_lost_neighbour_reattaches_in_the_new_tree():
-    """Boat 3 (now role 2, l-psi to the leader) dies at t = 20 s, after the swap: boat 2 (role 3, l-psi to boat 3)
-    re-attaches to the lost boat's neighbour in the roles flown, the leader (in the file's tree boat 3's
-    neighbour is boat 2 itself), and follows it round its turn (a circle of 60 m at 1 m/s, 40 degrees after the
-    death) at its slot: its role's l = 4 m, psi = 180 deg (the place S = 5 m behind the leader's centre, p
-    d = 1 m ahead of its own), to the file's tolerances (what check calls converged)."""
-    doc = column_swap()
-    doc["duration"] = 60
-    doc["boats"][0]["trajectory"] = {"kind": "circle", "center": [0, 60], "radius": 60, "speed": 1.0, "phase_deg": -90}
-    doc["faults"] = [{"boat": 3, "at": 20.0, "kind": "killed"}]
+def test_lost_neighbour_reattaches_in_the_planned_tree():
+    """Boat 2 dies at t = 80 s, after the seed's assigned change (30 s + 43.9 s). In the planned tree only boat 5
+    follows it (l-l to the leader and boat 2); in the file's, boats 3 (l-l to 1, 2) and 4 (l-psi to 2) did. So
+    boat 5 re-attaches (the lost boat's neighbour is the leader, already its own: l-psi to the leader) and holds
+    its triangle place relative to the leader, to the file's tolerances (what check calls converged), while
+    boats 3 and 4 fly on untouched."""
+    doc = seed_auto()
+    doc["duration"] = 140
+    doc["faults"] = [{"boat": 2, "at": 80.0, "kind": "killed"}]
     sc = config.scenario_from_dict(doc)
-    assert sc.formation.member(3, 20.0).neighbours == (1,) and sc.formation.members[3].neighbours == (2,)
+    f = sc.formation
+    assert f.member(5, 80.0).neighbours == (1, 2) and f.members[5].neighbours == (3, 4)
+    assert 2 in f.members[3].neighbours + f.members[4].neighbours
     result = simulate(sc)
-    modes = result.boats[2].modes
-    late = result.t >= 25.0
-    assert {m for m, keep in zip(modes, late) if keep} == {"reattached"}
-    lead, me = result.states[-1, result.column(1)], result.states[-1, result.column(2)]
-    px, py = me[0] + math.cos(me[2]), me[1] + math.sin(me[2])          # p, d = 1 m ahead
+    late = result.t >= 81.0
+    assert {m for m, keep in zip(result.boats[5].modes, late) if keep} == {"reattached"}
+    for boat in (3, 4, 6):
+        assert set(result.boats[boat].modes) == {"none"}, boat
+    # boat 5's triangle place relative to the leader's centre, p d = 1 m ahead of its own centre
+    tri = f.slots("triangle")
+    place, lead_place = tri[f.eras()[0].takes[5]], tri[1]
+    l_want = math.dist((place[0] + 1.0, place[1]), lead_place)
+    psi_want = math.atan2(place[1] - lead_place[1], place[0] + 1.0 - lead_place[0])
+    lead, me = result.states[-1, result.column(1)], result.states[-1, result.column(5)]
+    px, py = me[0] + math.cos(me[2]), me[1] + math.sin(me[2])
     l = math.hypot(px - lead[0], py - lead[1])
-    psi = math.remainder(math.atan2(py - lead[1], px - lead[0]) - lead[2], 2 * math.pi)
-    assert abs(l - 4.0) < sc.tolerance_l, l
-    assert abs(math.remainder(psi - math.pi, 2 * math.pi)) < sc.tolerance_angle, math.degrees(psi)
+    psi = math.remainder(math.atan2(py - lead[1], px - lead[0]) - lead[2] - psi_want, 2 * math.pi)
+    assert abs(l - l_want) < sc.tolerance_l, (l, l_want)
+    assert abs(psi) < sc.tolerance_angle, math.degrees(psi)
 
 
 def test_a_trace_is_judged_in_the_roles_flown(tmp_path):

@@ -69,9 +69,14 @@ def test_every_template_for_2_to_30_boats_gives_a_valid_plan(kind):
         assert_sound(plan_doc(open_close(kind, n), "t.yaml", run_check=False))
 
 
-@pytest.mark.parametrize("kind", templates.KINDS)
-def test_planned_shape_changes_pass_check(kind):
-    planned = plan_doc(open_close(kind, 4), "t.yaml")
+# check simulates the whole maneuver (a few seconds per boat at N = 9): the tests fly the smallest fleet each kind
+# allows, 4 and 9 boats; ``benchmarks/bench_plan.py --sweep`` flies every N = 2..30 (README, "Formations")
+CHECKED_SIZES = sorted({(kind, n) for kind in templates.KINDS for n in (templates.MIN_FOLLOWERS[kind] + 1, 4, 9)})
+
+
+@pytest.mark.parametrize("kind, n", CHECKED_SIZES)
+def test_planned_shape_changes_pass_check(kind, n):
+    planned = plan_doc(open_close(kind, n), "t.yaml")
     assert planned.ok, "\n".join(planned.check_lines)
     assert "maneuver looks sound" in planned.text
 

@@ -223,15 +223,18 @@ def test_formation_change_published_during_the_run(tmp_path):
 @pytest.mark.timeout(1200)
 def test_formation_set_assign_auto_during_the_run(tmp_path):
     """``formation set triangle --assign auto`` at t = 20 s to a fleet holding the rectangle: the tool prints the
-    assignment, every daemon finds the same one on its own copy and flies it (boats 3 and 6 swap places: 6 takes
-    3's l-l to 1 and 2, 3 takes 6's place on l-psi to the leader), and the fleet ends in the triangle."""
+    assignment, every daemon finds the same one on its own copy and flies it (boats 3 and 6 swap places; the tree
+    planned for the places taken puts both on l-psi to the leader and boat 5 on l-l to the leader and boat 2),
+    and the fleet ends in the triangle."""
     with hold_rectangle(tmp_path, 100) as (runner, out):
         resolved = wait_fleet_running(runner, out)
         p = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "set", "triangle",
                             "--at", "20", "--assign", "auto"], cwd=ROOT, capture_output=True, text=True,
                            timeout=remaining())
         assert p.returncode == 0, p.stdout + p.stderr
-        assert "boat   3 takes boat 6's place: lpsi 1" in p.stdout and "boat   6 takes boat 3's place: ll 1,2" in p.stdout
+        assert "boat   3 takes boat 6's place: lpsi 1 (depth 1)" in p.stdout, p.stdout
+        assert "boat   6 takes boat 3's place: lpsi 1 (depth 1)" in p.stdout
+        assert "boat   5 takes its own place: ll 1,2 side left (depth 2)" in p.stdout
         show = subprocess.run([sys.executable, "-m", "usvctl", "formation", "--fleet", str(resolved), "show"],
                               cwd=ROOT, capture_output=True, text=True, timeout=remaining())
         assert show.returncode == 0, show.stdout + show.stderr
@@ -248,6 +251,7 @@ def test_formation_set_assign_auto_during_the_run(tmp_path):
     col = {n: k for k, n in enumerate(header)}
     # boat 6 ends where boat 3 would have: its point p at the triangle's l13 from the virtual leader
     tri = sc.formation.shapes["triangle"]
+    assert sc.formation.members[3].neighbours[0] == 1
     px = table[-1, col["x_6"]] + math.cos(table[-1, col["theta_6"]])
     py = table[-1, col["y_6"]] + math.sin(table[-1, col["theta_6"]])
     assert abs(math.hypot(px - table[-1, col["x_1"]], py - table[-1, col["y_1"]]) - tri[3]["l"][0]) < 0.05

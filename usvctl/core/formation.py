@@ -19,9 +19,9 @@ A shape change at time ``at`` over ``over`` seconds is one of three profiles:
   zero-dynamics question: see ``usvctl check``.
 
 A change with ``assign: auto`` also chooses which boat takes which place (``usvctl.core.assignment``: least
-total travel, no crossing, the separation kept) and from its ``at`` on every boat flies the role of the place
-it took (``Era``, ``Formation.tree`` / ``member``); its places move on straight lines with the same smoothstep,
-the desired values computed from them relative to the new neighbours.
+total travel, no crossing, the separation kept) and from its ``at`` on every boat flies the tree planned again
+for the places taken (``core.plan``; ``Era``, ``Formation.tree`` / ``member``); its places move on straight
+lines with the same smoothstep, the desired values computed from them relative to the new neighbours.
 """
 
 from __future__ import annotations
@@ -30,22 +30,17 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Mapping
 
-import numpy as np
-
 from usvctl.core.assignment import Assignment, AssignmentError, optimal_assignment
 from usvctl.core.frames import wrap_pi
-from usvctl.core.laws import Desired
+from usvctl.core.laws import SIN_MIN_GEOMETRY, Desired
+from usvctl.core.plan import Plan, PlanError, plan_tree
 
 LAWS_FOLLOWER = ("lpsi", "ll")
 LAWS_ROOT = ("virtual", "track")
 PROFILES = ("step", "values", "slots")
-SIN_MIN_GEOMETRY = 0.2   # an l-l slot closer than this to collinear with its neighbours is refused
 AUTO_OVER_FACTOR = 4.0   # over = factor * longest slot path / leader speed: peak slot speed (1.875 x mean
 #                          for the quintic smoothstep) stays below half the leader's, so no boat backs up
 AUTO_OVER_MIN = 5.0
-ASSIGN_SIN_CHANGE = 0.3  # an assigned l-l role nearer collinear than this during its change flies l-psi to a leader
-#                          instead (plan.SIN_CHANGE's margin over SIN_MIN_GEOMETRY)
-ASSIGN_SAMPLES = 32      # samples of an assigned change for that test
 ASSIGNS = ("keep", "auto")
 
 
@@ -172,12 +167,11 @@ def _circle_intersection(ca: tuple[float, float], la: float, cb: tuple[float, fl
 
 @dataclass
 class Era:
-    """The roles in force from an ``assign: auto`` change on (until the next one): ``takes`` boat -> role (the
-    file's boat whose slots it now holds), ``tree`` a Formation of the boats in those roles (each boat's law and
-    side are its role's, its neighbours the boats holding its role's neighbours' roles, its own d; its shapes
-    the file's places of its role), the centres of every boat when the change begins (``old``) and ends
-    (``new``), the ``assignment`` and the boats whose role's l-l geometry came too near collinear during the
-    change (``repaired``: they fly l-psi to the nearest leader instead, the planner's rule)."""
+    """The roles in force from an ``assign: auto`` change on (until the next one): ``takes`` boat -> the file's
+    boat whose places it now holds, ``tree`` a Formation of the boats in those places with the tree planned for
+    them (``plan``, ``core.plan.plan_tree``: each boat's law, neighbours and side, with the planner's reasons;
+    its own d; its shapes the places it took), and the centres of every boat when the change begins (``old``)
+    and ends (``new``), and the ``assignment``."""
 
     index: int
     at: float
@@ -186,7 +180,7 @@ class Era:
     old: dict[int, tuple[float, float]]
     new: dict[int, tuple[float, float]]
     assignment: Assignment
-    repaired: tuple[int, ...] = ()
+    plan: Plan
 
 
 @dataclass
@@ -317,12 +311,9 @@ class Formation:
         then in force; where they are once that change is over: a command given during a change starts from
         there, as a kept change starts from the previous shape) are assigned to the places of the new shape's
         roles (``assignment.optimal_assignment``: least total travel, no crossing, no pair closer than
-        ``separation``). Each boat then flies its role:
-        the role's law and side, to the boats that now hold its role's neighbours (the file's tree, relabelled
-        through the permutation, valid in every shape as the file's is), except an l-l role whose point would
-        come nearer collinear with its new neighbours than ``ASSIGN_SIN_CHANGE`` (or cross to the mirror side)
-        somewhere along the straight moves of the change: that boat flies l-psi to the leader nearest its new
-        place, which one neighbour suffices for (``core.plan``'s rule)."""
+        ``separation``). The tree is then planned again for the places the boats took (``_replan``): each boat
+        flies the law, neighbours and side the planner gives it there, valid in every shape, its l-l pairs kept
+        clear of collinear (``plan.SIN_CHANGE``) and on one side along the straight moves of the change."""
         eras: list[Era] = []
         tree = self
         followers = [i for i in self.order if self.members[i].law in LAWS_FOLLOWER]
@@ -347,14 +338,11 @@ class Formation:
                                             {i: old[i] for i in roots}, self.separation)
             except AssignmentError as exc:
                 raise FormationError(f"{where}.assign", f"shape {before} -> {c.shape}: {exc}") from None
-            holder = {role: boat for boat, role in result.takes.items()}
+            plan = self._replan(k, schedule, result.takes, old, followers, roots)
             members = {i: self.members[i] for i in roots}
-            for boat, role in result.takes.items():
-                m = self.members[role]
-                members[boat] = Member(boat, m.law, tuple(holder.get(j, j) for j in m.neighbours),
-                                       self.members[boat].d, m.side)
+            for boat, choice in plan.choices.items():
+                members[boat] = Member(boat, choice.law, choice.neighbours, self.members[boat].d, choice.side)
             new = {i: self._slots[c.shape][result.takes.get(i, i)] for i in self.order}
-            members, repaired = _repair(members, old, new, roots)
             order = topological_order(members)
             shapes = {}
             for name in self.shapes:
@@ -367,16 +355,36 @@ class Formation:
                             values[i], side = values_from_place(members[i], com[i], com, f"{where}.assign")
                         except FormationError as exc:
                             raise FormationError(exc.field, f"shape {name}, boat {i} in boat {result.takes[i]}'s "
-                                                            f"role: {exc.message}") from None
-                        if side is not None and side != members[i].side:
+                                                            f"place: {exc.message}") from None
+                        if side is not None and side != members[i].side:   # the planner keeps one side: a bug
                             raise FormationError(f"{where}.assign", f"shape {name}: boat {i} in boat "
-                                                                    f"{result.takes[i]}'s role would sit on the mirror "
+                                                                    f"{result.takes[i]}'s place would sit on the mirror "
                                                                     f"side of its neighbours")
                 shapes[name] = values
             tree = Formation(members, shapes, [replace(e, assign="keep") for e in schedule], self.roots,
                              self.trajectories, self.drift, self.separation)
-            eras.append(Era(k, c.at, dict(result.takes), tree, dict(old), new, result, repaired))
+            eras.append(Era(k, c.at, dict(result.takes), tree, dict(old), new, result, plan))
         return eras
+
+    def _replan(self, k: int, schedule: list[ShapeChange], takes: dict[int, int], old: dict, followers: list[int],
+                roots: list[int]) -> Plan:
+        """The tree after the assigned change ``schedule[k]``, planned (``core.plan.plan_tree``) for the places the
+        boats took: in every shape each follower holds the place of the boat it took over (``takes``); the
+        assigned change itself is a straight move from ``old``, and the kept changes after it, up to the next
+        assigned one, are planned as the file's are. Each boat keeps its own d. Pure and deterministic (the
+        followers in the formation's order), so every daemon plans the same tree."""
+        later = []
+        for j in range(k + 1, len(schedule)):
+            if schedule[j].assign != "keep":
+                break
+            later.append((schedule[j - 1].shape, schedule[j].shape))
+        places = {name: {b: self._slots[name][takes[b]] for b in followers} for name in self.shapes}
+        try:
+            return plan_tree({r: self.roots.get(r, (0.0, 0.0)) for r in roots}, followers, places,
+                             {b: self.members[b].d for b in followers}, later,
+                             moves=[({b: old[b] for b in followers}, schedule[k].shape)])
+        except PlanError as exc:
+            raise FormationError(f"schedule[{k}].assign", f"the tree after the change: {exc}") from None
 
     def _assigned_places(self, era: Era, s: float, ds: float, dds: float) -> dict:
         """``_moving_places`` of an assigned change: every boat's centre on the straight line from its place
@@ -528,33 +536,6 @@ def _from_places(places: dict, boat: int, law: str, neighbours: tuple[int, ...])
     if law == "lpsi":
         return _distance_and_angle(p, places[neighbours[0]][1])
     return _distance_and_angle(p, places[neighbours[0]][1])[0], _distance_and_angle(p, places[neighbours[1]][1])[0]
-
-
-def _repair(members: dict[int, Member], old: dict, new: dict, roots: list[int]
-            ) -> tuple[dict[int, Member], tuple[int, ...]]:
-    """The relabelled members with every l-l boat whose |sin(alpha2 - alpha1)| (Eq. 32-33) falls below
-    ``ASSIGN_SIN_CHANGE``, or whose side flips, somewhere along the straight moves old -> new turned into l-psi
-    to the leader nearest its new place; and the ids of those boats."""
-    s = np.linspace(0.0, 1.0, ASSIGN_SAMPLES + 1)[:, None]
-
-    def path(i: int, d: float = 0.0) -> np.ndarray:
-        a, b = np.asarray(old[i], float) + (d, 0.0), np.asarray(new[i], float) + (d, 0.0)
-        return a + s * (b - a)
-
-    out, repaired = dict(members), []
-    for i, m in members.items():
-        if m.law != "ll":
-            continue
-        p, ca, cb = path(i, m.d), path(m.neighbours[0]), path(m.neighbours[1])
-        ra, rb = p - ca, p - cb
-        sin = (ra[:, 0] * rb[:, 1] - ra[:, 1] * rb[:, 0]) / np.maximum(np.hypot(*ra.T) * np.hypot(*rb.T), 1e-12)
-        want = 1.0 if m.side == "left" else -1.0
-        if np.min(sin * want) >= ASSIGN_SIN_CHANGE:
-            continue
-        r = min(roots, key=lambda j: (math.dist(new[i], new[j]), j))
-        out[i] = Member(i, "lpsi", (r,), m.d, None)
-        repaired.append(i)
-    return out, tuple(repaired)
 
 
 def _distance_and_angle(p, q) -> tuple[Desired, Desired]:

@@ -108,6 +108,7 @@ class PointKinematics(NamedTuple):
 
 L_MIN = 0.2          # [m] below this the view angle of l-psi is not used (guard lpsi_short_range)
 SIN_MIN = 0.1        # below this |sin(alpha2 - alpha1)| l-l is solved by damped least squares
+SIN_MIN_GEOMETRY = 0.2   # a formation asking an l-l boat for a place nearer collinear than this is refused
 _NAN2 = (math.nan, math.nan)
 
 

@@ -26,7 +26,9 @@ Rules, and why:
 
 The changes are sampled as ``Formation`` flies them with the default ``slots`` profile: an l-psi boat's
 p swings on an arc about its (fixed) leader, an l-l boat's p slides on a straight line; the quintic
-smoothstep only reparametrises the path, so uniform samples of s cover it. Pure: numbers in, a plan out.
+smoothstep only reparametrises the path, so uniform samples of s cover it. A change with ``assign: auto``
+(``moves``) starts from the centres the boats hold when it begins and moves every place on a straight line;
+``Formation`` plans the tree of the roles after it with this same function. Pure: numbers in, a plan out.
 """
 
 from __future__ import annotations
@@ -36,10 +38,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usvctl.core.formation import SIN_MIN_GEOMETRY
+from usvctl.core.laws import SIN_MIN_GEOMETRY
 
 SIN_SHAPE = 0.5       # smallest |sin(alpha2 - alpha1)| a planned l-l boat may have in any shape
-SIN_CHANGE = 0.3      # ... at any instant of a planned change (> formation.SIN_MIN_GEOMETRY, the refusal)
+SIN_CHANGE = 0.3      # ... at any instant of a planned change (> laws.SIN_MIN_GEOMETRY, the refusal)
 CANDIDATES = 10       # the nearest shallow boats considered as an l-l boat's neighbours
 SAMPLES = 24          # samples of each change
 
@@ -81,24 +83,39 @@ def _sin(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def plan_tree(roots: dict[int, tuple[float, float]], followers: list[int],
               places: dict[str, dict[int, tuple[float, float]]], d: dict[int, float],
               changes: list[tuple[str, str]] = (), max_depth: int = 2, sin_shape: float = SIN_SHAPE,
-              sin_change: float = SIN_CHANGE, candidates: int = CANDIDATES, samples: int = SAMPLES) -> Plan:
+              sin_change: float = SIN_CHANGE, candidates: int = CANDIDATES, samples: int = SAMPLES,
+              moves: list[tuple[dict[int, tuple[float, float]], str]] = ()) -> Plan:
     """Plan every follower's law and neighbours (see the module's rules). ``places[shape][boat]`` are the
-    followers' centres; ``roots`` the leaders' (fixed in the formation frame)."""
+    followers' centres; ``roots`` the leaders' (fixed in the formation frame). ``moves``: changes that start
+    from given centres (``{boat: (x, y)}``, not a shape) and fly every boat's place on a straight line to a
+    shape, as an assigned change does (``Formation``'s eras); they are held to ``sin_change`` from their
+    first instant on, and their start to no shape's ``sin_shape``."""
     if max_depth < 1:
         raise PlanError("max_depth must be at least 1")
     if not roots:
         raise PlanError("no leader: someone must lead")
     if sin_change < SIN_MIN_GEOMETRY:
-        raise PlanError(f"sin_change must be at least formation.SIN_MIN_GEOMETRY ({SIN_MIN_GEOMETRY})")
+        raise PlanError(f"sin_change must be at least laws.SIN_MIN_GEOMETRY ({SIN_MIN_GEOMETRY})")
     shapes = list(places)
     changes = [tuple(c) for c in changes if c[0] != c[1]]
-    s = np.linspace(0.0, 1.0, samples + 1)[1:-1]
+    inner = np.linspace(0.0, 1.0, samples + 1)[1:-1]
     # centres: per shape (F, 2) and per change (samples, 2) of every planned boat
     com = {i: {name: np.asarray(places[name][i], float) for name in shapes} for i in followers}
     for i, q in roots.items():
         com[i] = {name: np.asarray(q, float) for name in shapes}
+    straight = set()
+    for k, (start, to) in enumerate(moves):   # a move's start is a pseudo-shape only its change sees
+        if to not in places:
+            raise PlanError(f"move {k}: no shape {to!r}")
+        name = f"<move {k}>"
+        for i in com:
+            com[i][name] = np.asarray(start[i] if i in start else com[i][to], float)
+        changes.append((name, to))
+        straight.add((name, to))
+    svals = {c: np.linspace(0.0, 1.0, samples + 1)[:-1] if c in straight else inner for c in changes}
     moving: dict[int, dict[tuple[str, str], np.ndarray]] = {
-        i: {c: np.repeat(np.asarray(q, float)[None, :], len(s), axis=0) for c in changes} for i, q in roots.items()}
+        i: {c: np.repeat(np.asarray(q, float)[None, :], len(svals[c]), axis=0) for c in changes}
+        for i, q in roots.items()}
     depth = {i: 0 for i in roots}
 
     def mean_dist(i: int, j: int) -> float:
@@ -111,7 +128,8 @@ def plan_tree(roots: dict[int, tuple[float, float]], followers: list[int],
         shallow = [j for j in depth if depth[j] < max_depth]
         near = sorted(shallow, key=lambda j: mean_dist(i, j))[:candidates]
         best = None
-        p_moving = {c: com[i][c[0]] + (d[i], 0.0) + s[:, None] * (com[i][c[1]] - com[i][c[0]]) for c in changes}
+        p_moving = {c: com[i][c[0]] + (d[i], 0.0) + svals[c][:, None] * (com[i][c[1]] - com[i][c[0]])
+                    for c in changes}
         for ka, a in enumerate(near):
             for b in near[ka + 1:]:
                 sins = {n: float(_sin(p[n], com[a][n], com[b][n])) for n in shapes}
@@ -154,6 +172,10 @@ def plan_tree(roots: dict[int, tuple[float, float]], followers: list[int],
             choices[i] = Choice(i, "lpsi", (r,), None, 1, reason=why)
             q = com[r][shapes[0]]
             for c in changes:   # an arc about the leader: distance and bearing of p blended
+                s = svals[c]
+                if c in straight:
+                    moving.setdefault(i, {})[c] = p_moving[c] - (d[i], 0.0)
+                    continue
                 pa, pb = com[i][c[0]] + (d[i], 0.0) - q, com[i][c[1]] + (d[i], 0.0) - q
                 la, lb = math.hypot(*pa), math.hypot(*pb)
                 ta = math.atan2(pa[1], pa[0])
@@ -161,4 +183,4 @@ def plan_tree(roots: dict[int, tuple[float, float]], followers: list[int],
                 L, T = la + s * (lb - la), ta + s * dt
                 moving.setdefault(i, {})[c] = np.stack([q[0] + L * np.cos(T) - d[i], q[1] + L * np.sin(T)], axis=1)
         depth[i] = choices[i].depth
-    return Plan(choices, max_depth, shapes, changes)
+    return Plan(choices, max_depth, shapes, [c for c in changes if c not in straight])

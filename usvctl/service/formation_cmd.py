@@ -78,9 +78,9 @@ def assignment_lines(f: Formation, at: float) -> list[str]:
         role = era.takes[boat]
         place = "its own place" if role == boat else f"boat {role}'s place"
         side = f" side {m.side}" if m.side else ""
-        why = " (l-l too near collinear during the change: l-psi to the leader)" if boat in era.repaired else ""
-        lines.append(f"  boat {boat:>3} takes {place}: {m.law} {','.join(map(str, m.neighbours))}{side}{why}, "
-                     f"{math.dist(era.old[boat], era.new[boat]):.2f} m")
+        depth = era.plan.choices[boat].depth
+        lines.append(f"  boat {boat:>3} takes {place}: {m.law} {','.join(map(str, m.neighbours))}{side} (depth "
+                     f"{depth}), {math.dist(era.old[boat], era.new[boat]):.2f} m")
     return lines
 
 
