@@ -30,6 +30,7 @@ from usvctl.core.formation import (AUTO_OVER_FACTOR, AUTO_OVER_MIN, LAWS_ROOT, S
                                    ll_sin, side_of, topological_order)
 from usvctl.core.plan import SIN_CHANGE, SAMPLES, SIN_SHAPE, plan_tree
 from usvctl.offline.check import check
+from usvctl.offline.planner import plan_doc, templates_fleet
 from usvctl.offline.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -477,6 +478,27 @@ def test_seed_assigned_tree_is_the_planners_for_the_places_taken():
         else:
             want = (math.dist(p, nb[0]), math.dist(p, nb[1]))
         assert (got[0].value, got[1].value) == pytest.approx(want, abs=1e-9), (i, got, want)
+
+
+def test_grid_to_circle_is_flown_only_with_the_places_assigned():
+    """Ten boats at 5 m, the tree ``formation plan`` gives grid and circle: keeping the roles, the change makes
+    places cross and check finds boats turning over or going astern; with assign auto (the places assigned,
+    the tree planned again for them) check finds the same change sound, and no two desired centres come closer
+    than the separation."""
+    doc = plan_doc(templates_fleet(10, [("grid", {"kind": "grid", "spacing": S}),
+                                        ("circle", {"kind": "circle", "spacing": S})]), "t.yaml", run_check=False).doc
+    verdicts = {}
+    for assign in ("keep", "auto"):
+        d = copy.deepcopy(doc)
+        d["schedule"][1]["assign"] = assign
+        sc = config.scenario_from_dict(d, "t.yaml")
+        verdicts[assign] = check(sc)
+    ok, lines = verdicts["keep"]
+    assert not ok and any("turned_over" in line or "astern" in line for line in lines), lines
+    ok, lines = verdicts["auto"]
+    assert ok, lines
+    (era,) = sc.formation.eras()
+    assert era.assignment.closest >= sc.safety.min_separation and era.assignment.crossings == 0
 
 
 # ---- the fleet file's errors ---------------------------------------------------------------------------
