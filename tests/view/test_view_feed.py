@@ -100,3 +100,24 @@ def test_states_faster_than_the_feed_are_coalesced(fleet_file):  # noqa: F811
         _serve(server, feed, run)
     finally:
         boat.close()
+
+
+def test_snapshot_text_writes_what_jsonable_and_json_dumps_write():
+    """orjson writes the feed's snapshots: the same JSON document as ``jsonable`` + ``json.dumps`` for what a
+    snapshot can hold (NaN and infinities as null, tuples, numpy scalars and arrays, int keys, nested status
+    documents), and strict JSON (no NaN token) that a browser's JSON.parse accepts."""
+    import math
+
+    import numpy as np
+
+    from usvctl.core.bus_messages import jsonable
+    from usvctl.service.view.server import snapshot_text
+
+    snap = {"type": "snapshot", "time": math.nan, "t": -math.inf, "epoch": 3,
+            "boats": [{"id": 2, "x": 1.25, "ghost": (1.0, np.float64(2.5), math.nan), "age": None,
+                       "status": {"errors": [0.01, math.inf], "neighbours": {3: {"age": np.float32(0.5)}}}}],
+            "links": [{"from": 2, "to": 1, "status": "fresh"}], "arr": np.array([1.0, np.nan])}
+    text = snapshot_text(snap)
+    assert "NaN" not in text and "Infinity" not in text
+    assert json.loads(text) == json.loads(json.dumps(jsonable(snap), allow_nan=False))
+    assert json.loads(text)["boats"][0]["ghost"] == [1.0, 2.5, None]
