@@ -32,12 +32,18 @@ Beyond the controller's failsafes (``core.controller``), the daemon's own:
   the autopilot put in HOLD (asked again every HOLD_RETRY_S until its heartbeat says HOLD, also on a new
   link), and no more commands until the daemon is restarted; the boat's state is still published from its
   telemetry, and the status carries ``hold`` (the command's id, when, and whether the autopilot is in HOLD).
+
+A daemon that starts after the fleet (restarted after a crash) catches up with the live formation commands it
+missed: a thread asks the other daemons for their formation (every CATCH_UP_EVERY_S for up to CATCH_UP_S,
+until someone answers) and hands the commands of ``config.formation_catch_up`` to the control loop, which
+applies them like any formation command, all or none.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import queue
 import threading
 import time
 
@@ -46,6 +52,7 @@ import numpy as np
 from usvctl.adapters.mavlink import ROVER_MODES, AutopilotLink, ParamRead
 from usvctl.adapters.zenoh_bus import Bus
 from usvctl.config import Scenario, deploy
+from usvctl.config.formation_catch_up import catch_up_commands
 from usvctl.core.ardupilot_rc import SETTING_NAMES, AutopilotSettings, OutputShaper
 from usvctl.core.controller import BoatController, ControlOutput, Estimate
 from usvctl.core.estimator import FleetEstimator
@@ -63,6 +70,8 @@ import scipy.optimize  # noqa: E402,F401
 log = logging.getLogger("usvctl.run")
 OPEN_RETRY_LOG_EVERY = 30      # a link that cannot be opened is logged at the first attempt, then every 30th
 REFUSED_RETRY_S = 5.0          # a refused autopilot's parameters are read again this often (wall time)
+CATCH_UP_S = 10.0              # a starting daemon asks the others for their formation for this long (wall time)...
+CATCH_UP_EVERY_S = 1.0         # ... this often, until one answers
 HOLD_RETRY_S = 0.5             # HOLD ALL: the mode change is asked again this often until the autopilot reports it
 
 
@@ -135,6 +144,7 @@ class BoatDaemon:
         self._next_beat = self._next_status = 0.0   # wall times of the next heartbeat and status off the control loop
         self._sent_at = math.nan  # fleet time of the tick whose override was sent last (how long it was in force)
         self.hold: dict | None = None   # HOLD ALL received: {"id", "origin", "since"}; latched until restart
+        self._caught_up: queue.Queue = queue.Queue()   # the fleet's formation answers, from the catch-up thread
         self._hold_asked = -math.inf    # wall time the HOLD mode was last asked for
 
     # ---- lifecycle --------------------------------------------------------------------------------------
@@ -144,6 +154,7 @@ class BoatDaemon:
         with Bus(self.bus_cfg, self.boat.id, self.members, self.hulls, clock=lambda: self.link.tm.fleet_time() if self.link else math.nan) as bus:
             self.bus = bus
             bus.serve_formation(self.controller.formation_doc)
+            threading.Thread(target=self._ask_the_fleet, name=f"catch-up-{self.boat.id}", daemon=True).start()
             try:
                 while not self.stop.is_set():
                     self._session()
@@ -336,8 +347,46 @@ class BoatDaemon:
                 self._publish_status(now)
                 log.info(self._log_line(now))
 
+    def _ask_the_fleet(self) -> None:
+        """The catch-up thread: the other daemons' formation answers (the session is thread-safe; nothing here
+        touches the controller), handed to the control loop through a queue."""
+        until = time.monotonic() + CATCH_UP_S
+        while not self.stop.is_set() and time.monotonic() < until:
+            try:
+                answers = {b: doc for b, doc in self.bus.query_formation(timeout=CATCH_UP_EVERY_S).items()
+                           if b != self.boat.id}
+            except Exception as exc:  # noqa: BLE001 - a closed or failing session: the file's schedule stays
+                log.warning("boat %d: could not ask the fleet for its formation: %s", self.boat.id, exc)
+                return
+            if answers:
+                self._caught_up.put(answers)
+                return
+            self.stop.wait(CATCH_UP_EVERY_S)
+
+    def _catch_up(self, answers: dict[int, dict]) -> None:
+        """Apply the commands that bring this boat to the fleet's formation (``config.formation_catch_up``), all
+        of them or, if one is refused, none."""
+        c = self.controller
+        cmds, boats = catch_up_commands(answers, c.epoch, c.formation.schedule, self.start)
+        if not cmds:
+            return
+        schedule, epoch = list(c.formation.schedule), c.epoch
+        try:
+            for cmd in cmds:
+                c.command(cmd)
+        except ValueError as exc:
+            c.formation.schedule, c.epoch = schedule, epoch
+            log.warning("boat %d: the fleet's formation (epoch %d, boats %s) refused, the file's kept: %s",
+                        self.boat.id, cmds[-1]["epoch"], ", ".join(map(str, boats)), exc)
+            return
+        log.info("boat %d: caught up with the fleet's formation, epoch %d (boats %s): %s", self.boat.id, c.epoch,
+                 ", ".join(map(str, boats)), "; ".join(f"{x['shape']} at {x['at'] - self.start:.1f} s"
+                                                       for x in cmds))
+
     def _bus_io(self) -> None:
         """Formation commands from the bus to the controller, HOLD ALL; formation queries answered (same thread)."""
+        while not self._caught_up.empty():
+            self._catch_up(self._caught_up.get_nowait())
         for hold in self.bus.take_hold_commands():
             self._start_hold(hold)
         for cmd in self.bus.take_formation_commands():
