@@ -14,14 +14,13 @@ import threading
 import time
 
 import pytest
-import yaml
 
 from usvctl.adapters.zenoh_bus import Bus
 from usvctl.config import load_scenario
 from usvctl.config.formation_catch_up import catch_up_commands, fleet_formation
 from usvctl.core.formation import ShapeChange
 from usvctl.service.daemon import BoatDaemon
-from usvctl.service.fleet_up import local_fleet
+from loopback_fleet import loopback_fleet
 from waiting import remaining
 
 from test_plan import ROOT
@@ -86,12 +85,7 @@ def test_answers_that_are_not_a_formation_are_left_out(bad):
 
 @pytest.fixture
 def fleet(tmp_path):
-    sc = load_scenario(SEED6)
-    now = math.floor(time.time())
-    doc, _, _ = local_fleet(sc, now, now + 5.0, 300.0)
-    path = tmp_path / "fleet.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return path
+    return loopback_fleet(SEED6, tmp_path)
 
 
 def _bus(daemon: BoatDaemon) -> Bus:

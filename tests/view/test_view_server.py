@@ -6,23 +6,20 @@ from __future__ import annotations
 
 import asyncio
 import json
-import math
 import socket
-import time
 from pathlib import Path
 
 import aiohttp
 import pytest
-import yaml
 from aiohttp import WSMsgType
 from aiohttp.test_utils import TestServer
 
 from usvctl.adapters.zenoh_bus import Bus
 from usvctl.config import deploy, load_scenario
-from usvctl.service.fleet_up import local_fleet
 from usvctl.service.view.live import LiveFeed
 from usvctl.service.view.picture import FleetPicture, fleet_info
 from usvctl.service.view.server import MAX_MESSAGE_BYTES, ViewServer
+from loopback_fleet import loopback_fleet
 from waiting import wait_for
 
 FLEET = Path(__file__).resolve().parent / "fleet-3.yaml"
@@ -32,12 +29,7 @@ TOKEN = "a-token-of-enough-characters-0123"
 @pytest.fixture
 def fleet_file(tmp_path) -> Path:
     """fleet-3 laid on free loopback ports."""
-    sc = load_scenario(FLEET)
-    now = math.floor(time.time())
-    doc, _, _ = local_fleet(sc, now, now + 5.0, 300.0)
-    path = tmp_path / "fleet.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return path
+    return loopback_fleet(FLEET, tmp_path)
 
 
 def _server(path: Path, **kw) -> tuple[ViewServer, LiveFeed]:
