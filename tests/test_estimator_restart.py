@@ -1,7 +1,8 @@
 """The estimator never stays lost (``usvctl.core.estimator``: a diverged boat is started again from its
 measurement). Found by fuzzing a running daemon (tests/e2e/test_daemon_fuzz.py): telemetry with a valid CRC whose
 positions jump by hundreds of metres drove the current estimate to 1e11 m/s, then to NaN, and the daemon flew
-neutral for the rest of its session.
+neutral for the rest of its session. (Such positions are now gated, ``POSITION_GATE``; velocities that jump as far
+still drive the filter off, and are what this test sends.)
 
 The truth is the core plant in a 0.4 m/s current, measured exactly; the filter sees it at 20 Hz. "Found again" is
 the issue's estimator target, the current within 0.05 m/s, and the boat within the fleet's 5 cm tolerance.
@@ -12,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from usvctl.core.environment import Water
 from usvctl.core.estimator import CURRENT_MAX, FleetEstimator
@@ -66,10 +68,10 @@ def test_jumping_positions_restart_the_filter_and_it_finds_the_water_again():
     assert current_error(est) < 0.05 and est.restarts[0] == 0
     rng = np.random.default_rng(5)
 
-    def spoofed(i, z):   # every other sample 300 m to 1 km off, as the fuzz's telemetry
-        if i % 2 == 0:
+    def spoofed(i, z):   # every other sample's ground velocity 300 to 1000 m/s off (positions that jump so far are
+        if i % 2 == 0:   # not taken at all: tests/test_estimator_gate.py)
             z = z.copy()
-            z[0, :2] += rng.uniform(300.0, 1000.0, 2) * rng.choice([-1, 1], 2)
+            z[0, 3:5] += rng.uniform(300.0, 1000.0, 2) * rng.choice([-1, 1], 2)
         return z
     t = fly(sea, est, t, 2.0, spoofed)
     assert est.restarts[0] > 0                                   # it diverged, and was started again ...
@@ -80,18 +82,21 @@ def test_jumping_positions_restart_the_filter_and_it_finds_the_water_again():
     assert position_error(sea, est, t) < 0.05 and current_error(est) < 0.05, est.x[0]
 
 
-def test_an_overflowing_measurement_does_not_leave_the_filter_nan():
-    """A position of 1e30 m (finite, but its square overflows): the estimate stays finite and recovers."""
+@pytest.mark.parametrize("columns, what", [(slice(0, 2), "gated"), (slice(3, 5), "restarts")])
+def test_an_overflowing_measurement_does_not_leave_the_filter_nan(columns, what):
+    """A position or a ground velocity of 1e30 (finite, but its square overflows): the estimate stays finite and
+    recovers. The position is not taken (its innovation is beyond the gate); the velocity drives the filter off,
+    and it is started again."""
     sea, est = sea_and_filter()
     t = fly(sea, est, 0.0, 10.0)
 
     def huge(i, z):
         if i == 0:
             z = z.copy()
-            z[0, :2] = 1e30
+            z[0, columns] = 1e30
         return z
     t = fly(sea, est, t, DT, huge)
-    assert np.isfinite(est.x).all() and est.restarts[0] >= 1
+    assert np.isfinite(est.x).all() and getattr(est, what)[0] >= 1
     t = fly(sea, est, t, 40.0)
     assert position_error(sea, est, t) < 0.05 and current_error(est) < 0.05, est.x[0]
 

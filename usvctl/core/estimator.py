@@ -34,6 +34,16 @@ A boat whose estimate diverges (its state or covariance not finite, or a current
 that jumps by hundreds of metres from one sample to the next, as a spoofed or broken autopilot link can send,
 is "explained" by the filter as an absurd current) is started again from that measurement and counted
 (``restarts``): the filter never stays lost, and in a sound run it never happens.
+
+A GPS fix far from where the filter expects the boat (a glitch: multipath, a receiver jump) is not taken: when
+the position's normalised innovation squared, innov^T S^-1 innov over x, y (chi-square with 2 degrees of
+freedom), exceeds POSITION_GATE (5 sigma, as ArduPilot's EKF3 gates its GPS position by default,
+EK3_POS_I_GATE = 500), that update uses the other measurements only (the position's rows of H are zeroed: no
+information, the covariance not reduced) and is counted (``gated``). Otherwise the filter would read the jump as
+a current and a force, and the boat and the boats following it would chase them long after the glitch. A fix
+rejected for longer than GATE_RESET_S on end is a real jump (the filter is the one that is wrong): the position
+is re-anchored on it (x, y and their covariance from the measurement, the water states kept) and counted
+(``reanchored``).
 """
 
 from __future__ import annotations
@@ -60,6 +70,8 @@ P0_WATER = np.array([0.25, 0.25, 2500.0, 2500.0])
 # path wins (measured: break-even between 10 and 16 boats)
 SCALAR_MAX_N = 8
 CURRENT_MAX = 10.0   # m/s: no water a surface vessel works in flows faster; an estimate beyond it has diverged
+POSITION_GATE = 25.0  # normalised innovation squared of the GPS position beyond which a fix is not taken (5 sigma)
+GATE_RESET_S = 3.0    # a fix rejected for this long (telemetry time) is a real jump: the position re-anchored on it
 
 
 class FleetEstimator:
@@ -89,6 +101,9 @@ class FleetEstimator:
         self.P = np.zeros((n, NX, NX))
         self.started = np.zeros(n, dtype=bool)
         self.restarts = np.zeros(n, dtype=int)       # per boat: estimates that diverged and were started again
+        self.gated = np.zeros(n, dtype=int)          # per boat: GPS fixes not taken (``POSITION_GATE``)
+        self.reanchored = np.zeros(n, dtype=int)     # per boat: positions re-anchored after GATE_RESET_S of them
+        self._gated_since = np.full(n, math.nan)     # telemetry time of the first fix of a run of rejected ones
         self.R = np.diag([position_m ** 2, position_m ** 2, math.radians(heading_deg) ** 2, velocity_mps ** 2,
                           velocity_mps ** 2, math.radians(yaw_rate_dps) ** 2])
         fp = self.model.fp
@@ -228,6 +243,7 @@ class FleetEstimator:
             h, H = self._measurement_vectorised(x)
             innov = zs - h
             innov[:, 2] = (innov[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        H = self._gate(x, P, innov, H, on)
         Ht = np.swapaxes(H, 1, 2)
         PHt = P @ Ht
         HPt = np.swapaxes(PHt, 1, 2)
@@ -241,6 +257,47 @@ class FleetEstimator:
         else:
             self.x[on], self.P[on] = x, P
         self._restart_diverged(z, on)
+
+    def _gate(self, x: np.ndarray, P: np.ndarray, innov: np.ndarray, H: np.ndarray, on: np.ndarray | None
+              ) -> np.ndarray:
+        """H with the position's rows zeroed for the boats whose GPS fix is gated (module docstring); a boat
+        gated for longer than GATE_RESET_S is re-anchored on its fix instead (``x``, ``P`` and ``innov`` are
+        changed in place: the updated boats' copies or the filter's own arrays)."""
+        a = P[:, X_, X_] + self.R[0, 0]
+        b = P[:, X_, Y_]
+        d = P[:, Y_, Y_] + self.R[1, 1]
+        ix, iy = innov[:, 0], innov[:, 1]
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            nis = (d * ix * ix - 2.0 * b * ix * iy + a * iy * iy) / (a * d - b * b)
+        far = nis > POSITION_GATE
+        idx = np.arange(self.n) if on is None else np.flatnonzero(on)
+        if not far.any():
+            if np.isfinite(self._gated_since[idx]).any():
+                self._gated_since[idx] = math.nan
+            return H
+        now = self.stamp
+        H = H.copy()
+        for j in range(len(idx)):
+            k = int(idx[j])
+            if not far[j]:
+                self._gated_since[k] = math.nan
+                continue
+            since = self._gated_since[k]
+            if math.isnan(since) or not math.isfinite(now):
+                self._gated_since[k] = now if math.isfinite(now) else -math.inf
+            elif now - since > GATE_RESET_S:   # the filter is the one that is wrong: take the fix as it is
+                x[j, X_] += innov[j, 0]
+                x[j, Y_] += innov[j, 1]
+                P[j, (X_, Y_), :] = 0.0
+                P[j, :, (X_, Y_)] = 0.0
+                P[j, X_, X_], P[j, Y_, Y_] = self.R[0, 0], self.R[1, 1]
+                innov[j, :2] = 0.0
+                self.reanchored[k] += 1
+                self._gated_since[k] = math.nan
+                continue
+            H[j, :2, :] = 0.0
+            self.gated[k] += 1
+        return H
 
     def _restart_diverged(self, z: np.ndarray, on: np.ndarray | None) -> None:
         """Start again, from its measurement, every updated boat whose estimate diverged (module docstring)."""

@@ -55,7 +55,7 @@ from usvctl.config import Scenario, deploy
 from usvctl.config.formation_catch_up import catch_up_commands
 from usvctl.core.ardupilot_rc import SETTING_NAMES, AutopilotSettings, OutputShaper
 from usvctl.core.controller import BoatController, ControlOutput, Estimate
-from usvctl.core.estimator import FleetEstimator
+from usvctl.core.estimator import GATE_RESET_S, FleetEstimator
 from usvctl.core.mixer import TwinThrusters
 from usvctl.core.neighbours import FRESH, LOST
 from usvctl.core.state_codec import NeighbourState
@@ -469,11 +469,17 @@ class BoatDaemon:
         own, at = z, now
         est = self.estimator
         if est is not None:
-            restarts = int(est.restarts[0])
+            restarts, gated, reanchored = int(est.restarts[0]), int(est.gated[0]), int(est.reanchored[0])
             est.observe(now, np.array([z]))
             if est.restarts[0] != restarts and (restarts == 0 or est.restarts[0] % 100 == 0):
                 log.warning("boat %d: the estimate diverged (telemetry that jumps: a faulty or spoofed autopilot "
                             "link?): started again from this measurement (%d so far)", self.boat.id, est.restarts[0])
+            if est.gated[0] != gated and (gated == 0 or est.gated[0] % 100 == 0):
+                log.warning("boat %d: GPS fix %.1f m from the estimate not taken (a glitch?; %d so far)",
+                            self.boat.id, math.dist(z[:2], est.x[0, :2]), est.gated[0])
+            if est.reanchored[0] != reanchored:
+                log.warning("boat %d: GPS fixes rejected for %.0f s: the position re-anchored on them (%d so far)",
+                            self.boat.id, GATE_RESET_S, est.reanchored[0])
             at = now + self.comp.latency_s
             ahead = est.forecast(at) if at > now else est
             own = Estimate(ahead.own(0), ahead.drift(0))
@@ -596,7 +602,7 @@ class BoatDaemon:
         if est is None or not est.started[0]:
             return None
         return {"current": [float(v) for v in est.x[0, 6:8]], "force": [float(v) for v in est.x[0, 8:10]],
-                "restarts": int(est.restarts[0])}
+                "restarts": int(est.restarts[0]), "gated": int(est.gated[0]), "reanchored": int(est.reanchored[0])}
 
     def _log_line(self, now: float) -> str:
         out = self.last
