@@ -14,7 +14,7 @@ from dataclasses import replace
 
 from usvctl.config import signing
 
-from sitl import link
+from sitl import injections, link
 from sitl.fleet_file import CMAC_HOME, FleetError, fleet_from_flags, load_fleet, parse_home
 from sitl.sim import Options, Simulator
 
@@ -75,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
     env.add_argument("--hull-radius", type=float, metavar="M", help="hull contact when two boats' centres are "
                      "closer than 2 M (default: the file's safety.hull_radius, else 0.75); counted, announced "
                      "by STATUSTEXT from both boats, logged, and written to the contacts CSV (--contacts)")
+    env.add_argument("--inject", action="append", default=[], metavar="KIND:BOAT@T+D:VALUES",
+                     help="a sensor fault of boat BOAT (fleet file id) from simulated time T s for D s "
+                          "(repeatable): gps-glitch:BOAT@T+D:E,N reports the position E, N metres off; "
+                          "clock-step:BOAT@T+D:S reports GPS time S seconds off (sitl/injections.py)")
     rec = p.add_argument_group("recording")
     rec.add_argument("--tlog", metavar="DIR", help="write DIR/vessel<sysid>.tlog per boat")
     rec.add_argument("--trace", metavar="CSV", help="write the truth trace (usvctl sim format)")
@@ -184,13 +188,18 @@ def configure(args: argparse.Namespace) -> tuple:
         bad = [k for k in out_boats if not 0 <= k < n]
         if bad:
             raise FleetError(f"--out-boats: boat {bad[0]} does not exist (boats are 0..{n - 1})")
+    try:
+        injected = [injections.parse(spec) for spec in args.inject]
+        injections.Injections(injected, [b.id for b in fleet.boats])
+    except ValueError as err:
+        raise FleetError(str(err)) from None
     trace_every = args.trace_every if args.trace_hz is None else max(1, round(s.rate_hz / args.trace_hz))
     opts = Options(base_port=args.base_port, outs=outs, out_stride=args.out_stride, out_boats=out_boats,
                    lockstep=args.lockstep,
                    control_port=args.control_port, speedup=args.speedup, epoch_s=args.epoch, tlog_dir=args.tlog,
                    trace_path=args.trace, trace_every=trace_every, status_interval=args.status_interval,
                    duration=args.duration, hull_radius=args.hull_radius, contacts_path=args.contacts,
-                   underway_until_armed=args.underway_until_armed)
+                   underway_until_armed=args.underway_until_armed, injections=injected)
     return fleet, opts
 
 

@@ -36,6 +36,7 @@ from sitl.counters import Counters
 from sitl.environment import LinkFaults
 from sitl.fleet_file import BoatSpec, FleetSpec
 from sitl.geo import Geodetic
+from sitl.injections import Injections
 from sitl.link import Links
 from sitl.lockstep import ControlServer, parse, stats_reply
 from sitl.mav import mavlink, new_encoder
@@ -64,6 +65,7 @@ class Options:
     hull_radius: float | None = None  # hull contacts at 2 hull_radius (None: the fleet file's safety.hull_radius)
     contacts_path: str | None = None  # the contacts CSV (None: <trace>.contacts.csv if there is a trace)
     underway_until_armed: bool = False  # until its first arm a boat is carried in its place (``carry_underway``)
+    injections: list = field(default_factory=list)   # sensor faults (``sitl.injections``, ``--inject``)
 
 
 class Boat:
@@ -117,6 +119,7 @@ class Simulator:
         self.boats = [Boat(k, b, self) for k, b in enumerate(fleet.boats)]
         self.sensors = Sensors(len(self.boats), env)
         self.faults = LinkFaults(env)
+        self.injections = Injections(list(opts.injections), [b.id for b in fleet.boats])
         self.geo = Geodetic(fleet.origin)
         self.alt = fleet.origin[2]
         self.ekf_origin_en = self.plant.state[:, :2].copy()
@@ -255,8 +258,12 @@ class Simulator:
             st = self.plant.state
             pos = st[:, :2] + noise[:, :2] if self.sensors.noisy else st[:, :2]
             theta = st[:, 2] + noise[:, 2] if self.sensors.noisy else st[:, 2]
+            t = self.t_us / 1e6
+            glitch = self.injections.position(t)
+            if glitch is not None:
+                pos = pos + glitch
             snap = telemetry.Snapshot(self.t_us, self.epoch_us, pos, self.plant.ground_velocity(), theta,
-                                      st[:, 5], self.ekf_origin_en, self.geo)
+                                      st[:, 5], self.ekf_origin_en, self.geo, self.injections.clock_us(t))
             for k, names in enumerate(due):
                 b = self.boats[k]
                 for name in names:

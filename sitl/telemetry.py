@@ -112,14 +112,20 @@ class Snapshot:
     """What the sensors report at one instant, for all N boats (arrays), plus the time base."""
 
     def __init__(self, now_us: int, epoch_us: int, pos_en: np.ndarray, vel_en: np.ndarray,
-                 theta: np.ndarray, r: np.ndarray, ekf_origin_en: np.ndarray, geo) -> None:
+                 theta: np.ndarray, r: np.ndarray, ekf_origin_en: np.ndarray, geo,
+                 clock_offset_us: np.ndarray | None = None) -> None:
         self.now_us = now_us
         self.time_boot_ms = now_us // 1000
         self.unix_us = epoch_us + now_us
+        self.clock_offset_us = clock_offset_us   # per boat: its GPS time's error (``--inject clock-step``)
         self.pos_en, self.vel_en, self.theta, self.r = pos_en, vel_en, theta, r
         self.ekf_origin_en = ekf_origin_en
         self._geo = geo
         self._latlon: tuple[np.ndarray, np.ndarray] | None = None
+
+    def gps_unix_us(self, k: int) -> int:
+        """Boat k's GPS time [us]: the fleet's, unless its clock is stepped."""
+        return self.unix_us + (0 if self.clock_offset_us is None else int(self.clock_offset_us[k]))
 
     def latlon_e7(self) -> tuple[np.ndarray, np.ndarray]:
         if self._latlon is None:
@@ -167,7 +173,7 @@ def build(name: str, mav: m.MAVLink, s: Snapshot, k: int, ap: apm.Autopilot, alt
         lat, lon = s.latlon_e7()
         gs = math.hypot(ve, vn)
         cog = _cdeg(math.atan2(ve, vn)) if gs > 0.05 else 65535
-        return mav.gps_raw_int_encode(s.unix_us, m.GPS_FIX_TYPE_3D_FIX, int(lat[k]), int(lon[k]),
+        return mav.gps_raw_int_encode(s.gps_unix_us(k), m.GPS_FIX_TYPE_3D_FIX, int(lat[k]), int(lon[k]),
                                       int(round(alt_m * 1000)), 121, 200, int(round(gs * 100)), cog, 10)
     if name == "VFR_HUD":
         gs = math.hypot(ve, vn)
@@ -178,7 +184,7 @@ def build(name: str, mav: m.MAVLink, s: Snapshot, k: int, ap: apm.Autopilot, alt
         return mav.sys_status_encode(SENSORS, SENSORS, SENSORS | m.MAV_SYS_STATUS_GEOFENCE, 100, 12600, -1, -1,
                                      0, 0, 0, 0, 0, 0)
     if name == "SYSTEM_TIME":
-        return mav.system_time_encode(s.unix_us, s.time_boot_ms)
+        return mav.system_time_encode(s.gps_unix_us(k), s.time_boot_ms)
     if name == "SERVO_OUTPUT_RAW":
         return mav.servo_output_raw_encode(s.now_us & 0xFFFFFFFF, 0, *ap.servo)
     if name == "RC_CHANNELS":

@@ -25,13 +25,16 @@ ROUTER_START_S = 15.0   # wall seconds for the router to say it listens (a loade
 READY = "router for fleet "
 
 
-def secure_fleet(sc: Scenario, doc: dict, out: Path, router_port: int, fleet_file: Path) -> list[str]:
+def secure_fleet(sc: Scenario, doc: dict, out: Path, router_port: int, fleet_file: Path,
+                 router_host: str = "127.0.0.1") -> list[str]:
     """Keys and credentials into ``out``, the document switched to them and to client mode through the router on
-    ``router_port``; returns the router's command line (``usvctl router`` on the laid-out ``fleet_file``)."""
+    ``router_host:router_port``; returns the router's command line (``usvctl router`` on the laid-out
+    ``fleet_file``). ``router_host``: the router's address as the members reach it (another host's, in the hosts
+    harness, tests/hosts)."""
     real = [b["id"] for b in doc["boats"] if b["law"] != "virtual"]
     keys = dict(make_signing_keys(out / "keys", real, replace=True))
     creds = make_bus_credentials(sc, out / "bus", replace=True)["dictionary"].parent
-    endpoint = f"tcp/127.0.0.1:{router_port}"
+    endpoint = f"tcp/{router_host}:{router_port}"
     for b in doc["boats"]:
         b.pop("zenoh", None)
         if b["id"] in keys:
