@@ -54,6 +54,8 @@ STREAMS = (MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAV.MAVLINK_MSG_ID_ATTITUDE) 
 CLOCK_STREAM_HZ = 1.0   # SYSTEM_TIME only maps boot time to Unix time: once a second is plenty
 RECV_CHUNK = 65536     # bytes per socket read in poll()
 LINK_TIMEOUT_S = 2.0   # no heartbeat for this long (autopilot time or wall time): the link is lost
+CONNECT_TIMEOUT_S = 1.0  # a TCP link's connect gives up after this (wall): a cut link drops the SYN silently, and
+#                          a blocking connect would stall the daemon (no bus, no status) for the kernel's ~2 min
 PARAM_TIMEOUT_S = 5.0  # a parameter not answered by then is missing (ArduPilot answers within tens of ms)
 PARAM_RETRY_S = 1.0    # a request unanswered this long is sent again (a lost frame, a full queue)
 NEW_STREAM_MAX_BEHIND = 60 * 100_000   # a new signed stream at most a minute behind our timestamp (10 us units)
@@ -118,9 +120,14 @@ class AutopilotLink:
         ("position", a relayed vehicle of any kind). ``signing_key``: the boat's 32-byte MAVLink 2 signing key
         (None: the link is not signed)."""
         self.url = url
-        self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, baud=baud,
-                                               dialect="ardupilotmega", autoreconnect=False,
-                                               retries=0)
+        previous = socket.getdefaulttimeout()
+        socket.setdefaulttimeout(CONNECT_TIMEOUT_S)   # pymavlink's TCP connect takes no timeout of its own
+        try:
+            self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, baud=baud,
+                                                   dialect="ardupilotmega", autoreconnect=False,
+                                                   retries=0)
+        finally:
+            socket.setdefaulttimeout(previous)
         # no pymavlink auto-reconnect: it retries for seconds inside recv and would freeze the control loop;
         # a closed TCP link raises instead (pymavlink would print and spin on EOF), the daemon opens a new one.
         self.broken = False
