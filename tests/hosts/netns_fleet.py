@@ -26,6 +26,7 @@ import atexit
 import json
 import math
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -47,6 +48,11 @@ PY = sys.executable
 ROUTER_PORT = 7447
 CLOCK_PORT = 14550
 WATER, GROUND = "water", "ground"
+# Failure detection fast enough for issue 10's "dependents at their fallback within 1 s": a neighbour is unusable
+# stale_after_s + neighbour_timeout_s after its last state (core.neighbours, core.controller), 0.75 s here, and
+# the fallback comes at the next tick. seed-6's own 0.5 + 1.0 s gives 1.6 s (measured, benchmarks/fault_matrix.py).
+STALE_AFTER_S = 0.25
+NEIGHBOUR_TIMEOUT_S = 0.5
 
 
 class HostsFleet:
@@ -75,6 +81,7 @@ class HostsFleet:
         self.clock: list[tuple[float, float]] = []          # (wall, sim t)
         self.rc: dict[int, list[dict]] = {}
         self.status: dict[int, list[dict]] = {}
+        self.stamps: dict[int, list[float]] = {}           # boat -> the stamps of its states (fleet time)
         self._rules: dict[str, list[tuple[str, tuple[str, ...]]]] = {}
         self._stopped = False
         atexit.register(self.stop)
@@ -99,6 +106,8 @@ class HostsFleet:
             h.iptables(WATER, "-A", "INPUT", "-p", "tcp", "--dport", str(self.base + 10 * k), "!", "-i", f"ap{bid}",
                        "!", "-s", "127.0.0.1", "-j", "DROP")
             k += 1
+        self.doc.setdefault("zenoh", {})["stale_after_s"] = STALE_AFTER_S
+        self.doc.setdefault("daemon", {})["neighbour_timeout_s"] = NEIGHBOUR_TIMEOUT_S
         if self.edit is not None:
             self.edit(self.doc)
         self.fleet_file.write_text("# written by tests/hosts/netns_fleet.py: a fleet on network namespaces\n"
@@ -160,6 +169,8 @@ class HostsFleet:
                     self.rc.setdefault(doc["boat"], []).append(doc)
                 elif "doc" in doc:
                     self.status.setdefault(doc["boat"], []).append(doc["doc"])
+                elif "s" in doc:
+                    self.stamps.setdefault(doc["s"], []).append(doc["t"])
                 else:
                     self.clock.append((doc["wall"], doc["t"]))
 
@@ -183,6 +194,19 @@ class HostsFleet:
             self.assert_alive(allowed_dead)
             time.sleep(0.02)
 
+    def first_stamp_after(self, boat: int, t: float) -> float:
+        """The fleet time of boat's first state stamped after SITL time t (waits for it)."""
+        while True:
+            self.read()
+            later = [s for s in self.stamps.get(boat, []) if s > self.epoch + t]
+            if later:
+                return min(later)
+            self.assert_alive()
+            time.sleep(0.02)
+
+    def law(self, boat: int) -> str:
+        return self.sc.boat(boat).law
+
     def latest(self, boat: int) -> dict | None:
         h = self.status.get(boat)
         return h[-1] if h else None
@@ -199,6 +223,17 @@ class HostsFleet:
             if p.exists():
                 out.append(f"--- {name}.log ---\n" + "\n".join(p.read_text(errors="replace").splitlines()[-n:]))
         return "\n".join(out)
+
+    def reachable(self, host: str, addr: str, port: int) -> bool:
+        """Can a TCP connection be opened from host to addr:port (within a second)?"""
+        code = (f"import socket; s = socket.socket(); s.settimeout(1.0); "
+                f"raise SystemExit(s.connect_ex(({addr!r}, {port})))")
+        return subprocess.run(self.hosts.argv(host, [PY, "-c", code]), capture_output=True).returncode == 0
+
+    def autopilot_address(self, boat: int) -> tuple[str, int]:
+        url = next(b["mavlink"] for b in self.doc["boats"] if b["id"] == boat)
+        _, addr, port = url.split(":")
+        return addr, int(port)
 
     # ---- faults ---------------------------------------------------------------------------------------
     def signal(self, name: str, sig: int) -> None:

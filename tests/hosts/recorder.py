@@ -5,7 +5,8 @@
         {"boat", "t", "prev_t", "rc": [ch1, ch3]} (t and prev_t: the sample and the one before it, simulated s)
         and a clock line {"t", "wall"} at most every CLOCK_EVERY_S wall seconds
     python recorder.py bus FLEET OUT.jsonl   (in the ground host) every daemon's 1 Hz status {"boat", "doc"},
-        through the fleet's router with the ground's credentials
+        through the fleet's router with the ground's credentials, and every state's stamp {"s": boat, "t": stamp}
+        (fleet time; a daemon publishes one per control tick, right after that tick's command went out)
 
 ``wall`` is time.monotonic() (one clock for every namespace): the harness orders its actions with it and
 measures nothing with it. Stops on SIGTERM.
@@ -91,13 +92,26 @@ def record_bus(fleet_file: str, out: str, stop: threading.Event) -> None:
     from usvctl.config import load_scenario
     from usvctl.service.formation_cmd import ground_config
 
+    import zenoh
+
+    from usvctl.core.state_codec import decode, fleet_tag
+
     write = _writer(out)
-    link = FleetLink(ground_config(load_scenario(fleet_file)))
+    sc = load_scenario(fleet_file)
+    tag = fleet_tag(sc.raw["fleet"])
+    link = FleetLink(ground_config(sc))
     link.watch_statuses()
+    states = link.session.declare_subscriber(f"usv/{sc.raw['fleet']}/*/state", zenoh.handlers.RingChannel(4096))
     try:
-        while not stop.wait(0.05):
+        while not stop.wait(0.02):
             for boat, doc in link.statuses():
                 write({"boat": boat, "doc": doc, "wall": time.monotonic()})
+            while (sample := states.try_recv()) is not None:
+                try:
+                    st = decode(sample.payload.to_bytes(), tag)
+                except ValueError:
+                    continue
+                write({"s": st.boat, "t": st.stamp})
     finally:
         link.close()
 
