@@ -53,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{text}\n\n{len(rows)} cases, {time.monotonic() - wall:.0f} s wall at x{args.speedup:g}")
     doc = [{"case": c.name, "boat": c.boat, "dependents": list(c.dependents), "t0": r.t0, "t1": r.t1,
             "fallback_s": r.fallback_s, "fallback_by": {str(k): v for k, v in r.fallback_by.items()},
-            "stale_s": r.stale_s, "closest_m": r.closest_m, "recovery_s": r.recovery_s, "notes": r.notes,
+            "stale_s": r.stale_s, "closest_m": r.closest_m, "recovery_s": r.recovery_s, "sitl_lag_s": r.sitl_lag_s,
+            "notes": r.notes,
             "met": r.met(c)} for c, r in rows]
     (args.out / "fault_matrix.json").write_text(json.dumps(doc, indent=1))
     (args.out / "fault_matrix.txt").write_text(text + "\n")

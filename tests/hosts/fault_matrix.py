@@ -2,22 +2,26 @@
 
 seed-6: boat 1 virtual; 2 lpsi->1; 3 ll->1,2; 4 lpsi->2; 5 ll->3,4; 6 ll->3,5. Each case has a fault window
 [t0, t1] of simulated time and a slot of SLOT_AFTER_S after it; ``run`` flies several cases one after the other in
-one fleet (the first at FIRST_AT_S of the schedule, once the triangle is flown). Figures, all in simulated (fleet)
+one fleet (the first at FIRST_AT_S of the schedule, once the triangle is flown). A fault ends at its end's
+action (SIGCONT, the rule removed, ...), a kill when the restarted process publishes its first state. Figures, all in simulated (fleet)
 time, from the recordings (``recorder.py``) and the SITL's trace:
 
-- fallback_s: for each boat that depends on the failed one (not asked of 30 % loss and the GPS glitch: no boat
-  fails there, its states come late or wrong, and a dependent falls back only if they stop being usable), its status's ``failsafe_since`` (the fleet time of the
+- fallback_s: for each boat that depends on the failed one (not asked of 30 % loss, the GPS glitch and the NaN or
+  absurd states: no boat fails there, its states come late or wrong beside its good ones, and a dependent falls back
+  only if they stop being usable), its status's ``failsafe_since`` (the fleet time of the
   tick that left ``none``) minus t0 (the newest SITL time seen before the fault was applied: an earlier time, so
   the figure is an upper bound); the largest over the dependents. Expected <= FALLBACK_S.
 - stale_s (cases whose daemon stops commanding the failed boat): the boat's RC input back at trim (the first
-  RC_CHANNELS sample at trim, one a physics tick) minus the stamp of the last state the daemon published (it
-  publishes right after sending that tick's override: the last override went out no later). Expected <=
+  RC_CHANNELS sample at trim, one a physics tick) minus the stamp of the last state the daemon published before
+  that sample (a tick's stamp is the time of its telemetry, and the tick's override goes out after it: the
+  last override the autopilot took came no earlier, so the figure is an upper bound). Expected <=
   RC_OVERRIDE_TIME + one physics tick (the sample that shows the lapse).
 - closest_m: the smallest distance between two hull centres in the trace from t0 to the end of the slot.
   Expected >= MIN_SEPARATION_M.
 - recovery_s: from t1 (a killed process restarted at the fault's end: its first state, the boat flown again)
-  to the first status time from which every follower reports failsafe ``none`` and errors
-  within the fleet file's tolerance in every status for HOLD_S, each at least twice. Expected <= RECOVERY_S.
+  to the first status time from which every follower reports failsafe ``none`` and errors within the fleet file's
+  tolerance in every status to the end of the slot (at least twice, and at least HOLD_S before the slot's end).
+  Expected <= RECOVERY_S.
 """
 
 from __future__ import annotations
@@ -72,6 +76,7 @@ class Row:
     stale_s: float | None = None
     closest_m: float | None = None
     recovery_s: float | None = None
+    sitl_lag_s: float | None = None   # the SITL's clock behind the wall clock's pace over the slot (a loaded host)
     notes: list[str] = field(default_factory=list)
 
     def met(self, case: Case) -> dict[str, bool]:
@@ -95,7 +100,8 @@ def _restart(name: str):
 def cases() -> list[Case]:
     """Every case of the matrix, the virtual leader's kill last (issue 10, item 4)."""
     return [
-        Case("kill -9 follower 3", 3, 5.0, _sig("boat3", signal.SIGKILL), _restart("boat3"), True, dead=("boat3",),
+        # restarted 2 s later, as deploy/usvctl@.service does (Restart=on-failure, RestartSec=2)
+        Case("kill -9 follower 3", 3, 2.0, _sig("boat3", signal.SIGKILL), _restart("boat3"), True, dead=("boat3",),
              restarts=True),
         Case("SIGSTOP follower 4 for 5 s", 4, 5.0, _sig("boat4", signal.SIGSTOP), _sig("boat4", signal.SIGCONT), True),
         Case("partition boat 3 from the bus 5 s", 3, 5.0, lambda f: f.partition(3), lambda f: f.clear("partition3")),
@@ -104,6 +110,8 @@ def cases() -> list[Case]:
         Case("autopilot link of boat 2 cut 5 s", 2, 5.0, lambda f: f.cut_autopilot(2), lambda f: f.clear("cut2"), True),
         Case("clock of boat 3 stepped +2 s for 5 s", 3, 5.0, inject="clock-step:3@{t0}+{d}:2"),
         Case("GPS glitch 20 m for 1 s on boat 4", 4, 1.0, inject="gps-glitch:4@{t0}+{d}:20,0", dependents=()),
+        Case("boat 3 publishing NaN and absurd states 5 s", 3, 5.0, lambda f: f.start_rogue(3, 5.0),
+             lambda f: f.end_rogue(3), dependents=()),
         Case("kill -9 the virtual leader", 1, 5.0, _sig("leader", signal.SIGKILL), _restart("leader"),
              dead=("leader",), restarts=True),
     ]
@@ -173,14 +181,21 @@ def measure(fleet, c: Case, t0: float, t_end: float, t1: float, slot_end: float,
     lat = [v[0] for v in row.fallback_by.values() if v is not None]
     if c.dependents and len(lat) == len(c.dependents):
         row.fallback_s = max(lat)
-    # stale command: the failed boat's RC input back at trim after the last state its daemon published
+    # stale command: the failed boat's RC input back at trim, after the last state its daemon published before it
     if c.stops_commands:
-        last = max([s - ep for s in fleet.stamps.get(c.boat, []) if s - ep <= t_end], default=None)
-        trim = next((e for e in fleet.rc.get(c.boat, []) if last is not None and e["t"] > last and e["rc"] == TRIM), None)
-        if last is not None and trim is not None:
-            row.stale_s = round(trim["t"] - last, 3)
-        elif trim is None:
+        trim = next((e for e in fleet.rc.get(c.boat, []) if t0 < e["t"] <= t_end + RC_OVERRIDE_TIME + 1.0
+                     and e["rc"] == TRIM), None)
+        last = None if trim is None else max([s - ep for s in fleet.stamps.get(c.boat, []) if s - ep < trim["t"]],
+                                             default=None)
+        if trim is None:
             row.notes.append("its RC input never came back to trim during the fault")
+        elif last is not None:
+            row.stale_s = round(trim["t"] - last, 3)
+    # real time: how far the SITL fell behind its pace over the slot (wall seconds; the figures stay simulated)
+    clock = [(w, t) for w, t in fleet.clock if t0 <= t <= slot_end]
+    if clock:
+        w0, s0 = clock[0]
+        row.sitl_lag_s = round(max((w - w0) - (t - s0) / fleet.speedup for w, t in clock), 3)
     # closest approach of two hulls in the trace
     header, table = trace
     cols = {n: k for k, n in enumerate(header)}
@@ -193,19 +208,21 @@ def measure(fleet, c: Case, t0: float, t_end: float, t1: float, slot_end: float,
             for j in range(i + 1, len(boats)):
                 dmin = min(dmin, float(np.min(np.hypot(*(xy[:, i] - xy[:, j]).T))))
         row.closest_m = round(dmin, 3)
-    # recovery: from t1, the first status time from which every follower is well for HOLD_S
+    # recovery: from t1, the first status time from which every follower reports well to the end of the slot
     def ok(s):
         e = s.get("errors") or []
         return (s.get("failsafe") == "none" and len(e) == 2 and all(v is not None for v in e)
                 and abs(e[0]) <= tol_l and abs(e[1]) <= (tol_a if fleet.law(s["boat"]) == "lpsi" else tol_l))
-    seen = {b: [(st - ep, ok(s)) for s in fleet.status.get(b, []) if (st := _status_time(s)) is not None
-                and t1 <= st - ep <= slot_end] for b in fleet.real}
-    for tr in sorted({t for v in seen.values() for t, _ in v}):
-        if tr + HOLD_S > slot_end:
-            break
-        if all(len(w := [g for t, g in seen[b] if tr <= t <= tr + HOLD_S]) >= 2 and all(w) for b in fleet.real):
-            row.recovery_s = round(max(0.0, tr - t1), 3)
-            break
+    since = []
+    for b in fleet.real:
+        seen = [(st - ep, ok(s)) for s in fleet.status.get(b, []) if (st := _status_time(s)) is not None
+                and t1 <= st - ep <= slot_end]
+        bad = [k for k, (_, good) in enumerate(seen) if not good]
+        well = seen[bad[-1] + 1:] if bad else seen
+        since.append(well[0][0] if len(well) >= 2 else math.inf)
+    tr = max(since, default=math.inf)
+    if tr + HOLD_S <= slot_end:
+        row.recovery_s = round(max(0.0, tr - t1), 3)
     return row
 
 
@@ -233,12 +250,12 @@ def run(fleet_factory, chosen: list[Case], after_start=None) -> list[tuple[Case,
 def table(rows: list[tuple[Case, Row]]) -> str:
     def f(v, unit=""):
         return "-" if v is None else f"{v:.2f}{unit}"
-    lines = [f"{'case':<40} {'fallback':>9} {'stale cmd':>9} {'closest':>8} {'recovery':>9}  met",
-             f"{'(expected)':<40} {'<= 1 s':>9} {'<= 3.02 s':>9} {'>= 1 m':>8} {'<= 30 s':>9}"]
+    lines = [f"{'case':<44} {'fallback':>9} {'stale cmd':>9} {'closest':>8} {'recovery':>9} {'SITL lag':>8}  met",
+             f"{'(expected)':<44} {'<= 1 s':>9} {'<= 3.02 s':>9} {'>= 1 m':>8} {'<= 30 s':>9} {'(wall)':>8}"]
     for c, r in rows:
         m = r.met(c)
         verdict = "met" if all(m.values()) else "NOT met: " + ", ".join(k for k, v in m.items() if not v)
-        lines.append(f"{c.name:<40} {f(r.fallback_s, ' s') if c.dependents else 'n/a':>9} "
+        lines.append(f"{c.name:<44} {f(r.fallback_s, ' s') if c.dependents else 'n/a':>9} "
                      f"{f(r.stale_s, ' s') if c.stops_commands else 'n/a':>9} {f(r.closest_m, ' m'):>8} "
-                     f"{f(r.recovery_s, ' s'):>9}  {verdict}" + (f"  ({'; '.join(r.notes)})" if r.notes else ""))
+                     f"{f(r.recovery_s, ' s'):>9} {f(r.sitl_lag_s, ' s'):>8}  {verdict}" + (f"  ({'; '.join(r.notes)})" if r.notes else ""))
     return "\n".join(lines)

@@ -9,7 +9,8 @@
     bK      10.77.0.(10 + K): boat K's ``usvctl run``, its autopilot at the far end of ap0 (10.77.n.1), the bus
             through the router (client mode, its own username, MAVLink signed with its own key)
 
-The fleet file is laid out as ``usvctl fleet up --secure`` lays it (``fleet_up.local_fleet``, ``secure_fleet``)
+seed-6's leader flies a circle (``leader_on_a_circle``) and a lost neighbour is detected in 0.75 s (below). The
+fleet file is laid out as ``usvctl fleet up --secure`` lays it (``fleet_up.local_fleet``, ``secure_fleet``)
 and then pointed at these addresses. Faults act on these hosts: signals to a process, iptables rules on the
 receiving side (a partition, random loss), a point-to-point link cut, and the SITL's ``--inject``. Everything is
 torn down by ``stop()`` (processes first, then the namespaces), also through atexit, on SIGTERM and Ctrl-C.
@@ -53,6 +54,28 @@ WATER, GROUND = "water", "ground"
 # the fallback comes at the next tick. seed-6's own 0.5 + 1.0 s gives 1.6 s (measured, benchmarks/fault_matrix.py).
 STALE_AFTER_S = 0.25
 NEIGHBOUR_TIMEOUT_S = 0.5
+# The virtual leader flies a circle (1 m/s, through its place and heading at t = 0) instead of seed-6's parabola,
+# as benchmarks/soak.py does: the parabola is for 100 s, its speed grows with |t - t_vertex| (4.4 m/s at t = 260 s,
+# near the boats' top speed), and a boat that lost seconds could not catch up with it at all.
+CIRCLE_RADIUS_M = 100.0
+
+
+def leader_on_a_circle(path: Path, out: Path, radius: float = CIRCLE_RADIUS_M) -> Path:
+    """The fleet file with each virtual leader on a counter-clockwise circle at 1 m/s through its place and heading
+    at t = 0 of its own path, written to ``out``."""
+    sc = load_scenario(path)
+    doc = yaml.safe_load(Path(path).read_text())
+    for raw in doc["boats"]:
+        if raw["law"] != "virtual":
+            continue
+        q = sc.boat(raw["id"]).trajectory.at(0.0)
+        heading = math.atan2(q.vy, q.vx)
+        cx, cy = q.x - radius * math.sin(heading), q.y + radius * math.cos(heading)   # the centre on its left
+        raw["trajectory"] = {"kind": "circle", "center": [cx, cy], "radius": radius, "speed": 1.0,
+                             "phase_deg": math.degrees(math.atan2(q.y - cy, q.x - cx))}
+    out.write_text("# written by tests/hosts/netns_fleet.py: the fleet file, its leader on a circle\n"
+                   + yaml.safe_dump(doc, sort_keys=False))
+    return out
 
 
 class HostsFleet:
@@ -64,7 +87,7 @@ class HostsFleet:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
         self.speedup = speedup
-        self.sc = load_scenario(path)
+        self.sc = load_scenario(leader_on_a_circle(path, self.out / "fleet.circle.yaml"))
         self.real = [b.id for b in self.sc.boats if b.law != "virtual"]
         self.epoch = math.floor(time.time())
         self.warmup = max(warmup_wall_s(len(self.real)) * speedup, self.sc.warmup_s, 8.0)
@@ -269,6 +292,17 @@ class HostsFleet:
         self.rule(key, f"b{boat}", "INPUT", "-i", "ap0", "-j", "DROP")
         self.rule(key, WATER, "INPUT", "-i", self.link_of[boat], "-j", "DROP")
         return key
+
+    def start_rogue(self, boat: int, seconds: float) -> None:
+        """Boat's own credentials publishing NaN and absurd states for ``seconds`` of fleet time (``rogue.py``)."""
+        self.procs.start(f"rogue{boat}", self.hosts.argv(f"b{boat}", [PY, str(HERE / "rogue.py"), str(self.fleet_file),
+                                                                      str(boat), f"{seconds:g}"]))
+
+    def end_rogue(self, boat: int) -> None:
+        """Wait for the rogue publisher to finish (it stops on fleet time) and forget it; RuntimeError if it failed."""
+        p = self.procs.procs.pop(f"rogue{boat}")
+        if p.wait(60) != 0:
+            raise RuntimeError(f"the rogue publisher failed:\n{self.logs_tail([f'rogue{boat}'])}")
 
     # ---- teardown -------------------------------------------------------------------------------------
     def stop(self) -> None:
