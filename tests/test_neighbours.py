@@ -251,3 +251,23 @@ def test_on_payload_checks_the_window_too():
     assert not t.on_payload(2, encode(state(seq=0, stamp=50.0), TAG), now=100.0)
     assert t.on_payload(2, encode(state(seq=1, stamp=99.5), TAG), now=100.0)
     assert t.counters["dropped_skew"] == 1 and t.counters["received"] == 1
+
+
+@pytest.mark.parametrize("change, taken", [
+    ({"vx": 30.0, "vy": 40.0}, True), ({"vx": 30.0, "vy": 40.1}, False), ({"vx": 400.0, "vy": -400.0}, False),
+    ({"omega": -10.0}, True), ({"omega": 10.5}, False),
+    ({"ax": 100.0, "accel_valid": True}, True), ({"ax": 1e4, "accel_valid": True}, False),
+    ({"ax": 1e4, "accel_valid": False}, True),          # not sent as valid: estimated here, never used
+    ({"alpha": -1e3, "accel_valid": True}, False), ({"x": 5e4, "y": -5e4}, True)])   # far, but not impossible
+def test_a_state_no_boat_can_be_in_is_dropped_and_counted(change, taken):
+    from dataclasses import replace as _replace
+
+    from usvctl.core.state_codec import NeighbourState
+
+    t = NeighbourTable([3], 7)
+    t.on_alive(3, True)
+    s = _replace(NeighbourState(3, 0, 1, 10.0, 1.0, 2.0, 0.0, 1.0, 0.0, 0.0), **change)
+    assert t.on_state(s) is taken
+    assert t.counters["dropped_implausible"] == (0 if taken else 1) and t.counters["received"] == (1 if taken else 0)
+    if not taken:
+        assert "boat 3" in t.last_drop and t.neighbour(3, 10.0) == (None, LOST)

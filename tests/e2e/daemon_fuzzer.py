@@ -55,7 +55,8 @@ from usvctl.service.fleet_up import free_ports  # noqa: E402
 FLEET = "alpha"   # the codec fuzz's fleet tag (test_links_codec.TAG), so that its mutants are this fleet's
 EPOCH = 1_767_225_600   # the autopilot's Unix time at boot: the mutants' SYSTEM_TIME (mavfuzz.Autopilot) use it too
 ORIGIN = (-35.363262, 149.165237, 584.0)
-BUS_COUNTERS = ("received", "dropped_malformed", "dropped_version", "dropped_foreign", "dropped_old", "dropped_skew")
+BUS_COUNTERS = ("received", "dropped_malformed", "dropped_version", "dropped_foreign", "dropped_old", "dropped_skew",
+                "dropped_implausible")
 MAV_COUNTERS = ("bad_data", "foreign", "messages")
 RATE_HZ = 20.0
 

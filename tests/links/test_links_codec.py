@@ -13,7 +13,7 @@ from dataclasses import replace as _replace
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from usvctl.core import state_codec as sc
+from usvctl.core import neighbours as nb, state_codec as sc
 from usvctl.core.neighbours import TABLE_COUNTERS, NeighbourTable
 from usvctl.core.state_codec import NeighbourState, decode, encode, fleet_tag
 
@@ -357,6 +357,11 @@ def table_expect(expect, key: int, prev: NeighbourState) -> dict:
         if fields["stamp"] <= prev.stamp:
             out["dropped_old"] = 1
             return out
+    if (not math.hypot(fields["vx"], fields["vy"]) <= nb.MAX_SPEED_MPS or not abs(fields["omega"]) <= nb.MAX_YAW_RATE_RPS
+            or fields["accel_valid"] and (not math.hypot(fields["ax"], fields["ay"]) <= nb.MAX_ACCEL_MPS2
+                                          or not abs(fields["alpha"]) <= nb.MAX_ANGULAR_ACCEL_RPS2)):
+        out["dropped_implausible"] = 1      # no boat is in such a state (core.neighbours, "Plausibility")
+        return out
     out["received"] = 1
     return out
 
@@ -397,7 +402,7 @@ def run_mutant(cls: str, m: bytes, key: int, valid: bytes, prev_payload: bytes, 
     assert delta == table_expect(expect, key, prev), (cls, m.hex(), delta)
     assert accepted == ("received" in delta)
     fuzz_outcome[cls, next(k for k in ("received", "dropped_malformed", "dropped_version", "dropped_foreign",
-                                       "dropped_old") if k in delta)] += 1
+                                       "dropped_old", "dropped_implausible") if k in delta)] += 1
     if accepted:
         s = table.last_state(key)
         assert all(math.isfinite(getattr(s, n)) for n in FLOAT_FIELDS), (cls, m.hex(), s)
@@ -411,7 +416,8 @@ def run_mutant(cls: str, m: bytes, key: int, valid: bytes, prev_payload: bytes, 
 
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, database=None)
-@given(states.filter(lambda s: s.boat not in (OTHER_BOAT, UNTRACKED)), st.integers(0, 2 ** 32 - 1))
+@given(states.filter(lambda s: s.boat not in (OTHER_BOAT, UNTRACKED) and not nb.implausible(s)),   # a boat's own
+       st.integers(0, 2 ** 32 - 1))
 def _fuzz_one_state(s, seed):
     rng = random.Random(seed)       # mutation choices: hypothesis reports the seed of a failing example
     valid = encode(s, TAG)

@@ -23,8 +23,12 @@ off, is never taken. With the ordering by stamp this is the replay guard: a repl
 stamp (a sequence number that goes backwards is not dropped by itself: a restarted relay, which has no token,
 restarts it). Without a ``now`` (or a non-finite one) the window is not checked.
 
+Plausibility: a state no boat of a fleet can be in (speed over MAX_SPEED_MPS, yaw rate over MAX_YAW_RATE_RPS, or,
+when it carries them, accelerations over MAX_ACCEL_MPS2 / MAX_ANGULAR_ACCEL_RPS2: finite numbers the codec takes,
+from a faulty or hostile sender) is dropped (``dropped_implausible``) after the order checks, never taken.
+
 Counters (``counters``): received, dropped_malformed, dropped_version, dropped_foreign, dropped_old,
-dropped_skew, seq_gaps (states missed, from the sequence numbers), liveliness_events. ``last_drop`` holds the reason
+dropped_skew, dropped_implausible, seq_gaps (states missed, from the sequence numbers), liveliness_events. ``last_drop`` holds the reason
 of the latest drop. Nothing here raises on bad input.
 """
 
@@ -37,10 +41,14 @@ from typing import Iterable
 from usvctl.core.state_codec import ForeignPayload, NeighbourState, decode
 
 FRESH, STALE, LOST = "fresh", "stale", "lost"
+MAX_SPEED_MPS = 50.0           # far above any surface vessel of such a fleet (about 100 knots)
+MAX_YAW_RATE_RPS = 10.0        # a hull turning 1.6 times a second
+MAX_ACCEL_MPS2 = 100.0         # 10 g
+MAX_ANGULAR_ACCEL_RPS2 = 100.0
 MIN_ESTIMATE_DT_S = 1e-3    # two states closer than this in time give no acceleration estimate (a divided
 #                             difference over a subnormal stamp step would overflow)
 TABLE_COUNTERS = ("received", "dropped_malformed", "dropped_version", "dropped_foreign", "dropped_old",
-                  "dropped_skew", "seq_gaps", "liveliness_events")
+                  "dropped_skew", "dropped_implausible", "seq_gaps", "liveliness_events")
 
 
 class _Track:
@@ -54,6 +62,19 @@ class _Track:
         self.est: tuple[float, float, float] | None = None  # filtered (ax, ay, alpha) estimate
         self.last_seq: int | None = None            # seq of the last well-formed state, even if old
         self.fresh_start = False                    # token went away: next state not ordered
+
+
+def implausible(s: NeighbourState) -> str:
+    """Why no boat can be in state ``s`` (module docstring, "Plausibility"); "" when it can."""
+    if not math.hypot(s.vx, s.vy) <= MAX_SPEED_MPS:
+        return f"speed {math.hypot(s.vx, s.vy):.3g} m/s over {MAX_SPEED_MPS:g}"
+    if not abs(s.omega) <= MAX_YAW_RATE_RPS:
+        return f"yaw rate {s.omega:.3g} rad/s over {MAX_YAW_RATE_RPS:g}"
+    if s.accel_valid and not math.hypot(s.ax, s.ay) <= MAX_ACCEL_MPS2:
+        return f"acceleration {math.hypot(s.ax, s.ay):.3g} m/s2 over {MAX_ACCEL_MPS2:g}"
+    if s.accel_valid and not abs(s.alpha) <= MAX_ANGULAR_ACCEL_RPS2:
+        return f"angular acceleration {s.alpha:.3g} rad/s2 over {MAX_ANGULAR_ACCEL_RPS2:g}"
+    return ""
 
 
 def freshness(age: float | None, alive: bool, stale_after_s: float, lost_after_s: float) -> str:
@@ -128,6 +149,10 @@ class NeighbourTable:
             track.fresh_start = False
         if prev is not None and s.stamp <= prev.stamp:
             self._drop("dropped_old", f"state from boat {s.boat}: stamp {s.stamp} not newer than {prev.stamp}")
+            return False
+        why = implausible(s)
+        if why:
+            self._drop("dropped_implausible", f"state from boat {s.boat}: {why}")
             return False
         if s.accel_valid:
             track.est = None
