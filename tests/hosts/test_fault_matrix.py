@@ -3,8 +3,8 @@
 Two fleets fly the cases one after the other (fault_matrix.plan: a slot of the fault and 38 s after it, the
 leader's kill last), the autopilot link cut in a fleet of its own (its boat comes back behind its slot, and a case
 after it would start from a formation still recovering). The tests assert each case's figures against the issue's
-expectations (fault_matrix's docstring says how each is measured, in simulated time); two recoveries are measured
-and not met (RECOVERY_NOT_MET says why). The harness test checks the topology (each boat's autopilot reachable
+expectations (fault_matrix's docstring says how each is measured, in simulated time); two recoveries are not met
+in every run (RECOVERY_NOT_MET says why). The harness test checks the topology (each boat's autopilot reachable
 only from its own host) and that nothing is left behind. Skipped without root or `ip netns`;
 `benchmarks/fault_matrix.py` runs the cases one fleet each and prints the table.
 """
@@ -63,20 +63,18 @@ def test_hosts_topology_and_teardown(matrix):
         assert not [n for n, p in f.procs.procs.items() if p.poll() is None]
 
 
-# Measured and not met in at least one run (benchmarks/fault_matrix.py, README): the formation back 31-36 s after
-# the fault, not within 30 s. After the leader's restart the boats behind it are metres off their slots, and a boat
-# rejoins its own neighbours through a blend of AUTO_OVER_FACTOR (4) x the gap / the leader's speed
-# (core.controller, core.formation): some 20-25 s for a few metres at 1 m/s, after the restart's own seconds
-# (imports: wall seconds, twice as many simulated at x2). The absurd states (finite, so the codec takes them) put
-# boat 3 where boats 5 and 6 find themselves on its mirror side; how long they then take depends on how many of
-# them land between boat 3's own states.
+# Measured and not met in at least one run (benchmarks/fault_matrix.py, README): the formation back after more than
+# 30 s. After the leader's restart the boats behind it are metres off their slots, and a boat rejoins its own
+# neighbours through a blend of AUTO_OVER_FACTOR (4) x the gap / the leader's speed (core.controller,
+# core.formation), some 20-25 s for a few metres at 1 m/s, after the restart's own seconds (imports: wall seconds,
+# twice as many simulated at x2); a boat thrown near its neighbours' line then recovers its side first. A GPS
+# glitch of 20 m is flown by the glitched boat and, through its published state, by the boats behind it.
 RECOVERY_NOT_MET = {
-    "kill -9 the virtual leader": "recovery 32-36 s after the restarted leader's first state in the grouped runs "
-                                  "(26 s alone): boat 3 rejoins the leader and boat 2 through a blend of 4 x gap / "
-                                  "leader speed",
-    "boat 3 publishing NaN and absurd states 5 s": "recovery 6-34 s: the NaN states are refused and counted, the "
-                                                   "absurd ones (finite: 50 km off, 400 m/s) are taken, and boats 5 "
-                                                   "and 6 recover their side of boat 3 after them",
+    "kill -9 the virtual leader": "recovery over 30 s after the restarted leader's first state in the grouped runs "
+                                  "(26 s alone): boats 3 and 5 rejoin and recover their side through blends of "
+                                  "4 x gap / leader speed",
+    "GPS glitch 20 m for 1 s on boat 4": "recovery measured 17-32 s: boat 4 flies the 20 m jump of its own "
+                                         "position, boat 5 follows its published state and recovers its side",
 }
 
 
