@@ -55,8 +55,8 @@ def main() -> None:
     print(f"| MAVLink | (of messages) implausible / other component | - | {st['autopilot']['implausible']} / "
           f"{st['autopilot']['other_component']} |")
     print(f"| Zenoh | every payload (valid ones too) | {res.bus_expected} | "
-          f"{sum(st['bus'][k] for k in daemon_fuzzer.BUS_COUNTERS)} |")
-    for k in daemon_fuzzer.BUS_COUNTERS:
+          f"{sum(st['bus'][k] for k in daemon_fuzzer.BUS_COUNTED)} |")
+    for k in daemon_fuzzer.BUS_COUNTED:
         print(f"| Zenoh | {k} | - | {st['bus'][k]} |")
     water = res.after.get("water") or {}
     print(f"sound data again: the daemon on its own law after {res.recovered_s:.1f} s (failsafe "

@@ -55,8 +55,10 @@ from usvctl.service.fleet_up import free_ports  # noqa: E402
 FLEET = "alpha"   # the codec fuzz's fleet tag (test_links_codec.TAG), so that its mutants are this fleet's
 EPOCH = 1_767_225_600   # the autopilot's Unix time at boot: the mutants' SYSTEM_TIME (mavfuzz.Autopilot) use it too
 ORIGIN = (-35.363262, 149.165237, 584.0)
-BUS_COUNTERS = ("received", "dropped_malformed", "dropped_version", "dropped_foreign", "dropped_old", "dropped_skew",
-                "dropped_implausible")
+BUS_COUNTERS = ("received", "dropped_malformed", "dropped_version", "dropped_foreign", "dropped_old", "dropped_skew")
+# every payload is counted in one of these: the above, or a state no boat can be in (core.neighbours), which the
+# mutants seldom make (a bit flip that leaves a decodable state over 50 m/s that also passes the order checks)
+BUS_COUNTED = BUS_COUNTERS + ("dropped_implausible",)
 MAV_COUNTERS = ("bad_data", "foreign", "messages")
 RATE_HZ = 20.0
 
@@ -257,7 +259,7 @@ def run(tmp: Path, n_frames: int, n_payloads: int, seed: int = 1, frames_per_tic
             assert daemon.poll() is None, f"the daemon died (status {daemon.returncode}) at the end"
             drain()
             got_mav = {k: latest.get("autopilot", {}).get(k, 0) for k in MAV_COUNTERS}
-            got_bus = sum(latest.get("bus", {}).get(k, 0) for k in BUS_COUNTERS)
+            got_bus = sum(latest.get("bus", {}).get(k, 0) for k in BUS_COUNTED)
             assert sum(got_mav.values()) <= sum(ref.counts.values()), ("over-counted MAVLink", got_mav, ref.counts)
             assert got_bus <= res.bus_expected, ("over-counted payloads", got_bus, res.bus_expected)
             if res.statuses > want_statuses and got_mav == {k: ref.counts[k] for k in MAV_COUNTERS} \
