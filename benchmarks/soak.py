@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import re
 import sys
@@ -28,30 +27,13 @@ import threading
 import time
 from pathlib import Path
 
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
 
-from usvctl.config import load_scenario  # noqa: E402
+from circle_leader import leader_on_a_circle  # noqa: E402
 from usvctl.service.fleet_up import fleet_up  # noqa: E402
-
-
-def on_a_circle(path: Path, radius: float, out: Path) -> Path:
-    """The fleet file with each virtual leader on a circle (counter-clockwise, 1 m/s) through its place and heading
-    at t = 0 of its own path; written to ``out``."""
-    sc = load_scenario(path)
-    doc = yaml.safe_load(path.read_text())
-    for raw in doc["boats"]:
-        if raw["law"] != "virtual":
-            continue
-        q = sc.boat(raw["id"]).trajectory.at(0.0)
-        heading = math.atan2(q.vy, q.vx)
-        cx, cy = q.x - radius * math.sin(heading), q.y + radius * math.cos(heading)   # the centre on its left
-        raw["trajectory"] = {"kind": "circle", "center": [cx, cy], "radius": radius, "speed": 1.0,
-                             "phase_deg": math.degrees(math.atan2(q.y - cy, q.x - cx))}
-    out.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return out
 
 
 def processes_of(fleet_file: str) -> dict[str, int]:
@@ -119,7 +101,7 @@ def main() -> None:
         sampler = Sampler(out / "fleet.resolved.yaml", args.every)
         sampler.start()
         t0 = time.monotonic()
-        fleet = args.fleet if args.own_path else on_a_circle(args.fleet, args.radius, Path(scratch) / "soak.yaml")
+        fleet = args.fleet if args.own_path else leader_on_a_circle(args.fleet, Path(scratch) / "soak.yaml", args.radius)
         rc = fleet_up(fleet, out, args.minutes * 60.0, 1.0, figures=False, progress=False)
         wall = time.monotonic() - t0
         sampler.stop.set()

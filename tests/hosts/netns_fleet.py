@@ -36,10 +36,12 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))
 
 import yaml  # noqa: E402
 
 import netns  # noqa: E402
+from circle_leader import leader_on_a_circle  # noqa: E402
 from usvctl.config import load_scenario  # noqa: E402
 from usvctl.service.fleet_secure import secure_fleet, wait_for_router  # noqa: E402
 from usvctl.service.fleet_up import DAEMON_NICE, Processes, local_fleet, warmup_wall_s  # noqa: E402
@@ -60,24 +62,6 @@ NEIGHBOUR_TIMEOUT_S = 0.5
 CIRCLE_RADIUS_M = 100.0
 
 
-def leader_on_a_circle(path: Path, out: Path, radius: float = CIRCLE_RADIUS_M) -> Path:
-    """The fleet file with each virtual leader on a counter-clockwise circle at 1 m/s through its place and heading
-    at t = 0 of its own path, written to ``out``."""
-    sc = load_scenario(path)
-    doc = yaml.safe_load(Path(path).read_text())
-    for raw in doc["boats"]:
-        if raw["law"] != "virtual":
-            continue
-        q = sc.boat(raw["id"]).trajectory.at(0.0)
-        heading = math.atan2(q.vy, q.vx)
-        cx, cy = q.x - radius * math.sin(heading), q.y + radius * math.cos(heading)   # the centre on its left
-        raw["trajectory"] = {"kind": "circle", "center": [cx, cy], "radius": radius, "speed": 1.0,
-                             "phase_deg": math.degrees(math.atan2(q.y - cy, q.x - cx))}
-    out.write_text("# written by tests/hosts/netns_fleet.py: the fleet file, its leader on a circle\n"
-                   + yaml.safe_dump(doc, sort_keys=False))
-    return out
-
-
 class HostsFleet:
     """seed-6 (or ``path``) on namespaces; ``start()``, the fault primitives, the recordings, ``stop()``."""
 
@@ -87,7 +71,9 @@ class HostsFleet:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
         self.speedup = speedup
-        self.sc = load_scenario(leader_on_a_circle(path, self.out / "fleet.circle.yaml"))
+        self.sc = load_scenario(leader_on_a_circle(path, self.out / "fleet.circle.yaml", CIRCLE_RADIUS_M,
+                                                   "written by tests/hosts/netns_fleet.py: the fleet file, its "
+                                                   "leader on a circle"))
         self.real = [b.id for b in self.sc.boats if b.law != "virtual"]
         self.epoch = math.floor(time.time())
         self.warmup = max(warmup_wall_s(len(self.real)) * speedup, self.sc.warmup_s, 8.0)
