@@ -104,6 +104,7 @@ class FleetEstimator:
         self.gated = np.zeros(n, dtype=int)          # per boat: GPS fixes not taken (``POSITION_GATE``)
         self.reanchored = np.zeros(n, dtype=int)     # per boat: positions re-anchored after GATE_RESET_S of them
         self._gated_since = np.full(n, math.nan)     # telemetry time of the first fix of a run of rejected ones
+        self._gating = False                         # some boat is in such a run
         self.R = np.diag([position_m ** 2, position_m ** 2, math.radians(heading_deg) ** 2, velocity_mps ** 2,
                           velocity_mps ** 2, math.radians(yaw_rate_dps) ** 2])
         fp = self.model.fp
@@ -270,11 +271,12 @@ class FleetEstimator:
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             nis = (d * ix * ix - 2.0 * b * ix * iy + a * iy * iy) / (a * d - b * b)
         far = nis > POSITION_GATE
-        idx = np.arange(self.n) if on is None else np.flatnonzero(on)
         if not far.any():
-            if np.isfinite(self._gated_since[idx]).any():
-                self._gated_since[idx] = math.nan
+            if self._gating:   # a run of rejected fixes ends (the usual tick skips this: one flag)
+                self._gated_since[np.arange(self.n) if on is None else on] = math.nan
+                self._gating = bool(np.isfinite(self._gated_since).any())
             return H
+        idx = np.arange(self.n) if on is None else np.flatnonzero(on)
         now = self.stamp
         H = H.copy()
         for j in range(len(idx)):
@@ -297,6 +299,7 @@ class FleetEstimator:
                 continue
             H[j, :2, :] = 0.0
             self.gated[k] += 1
+        self._gating = bool(np.isfinite(self._gated_since).any())
         return H
 
     def _restart_diverged(self, z: np.ndarray, on: np.ndarray | None) -> None:
