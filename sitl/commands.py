@@ -166,22 +166,34 @@ def _param(boat, msg, kind: str, c: Counters) -> None:
     boat.send(params.value_msg(boat.mav, name))
 
 
-def handle(boat, msg, now_us: int, c: Counters) -> None:
-    """Apply one parsed message to boat (a ``sitl.sim.Boat``); never raises for bad content."""
+def handle(boat, msg, now_us: int, c: Counters) -> bool:
+    """Apply one parsed message to boat (a ``sitl.sim.Boat``); never raises for bad content. True if the boat
+    took the frame (a message of the dialect that passed the signing check), whatever it then did with it."""
+    if not _admitted(boat, msg, c):
+        return False
+    c["rx_msgs"] += 1
+    _dispatch(boat, msg, msg.get_type(), now_us, c)
+    return True
+
+
+def _admitted(boat, msg, c: Counters) -> bool:
     kind = msg.get_type()
     if kind == "BAD_DATA":
         reason = str(getattr(msg, "reason", ""))
         c["unknown_msg" if "unknown MAVLink message ID" in reason else "bad_data"] += 1
-        return
+        return False
     if kind.startswith("UNKNOWN_"):  # pymavlink's MAVLink_unknown: a valid frame of an id not in the dialect
         c["unknown_msg"] += 1
-        return
+        return False
     if boat.signing.active:
         verdict = boat.signing.check(msg)
         c[verdict] += 1
         if verdict not in ("signed_ok", "unsigned_allowed"):
-            return
-    c["rx_msgs"] += 1
+            return False
+    return True
+
+
+def _dispatch(boat, msg, kind: str, now_us: int, c: Counters) -> None:
     if not _for_us(msg, boat.sysid):
         c["other_sysid"] += 1
         return

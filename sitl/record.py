@@ -3,7 +3,9 @@
 .tlog is MAVProxy's format (what ``mavlogdump.py`` / ``mavutil.mavlink_connection(path)`` read): each
 frame is preceded by its timestamp, a big-endian uint64 of microseconds since the Unix epoch. Here
 the timestamp is the simulated Unix time (epoch + simulated time), so lockstep tlogs are repeatable.
-The log holds every frame the boat delivered to its links (after loss and latency).
+The log holds every frame the boat delivered to its links (after loss and latency) and, as a ground
+station's tlog holds both directions, every frame it took (of the dialect, past the signing check) at the
+simulated time it took it: the time an RC override's RC_OVERRIDE_TIME runs from.
 """
 
 from __future__ import annotations

@@ -204,11 +204,16 @@ class Simulator:
     # -- the core cycle -------------------------------------------------------------------------------
     def apply(self, msgs: list) -> None:
         now = self.t_us
+        unix = self.epoch_us + now
         for k, msg in msgs:
+            b = self.boats[k]
             try:
-                commands.handle(self.boats[k], msg, now, self.counters)
+                took = commands.handle(b, msg, now, self.counters)
             except Exception:  # a field pymavlink decoded but we could not use: never stop
                 self.counters["handler_error"] += 1
+                continue
+            if took and b.tlog is not None:   # a GCS's tlog holds both directions; so does the boat's
+                b.tlog.write(unix, msg.get_msgbuf())
         if msgs:
             self.flush()
 

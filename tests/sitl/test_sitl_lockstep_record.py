@@ -90,15 +90,26 @@ def test_tlog_and_trace_format(tmp_path):
     run.mkdir()
     scripted_run(run)
     log = mavutil.mavlink_connection(str(run / "tlog" / "vessel2.tlog"))
-    kinds, stamps = set(), []
+    kinds, stamps, taken = set(), [], []
     while True:
         msg = log.recv_match()
         if msg is None:
             break
+        stamps.append(msg._timestamp)
+        if msg.get_srcSystem() == 255:        # what the boat took from the script's GCS, when it took it
+            taken.append(msg)
+            continue
         kinds.add(msg.get_type())
         assert msg.get_srcSystem() == 2
-        stamps.append(msg._timestamp)
     assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "COMMAND_ACK", "SERVO_OUTPUT_RAW"} <= kinds
+    # the script's frames to boat 2: arm, two message intervals, then an override at the start of each second
+    # (sent before the second's first step, taken at its first tick: 0.03 s, the three steps before, + s)
+    assert [t.get_type() for t in taken] == ["COMMAND_LONG"] * 3 + ["RC_CHANNELS_OVERRIDE"] * 6
+    overrides = taken[3:]
+    assert [(o.chan1_raw, o.chan3_raw) for o in overrides] == [(1500 + 80 * (s % 3), 1750 + 40 * (s % 2))
+                                                              for s in range(6)]
+    for s, o in enumerate(overrides):
+        assert abs(o._timestamp - (EPOCH_US / 1e6 + 0.03 + s)) <= 0.01 + 1e-6, (s, o._timestamp)
     assert EPOCH_US / 1e6 <= stamps[0] and stamps[-1] <= EPOCH_US / 1e6 + 6.1
     assert stamps == sorted(stamps)
     dump = subprocess.run([PY, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT",
