@@ -12,10 +12,11 @@ time, from the recordings (``recorder.py``) and the SITL's trace:
   tick that left ``none``) minus t0 (the newest SITL time seen before the fault was applied: an earlier time, so
   the figure is an upper bound); the largest over the dependents. Expected <= FALLBACK_S.
 - stale_s (cases whose daemon stops commanding the failed boat): the boat's RC input back at trim (the first
-  RC_CHANNELS sample at trim, one a physics tick) minus the stamp of the last state the daemon published before
-  that sample (a tick's stamp is the time of its telemetry, and the tick's override goes out after it: the
-  last override the autopilot took came no earlier, so the figure is an upper bound). Expected <=
-  RC_OVERRIDE_TIME + one physics tick (the sample that shows the lapse).
+  RC_CHANNELS sample at trim, one a physics tick) minus the SITL time of the last RC override its autopilot took
+  before that sample (from the boat's tlog, which holds the frames it took when it took them). Expected <=
+  RC_OVERRIDE_TIME + one physics tick (the sample that shows the lapse). (Counted from the stamp of the daemon's
+  last published state instead, as it was first, the figure also holds the telemetry's age and the tick's
+  time to its override: 3.04 s once in CI on a loaded host, 40 ms of simulated time at x2.)
 - closest_m: the smallest distance between two hull centres in the trace from t0 to the end of the slot.
   Expected >= MIN_SEPARATION_M.
 - recovery_s: from t1 (a killed process restarted at the fault's end: its first state, the boat flown again)
@@ -185,11 +186,13 @@ def measure(fleet, c: Case, t0: float, t_end: float, t1: float, slot_end: float,
     if c.stops_commands:
         trim = next((e for e in fleet.rc.get(c.boat, []) if t0 < e["t"] <= t_end + RC_OVERRIDE_TIME + 1.0
                      and e["rc"] == TRIM), None)
-        last = None if trim is None else max([s - ep for s in fleet.stamps.get(c.boat, []) if s - ep < trim["t"]],
+        last = None if trim is None else max([t for t in fleet.overrides_taken(c.boat) if t < trim["t"]],
                                              default=None)
         if trim is None:
             row.notes.append("its RC input never came back to trim during the fault")
-        elif last is not None:
+        elif last is None:
+            row.notes.append("its tlog holds no RC override before its RC input came back to trim")
+        else:
             row.stale_s = round(trim["t"] - last, 3)
     # real time: how far the SITL fell behind its pace over the slot (wall seconds; the figures stay simulated)
     clock = [(w, t) for w, t in fleet.clock if t0 <= t <= slot_end]
@@ -213,16 +216,26 @@ def measure(fleet, c: Case, t0: float, t_end: float, t1: float, slot_end: float,
         e = s.get("errors") or []
         return (s.get("failsafe") == "none" and len(e) == 2 and all(v is not None for v in e)
                 and abs(e[0]) <= tol_l and abs(e[1]) <= (tol_a if fleet.law(s["boat"]) == "lpsi" else tol_l))
-    since = []
+    since, last_bad = [], {}
     for b in fleet.real:
-        seen = [(st - ep, ok(s)) for s in fleet.status.get(b, []) if (st := _status_time(s)) is not None
+        docs = [(st - ep, s) for s in fleet.status.get(b, []) if (st := _status_time(s)) is not None
                 and t1 <= st - ep <= slot_end]
+        seen = [(t, ok(s)) for t, s in docs]
         bad = [k for k, (_, good) in enumerate(seen) if not good]
         well = seen[bad[-1] + 1:] if bad else seen
         since.append(well[0][0] if len(well) >= 2 else math.inf)
+        if bad:
+            last_bad[b] = docs[bad[-1]]
+        elif len(well) < 2:
+            last_bad[b] = (None, {"failsafe": f"{len(well)} statuses in the slot"})
     tr = max(since, default=math.inf)
     if tr + HOLD_S <= slot_end:
         row.recovery_s = round(max(0.0, tr - t1), 3)
+    else:   # say who was not well, and how, at the last status that was not (the row shows it when it fails)
+        for b, (t, s) in sorted(last_bad.items()):
+            e = [None if v is None else round(v, 2) for v in (s.get("errors") or [])]
+            at = "" if t is None else f" at {t:.1f} s"
+            row.notes.append(f"boat {b}{at}: {s.get('failsafe')} {s.get('reason', '')!r} errors {e}".rstrip())
     return row
 
 

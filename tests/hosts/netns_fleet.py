@@ -126,7 +126,8 @@ class HostsFleet:
         self.argv["sitl"] = h.argv(WATER, [
             PY, "-m", "sitl", "--fleet", f, "--bind", "0.0.0.0", "--base-port", str(self.base), "--epoch",
             str(self.epoch), "--speedup", str(self.speedup), "--trace", str(self.out / "sitl-trace.csv"),
-            "--contacts", str(self.out / "contacts.csv"), "--trace-hz", "10", "--out", f"{ground}:{CLOCK_PORT}",
+            "--contacts", str(self.out / "contacts.csv"), "--trace-hz", "10", "--tlog", str(self.out / "tlog"),
+            "--out", f"{ground}:{CLOCK_PORT}",
             "--out-boats", "0", "--underway-until-armed", *[a for spec in self.inject for a in ("--inject", spec)]])
         self.argv["rc-recorder"] = h.argv(WATER, [PY, str(HERE / "recorder.py"), "mav", f, str(self.mav_log),
                                                   str(self.base)])
@@ -212,6 +213,21 @@ class HostsFleet:
                 return min(later)
             self.assert_alive()
             time.sleep(0.02)
+
+    def overrides_taken(self, boat: int) -> list[float]:
+        """The SITL times (s) at which boat's autopilot took an RC override from its daemon (SYSID_MYGCS): from its
+        tlog, which holds the frames each simulated boat took at the simulated time it took them."""
+        from pymavlink import mavutil
+
+        from sitl.fleet_file import load_fleet
+
+        spec = next(b for b in load_fleet(str(self.fleet_file)).boats if b.id == boat)
+        log = mavutil.mavlink_connection(str(self.out / "tlog" / f"vessel{spec.sysid}.tlog"), dialect="ardupilotmega")
+        out = []
+        while (msg := log.recv_match(type="RC_CHANNELS_OVERRIDE")) is not None:
+            if msg.get_srcSystem() == int(spec.autopilot.get("SYSID_MYGCS", 255)):
+                out.append(msg._timestamp - self.epoch)
+        return out
 
     def law(self, boat: int) -> str:
         return self.sc.boat(boat).law
