@@ -72,22 +72,11 @@ def test_fault_case_fallback_stale_command_and_separation(matrix, name):
     assert all(met.values()), (met, row)
 
 
-# Measured and not met in every run (benchmarks/fault_matrix.py, README): after the virtual leader's restart (its
-# import takes wall seconds, twice as many simulated at x2) it is 20 m or more ahead along its path, and the boats
-# that held their heading without it catch up and rejoin through blends of 4 x the gap / the leader's speed: 19.7 s
-# and 25.7 s in fleets of its own, and not within the 38 s slot once, on a loaded host (the SITL 5.8 s behind).
-RECOVERY_NOT_MET = {
-    "kill -9 the virtual leader": "recovery 19.7-25.7 s, once over 38 s: the boats catch up with a leader 20 m "
-                                  "ahead after its restart, through blends of 4 x gap / leader speed",
-}
-
-
 @pytest.mark.timeout(1200)
-@pytest.mark.parametrize("name", [pytest.param(c.name, marks=pytest.mark.xfail(reason=RECOVERY_NOT_MET[c.name],
-                                                                               strict=False))
-                                  if c.name in RECOVERY_NOT_MET else c.name for c in CASES])
+@pytest.mark.parametrize("name", [c.name for c in CASES])
 def test_fault_case_recovery_within_30_s(matrix, name):
     """Every case (the GPS glitch's recovery took 17-32 s before the estimator gated GPS fixes,
-    ``core.estimator.POSITION_GATE``; now about 2 s); the leader's kill is not met in every run."""
+    ``core.estimator.POSITION_GATE``, now about 2 s; the leader's kill 19.7 s, 25.7 s and once not within the
+    slot before the followers flew its path from the fleet file, ``daemon: {leader_from_file: true}``)."""
     case, row = matrix[0][name]
     assert row.recovery_s is not None and row.recovery_s <= fm.RECOVERY_S, row

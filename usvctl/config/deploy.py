@@ -40,6 +40,7 @@ class DaemonPolicy:
     heartbeat_timeout_s: float = 2.0   # no autopilot heartbeat for longer: link lost
     command: str = "rc_override"
     reattach: bool = True              # a lost neighbour: fly to its neighbours at the slot (else frozen fallback)
+    leader_from_file: bool = True      # a silent virtual leader (heard once): fly its path from the fleet file
     wait_for_neighbours_s: float = 30.0   # before arming: wait this long (fleet time) for every own neighbour
 
 

@@ -112,7 +112,8 @@ BOAT_ZENOH = _obj({"listen": _endpoints, "connect": _endpoints, "tls": TLS, "aut
 # ---- the daemon's policy (usvctl.config.deploy) ---------------------------------------------------------
 DAEMON = _obj({"rate_hz": _range(1, 50), "take_manual": _bool, "arm": _bool, "disarm_on_exit": _bool,
                "neighbour_timeout_s": _pos, "command": {"enum": ["rc_override", "manual_control"]},
-               "heartbeat_timeout_s": _pos, "reattach": _bool, "wait_for_neighbours_s": _nonneg})
+               "heartbeat_timeout_s": _pos, "reattach": _bool, "leader_from_file": _bool,
+               "wait_for_neighbours_s": _nonneg})
 
 # ---- the water and the sensors (usvctl.core.environment), the same in sim, check and the SITL ----------
 ENVIRONMENT = _obj({

@@ -21,6 +21,13 @@ Failsafes (``Failsafe``, the ``failsafe`` field of a boat's status):
 - back to ``none`` as soon as every neighbour is usable again (a stale one is used, extrapolated, until
   the timeout).
 
+A virtual leader is a path of the fleet file at fleet time (``virtual_vehicle``, what ``usvctl leader``
+publishes), so a follower can fly it without its publisher: with ``leaders_from_file=True`` (the daemons'
+default, ``daemon: {leader_from_file: ...}``) a virtual neighbour the boat has heard once and whose state is
+not fresh is replaced by the file's own, computed at ``now``: mode ``leader_from_file``, and back to
+``none`` on its first fresh state (the same path at the same time: nothing to blend). A boat that never heard
+its leader (a start before it, or a restart while it is down) flies the failsafes above instead.
+
 Re-attachment (``reattach=True``, the daemons' default, ``daemon: {reattach: ...}``) replaces
 ``fallback_lpsi``: a boat whose neighbour is unusable flies to the lost boat's own neighbours instead (or the
 boat's ``reattach:`` list), with desired values from the places the shape gives the boats
@@ -66,6 +73,7 @@ STOPPED_SPEED = 0.2          # m/s: in hold_heading below this, neutral
 DEFAULT_NEIGHBOUR_TIMEOUT_S = 1.0
 NONE, FALLBACK_LPSI, HOLD_HEADING, NEUTRAL = "none", "fallback_lpsi", "hold_heading", "neutral"
 REATTACHED, REJOINING, RECOVERING_SIDE = "reattached", "rejoining", "recovering_side"
+LEADER_FROM_FILE = "leader_from_file"
 MIRROR_BAND = 0.5            # the mirror side's hysteresis, a share of the slot's distance from its neighbours' line
 
 
@@ -239,7 +247,7 @@ class BoatController:
 
     def __init__(self, boat, formation: Formation, start: float = 0.0,
                  neighbour_timeout_s: float = DEFAULT_NEIGHBOUR_TIMEOUT_S, safety: SafetyFilter | None = None,
-                 reattach: bool = False):
+                 reattach: bool = False, leaders_from_file: bool = False):
         self.boat = boat
         self._config = boat      # the file's boat; ``boat`` is it in the role flown now (``_take_role``)
         self._tree = None        # the formation of the roles flown now (``Formation.tree``)
@@ -257,6 +265,11 @@ class BoatController:
         self._mirrored = False    # an l-l boat recovering from the mirror side (module docstring)
         self._slot_side: dict[str, float] = {}   # per shape: the slot's distance from its neighbours' line
         self.epoch = 0
+        # the virtual leaders it may fly from the file (module docstring), and those it has heard once
+        self._file_leaders = {} if self.virtual or not leaders_from_file else \
+            {m: formation.trajectories[m] for m, mem in formation.members.items()
+             if mem.law == "virtual" and m in formation.trajectories}
+        self._heard_leaders: set[int] = set()
 
     # ---- one tick ------------------------------------------------------------------------------------
     def step(self, now: float, own: Measurement | Estimate | None, views: Mapping,
@@ -329,7 +342,37 @@ class BoatController:
             q = b.trajectory.at(t)
             res = laws.track_point(own, b.vessel, b.d, (q.x, q.y), (q.vx, q.vy), (q.ax, q.ay), b.lam, drift)
             return res, (q.x, q.y)
-        usable = fs.usable(now, views)
+        views, computed = self._with_leaders_from_file(t, views) if self._file_leaders else (views, ())
+        out = self._law_on(t, own, fs.usable(now, views), views, drift)
+        if computed and fs.mode == NONE:   # (a re-attachment or a fallback for another neighbour says more)
+            fs.mode = LEADER_FROM_FILE
+            fs.reason = (f"virtual leader {', '.join(map(str, computed))} not heard: flying "
+                         f"{'it' if len(computed) == 1 else 'them'} from the fleet file")
+        return out
+
+    def _with_leaders_from_file(self, t: float, views: Mapping) -> tuple[Mapping, tuple[int, ...]]:
+        """``views`` with each virtual neighbour heard once and not fresh now replaced by the fleet file's path
+        at schedule time t (module docstring), and which ones were; the usual tick returns ``views`` itself."""
+        computed = []
+        for j in self.failsafe.neighbours:
+            path = self._file_leaders.get(j)
+            if path is None:
+                continue
+            status = views.get(j, (None, LOST))[1]
+            if status == FRESH:
+                self._heard_leaders.add(j)
+            elif j in self._heard_leaders:
+                computed.append(j)
+        if not computed:
+            return views, ()
+        views = dict(views)
+        for j in computed:
+            views[j] = (virtual_vehicle(self._file_leaders[j], t)[1], FRESH)
+        return views, tuple(computed)
+
+    def _law_on(self, t: float, own: Own, usable: dict, views: Mapping, drift: Drift) -> tuple[LawResult, tuple]:
+        """The law on the neighbours that are usable, or the failsafe's when some are not (module docstring)."""
+        b, fs = self.boat, self.failsafe
         if self.reattach and (self._flown_own or len(usable) == len(b.neighbours)):
             return self._attached(t, own, usable, views, drift)
         # (a start before every own neighbour is heard: the daemons start one by one, and a stand-in's slot

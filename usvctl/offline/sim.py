@@ -134,7 +134,8 @@ class _Fleet:
         self.order = [index[i] for i in sc.formation.order]
         self._order_tree = sc.formation   # the roles whose order ``order`` is (``assign: auto`` changes them)
         policy = daemon_policy(sc)
-        self.timeout, self.reattach = policy.neighbour_timeout_s, policy.reattach
+        self.timeout, self.reattach, self.leader_from_file = (policy.neighbour_timeout_s, policy.reattach,
+                                                              policy.leader_from_file)
         self.ctrls = [self._controller(b) for b in sc.boats]
         self.real = [k for k, b in enumerate(sc.boats) if b.law != "virtual"]
         self.hulls = {sc.boats[k].id for k in self.real}
@@ -183,7 +184,8 @@ class _Fleet:
         return now, owns, received
 
     def _controller(self, b) -> BoatController:
-        return BoatController(b, self.sc.formation, 0.0, self.timeout, safety_filter(self.sc, b.id), self.reattach)
+        return BoatController(b, self.sc.formation, 0.0, self.timeout, safety_filter(self.sc, b.id), self.reattach,
+                              self.leader_from_file)
 
     def _others(self, me: int, t: float) -> dict:
         """Every other hull as this boat hears it: {id: (newest state, age)} from the bus (a quiet or dead

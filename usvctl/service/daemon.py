@@ -115,7 +115,8 @@ class BoatDaemon:
         self.bus_cfg = deploy.bus_config(scenario, boat_id)
         self.origin = scenario.origin
         self.controller = BoatController(self.boat, scenario.formation, self.start, self.policy.neighbour_timeout_s,
-                                         deploy.safety_filter(scenario, boat_id), self.policy.reattach)
+                                         deploy.safety_filter(scenario, boat_id), self.policy.reattach,
+                                         self.policy.leader_from_file)
         # every member is heard (the safety layer keeps clear of every hull; a re-attaching boat may fly to any)
         self.members = tuple(b.id for b in scenario.boats if b.id != boat_id)
         self.hulls = tuple(b.id for b in scenario.boats if b.id != boat_id and b.law != "virtual")
