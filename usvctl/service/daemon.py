@@ -61,12 +61,6 @@ from usvctl.core.neighbours import FRESH, LOST
 from usvctl.core.state_codec import NeighbourState
 from usvctl.service.signals import stop_on_signals
 
-# scipy (core.assignment's solver, imported there only when an assignment is solved) is loaded before the boat
-# flies: a live `assign: auto` command must not stall a flying daemon for the second its import takes (measured
-# in CI: every daemon of seed-6 importing it at the command's instant at x3 lost its neighbours and boat 5 turned
-# over). It costs each daemon about 40 MB of RSS.
-import scipy.optimize  # noqa: E402,F401
-
 log = logging.getLogger("usvctl.run")
 OPEN_RETRY_LOG_EVERY = 30      # a link that cannot be opened is logged at the first attempt, then every 30th
 REFUSED_RETRY_S = 5.0          # a refused autopilot's parameters are read again this often (wall time)
@@ -100,6 +94,16 @@ class TickClock:
             return False
         self.allowed = max(self.allowed + self.period, now + (1.0 - self.EARLY) * self.period)
         return True
+
+
+def _load_the_solver() -> None:
+    """Import scipy (core.assignment's solver, imported there only when an assignment is solved) beside the
+    start, not in the control loop: a live `assign: auto` command must not stall a flying daemon for the second
+    its import takes (measured in CI: every daemon of seed-6 importing it at the command's instant at x3 lost its
+    neighbours and boat 5 turned over), and a restarted daemon must not wait for it before it flies its boat
+    again (it was a second of the 2.5 s `usvctl run` took to import here, and the boat coasts meanwhile). It
+    costs each daemon about 40 MB of RSS."""
+    import scipy.optimize  # noqa: F401
 
 
 class BoatDaemon:
@@ -156,6 +160,7 @@ class BoatDaemon:
             self.bus = bus
             bus.serve_formation(self.controller.formation_doc)
             threading.Thread(target=self._ask_the_fleet, name=f"catch-up-{self.boat.id}", daemon=True).start()
+            threading.Thread(target=_load_the_solver, name="scipy", daemon=True).start()
             try:
                 while not self.stop.is_set():
                     self._session()
