@@ -9,14 +9,12 @@ ALL reaches boat 3's subscription through the router; with another member's pass
 from __future__ import annotations
 
 import asyncio
-import json
 import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import aiohttp
 import pytest
 import yaml
 
@@ -29,6 +27,7 @@ from usvctl.core.state_codec import NeighbourState
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "links"))
 from bus_helpers import free_port, make_credentials, wait_for, wait_routed  # noqa: E402
+from view_feed import feed_until  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 FLEET = "view3"
@@ -54,25 +53,6 @@ def member(creds: Path, port: int, boat: int | None) -> BusConfig:
                                    "auth": {"credentials_dir": str(creds)}}, "test", fleet=FLEET, member=boat)
 
 
-async def _feed_until(url: str, boat: int, x: float, hold: bool) -> dict:
-    """Snapshots of the view until ``boat`` is fresh at ``x``; then HOLD ALL if asked, and its result."""
-    async with aiohttp.ClientSession() as s, s.ws_connect(url.rstrip("/") + "/ws") as ws:
-        async for msg in ws:
-            doc = json.loads(msg.data)
-            if doc.get("type") != "snapshot":
-                continue
-            seen = {b["id"]: b for b in doc["boats"]}
-            if seen[boat]["seen"] == "fresh" and seen[boat]["x"] == x:
-                if not hold:
-                    return seen[boat]
-                await ws.send_str(json.dumps({"type": "hold_all"}))
-                async for reply in ws:
-                    r = json.loads(reply.data)
-                    if r.get("type") == "result":
-                        return r
-    raise AssertionError("the feed closed")
-
-
 def test_the_view_joins_a_bus_with_identities_and_holds_through_the_router(tmp_path, creds, view_process):
     port = free_port()
     router = open_router(BusConfig.from_mapping({"mode": "router", "listen": [f"tcp/127.0.0.1:{port}"],
@@ -84,7 +64,7 @@ def test_the_view_joins_a_bus_with_identities_and_holds_through_the_router(tmp_p
             wait_routed(b3.session, state_key(FLEET, 3), "boat 3 -> the router -> the view")
 
             async def publish_and_watch(hold: bool):
-                task = asyncio.create_task(_feed_until(view.url, 3, 12.5, hold))
+                task = asyncio.create_task(feed_until(view.url, 3, 12.5, hold))
                 seq = 0
                 while not task.done():     # boat 3's state on the fleet's clock (Unix time), 10 times a second
                     seq += 1
