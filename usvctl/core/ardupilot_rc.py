@@ -13,7 +13,9 @@ thruster gets exactly the command the mixer asked for (``OutputShaper``). The ch
 ``usvctl.core.ardupilot_motors`` (shared with the SITL). With |left|, |right| <= 1, ArduPilot's own mix
 saturation never acts on what we send (beyond the rounding). What the daemon cannot drive, or does not
 model (a slew rate that would filter its commands, a throttle limit below full thrust, a servo function
-it does not command), is listed by ``AutopilotSettings.problems``: the daemon then refuses to arm.
+it does not command), is listed by ``AutopilotSettings.problems``: the daemon then refuses to arm. A slew
+rate it can drive still limits large steps (a start, a brake): ``ThrottleSlew`` follows it, so that the
+estimator is told what the ESCs really get (``OutputShaper.acting``).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ THROTTLE_HIGH = 100
 SHAPING_LIMIT = 0.02   # the carried rounding residual never exceeds 2 % of full command (more if the settings'
 #                        rounding can miss by more: AutopilotSettings.rounding_bound)
 SLEW_STEPS_PER_TICK = 2  # MOT_SLEWRATE must pass at least this many throttle percent per control tick (problems)
+AP_LOOP_S = 0.02         # ArduPilot Rover's main loop (SCHED_LOOP_RATE 50 Hz), where the motors' slew acts
 
 SETTING_NAMES = ("FRAME_CLASS", "RC1_MIN", "RC1_MAX", "RC1_TRIM", "RC1_DZ", "RC3_MIN", "RC3_MAX", "RC3_TRIM", "RC3_DZ",
                  "SERVO1_FUNCTION", "SERVO1_MIN", "SERVO1_MAX", "SERVO1_TRIM",
@@ -323,15 +326,27 @@ def skid_override(left: float, right: float, settings: AutopilotSettings = SKID_
     return s.steering.pwm_for(steering, STEERING_HIGH), s.throttle.pwm_for(throttle, THROTTLE_HIGH)
 
 
+def controls_of(ch1: int, ch3: int, settings: AutopilotSettings) -> tuple[float, float]:
+    """(steering, throttle) ArduPilot makes of an override (ch1, ch3): its integer controls, the throttle
+    limited to +-MOT_THR_MAX (before the slew, ``ThrottleSlew``)."""
+    s = settings
+    return (float(s.steering.control_of(ch1, STEERING_HIGH)),
+            float(max(-s.throttle_max, min(s.throttle_max, s.throttle.control_of(ch3, THROTTLE_HIGH)))))
+
+
+def skid_escs(steering: float, throttle: float, s: AutopilotSettings) -> tuple[float, float]:
+    """(left, right) ESC commands of a skid frame from ArduPilot's (steering, throttle): mix, MOT_THR_MIN /
+    MOT_THST_EXPO, the servo's whole microseconds."""
+    left, right = skid_mix(steering, throttle, str_thr_mix=s.str_thr_mix, thrust_asymmetry=s.thrust_asymmetry)
+    return (s.servo1.command_of(s.scaled(100.0 * left) * 10.0, 1000.0),
+            s.servo3.command_of(s.scaled(100.0 * right) * 10.0, 1000.0))
+
+
 def skid_outputs(ch1: int, ch3: int, settings: AutopilotSettings = SKID_DEFAULTS, *,
                  thrust_asymmetry: float | None = None) -> tuple[float, float]:
     """What ArduPilot's ESCs get from an override (ch1, ch3): (left, right) commands after every rounding."""
     s = settings if thrust_asymmetry is None else replace(settings, thrust_asymmetry=thrust_asymmetry)
-    throttle = max(-s.throttle_max, min(s.throttle_max, s.throttle.control_of(ch3, THROTTLE_HIGH)))
-    left, right = skid_mix(s.steering.control_of(ch1, STEERING_HIGH), throttle, str_thr_mix=s.str_thr_mix,
-                           thrust_asymmetry=s.thrust_asymmetry)
-    return (s.servo1.command_of(s.scaled(100.0 * left) * 10.0, 1000.0),
-            s.servo3.command_of(s.scaled(100.0 * right) * 10.0, 1000.0))
+    return skid_escs(*controls_of(ch1, ch3, s), s)
 
 
 def rudder_override(throttle: float, rudder: float, settings: AutopilotSettings = RUDDER_DEFAULTS) -> tuple[int, int]:
@@ -340,16 +355,56 @@ def rudder_override(throttle: float, rudder: float, settings: AutopilotSettings 
     return settings.steering.pwm_for(steering, STEERING_HIGH), settings.throttle.pwm_for(thr, THROTTLE_HIGH)
 
 
-def rudder_outputs(ch1: int, ch3: int, settings: AutopilotSettings = RUDDER_DEFAULTS) -> tuple[float, float]:
-    """(throttle, rudder) commands the propeller and rudder get from an override, after every rounding."""
-    s = settings
-    steering = float(s.steering.control_of(ch1, STEERING_HIGH))
-    throttle = float(max(-s.throttle_max, min(s.throttle_max, s.throttle.control_of(ch3, THROTTLE_HIGH))))
+def rudder_escs(steering: float, throttle: float, s: AutopilotSettings) -> tuple[float, float]:
+    """(throttle, rudder) commands of the propeller and the rudder from ArduPilot's (steering, throttle)."""
     if throttle < 0.0:
         steering = -steering
     thr = s.servo3.command_of(s.scaled(throttle), 100.0)
     rud = s.servo1.command_of(steering, STEERING_HIGH)
     return thr, -rud
+
+
+def rudder_outputs(ch1: int, ch3: int, settings: AutopilotSettings = RUDDER_DEFAULTS) -> tuple[float, float]:
+    """(throttle, rudder) commands the propeller and rudder get from an override, after every rounding."""
+    return rudder_escs(*controls_of(ch1, ch3, settings), settings)
+
+
+class ThrottleSlew:
+    """ArduPilot Rover's throttle slew (``AP_MotorsUGV::slew_limit_throttle``, MOT_SLEWRATE %/s of the throttle's
+    range, 0 = none; ``sitl.autopilot``): at each loop of the autopilot (AP_LOOP_S) the throttle moves towards the
+    one asked by at most rate x AP_LOOP_S, from 0 at arming; steering is not slewed. The laws do not model it (a
+    large step, a start or a brake, is slew limited as a saturation would limit it), but the estimator must be
+    told what the ESCs really get: told the step at once, it reads the slower response as water, a current and
+    a force (0.12 m/s of current from one hard brake in still water, 0.0004 m/s told the slew:
+    ``tests/test_throttle_slew.py``)."""
+
+    def __init__(self, rate_pct_s: float):
+        self.rate = float(rate_pct_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Disarmed, or neutral sent: the throttle at 0, nothing asked."""
+        self.throttle, self.wanted, self.t = 0.0, 0.0, math.nan
+
+    def mean_over(self, t: float, wanted: float, period: float) -> float:
+        """The mean throttle [%] over the autopilot loops of [t, t + period) once ``wanted`` is asked at t (fleet
+        time; the throttle the previous one left is carried to t first, at the rate)."""
+        if self.rate <= 0.0:
+            self.throttle, self.wanted, self.t = wanted, wanted, t
+            return wanted
+        if math.isfinite(self.t) and t > self.t:
+            self.throttle = _toward(self.throttle, self.wanted, self.rate * (t - self.t))
+        self.t, self.wanted = t, wanted
+        step, th, total = self.rate * AP_LOOP_S, self.throttle, 0.0
+        loops = max(1, round(period / AP_LOOP_S))
+        for _ in range(loops):
+            th = _toward(th, wanted, step)
+            total += th
+        return total / loops
+
+
+def _toward(x: float, target: float, most: float) -> float:
+    return max(x - most, min(x + most, target))
 
 
 class OutputShaper:
@@ -394,6 +449,8 @@ class OutputShaper:
         self.output = (0.0, 0.0)     # what the ESCs get from the last override, after every rounding
         self._miss = (0.0, 0.0)      # target - got of the last override (coarse: in thrust space)
         self._carried = (0.0, 0.0)   # the residual the last override's target carried
+        self.slew = ThrottleSlew(self.settings.slew_rate)   # the autopilot's throttle, from 0 at arming
+        self._sent = None            # (ch1, ch3) of the last override
 
     def override(self, c0: float, c1: float, held: float | None = None) -> tuple[int, int]:
         """(ch1, ch3) for commands (left, right) of a skid frame or (throttle, rudder) of a rudder frame;
@@ -429,9 +486,25 @@ class OutputShaper:
         s = self.settings
         if self.frame == "skid":
             ch1, ch3 = skid_override(t0, t1, s)
+            self._sent = (ch1, ch3)
             return ch1, ch3, skid_outputs(ch1, ch3, s)
         ch1, ch3 = rudder_override(t0, t1, s)
+        self._sent = (ch1, ch3)
         return ch1, ch3, rudder_outputs(ch1, ch3, s)
+
+    def acting(self, t: float, period: float) -> tuple[float, float]:
+        """What the ESCs get on average over the control period from fleet time t, when the last override
+        went out at t: ``output`` with the throttle through the autopilot's slew (``ThrottleSlew``). That is what
+        the estimator is told acts on the water; equal to ``output`` once the throttle has reached what was
+        asked."""
+        if self._sent is None:
+            return self.output
+        steering, throttle = controls_of(*self._sent, self.settings)
+        mean = self.slew.mean_over(t, throttle, period)
+        if mean == throttle:
+            return self.output
+        escs = skid_escs if self.frame == "skid" else rudder_escs
+        return escs(steering, mean, self.settings)
 
     def reset(self) -> None:
         self.residual = self._miss = self._carried = (0.0, 0.0)

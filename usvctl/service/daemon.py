@@ -496,8 +496,8 @@ class BoatDaemon:
         held = (now - self._sent_at) / self.period if math.isfinite(self._sent_at) else None
         self._sent_at = now     # the override goes out now and is in force until the next tick's
         self._send(*out.commands, held=held)
-        if est is not None:   # what the ESCs really get, after ArduPilot's roundings
-            est.sent(now, np.array([self.shaper.output]))
+        if est is not None:   # what the ESCs really get, after ArduPilot's roundings and its throttle slew
+            est.sent(now, np.array([self.shaper.acting(now, self.period)]))
         p = out.published
         try:
             self.bus.publish_state(NeighbourState(self.boat.id, self.controller.epoch, 0, at, p.x, p.y, p.theta,
