@@ -8,11 +8,9 @@ ALL reaches boat 3's subscription through the router; with another member's pass
 
 from __future__ import annotations
 
-import asyncio
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -23,11 +21,10 @@ from usvctl.config.bus import BusConfig
 from usvctl.config.bus_acl import fleet_acl
 from usvctl.config.bus_credentials import user_name, write_secret
 from usvctl.core.bus_messages import state_key
-from usvctl.core.state_codec import NeighbourState
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "links"))
-from bus_helpers import free_port, make_credentials, wait_for, wait_routed  # noqa: E402
-from view_feed import feed_until  # noqa: E402
+from bus_helpers import free_port, make_credentials, wait_routed  # noqa: E402
+from view_feed import show_then_hold  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 FLEET = "view3"
@@ -62,25 +59,7 @@ def test_the_view_joins_a_bus_with_identities_and_holds_through_the_router(tmp_p
         with Bus(member(creds, port, 3), 3, []) as b3:
             view = view_process("--fleet", str(fleet_file(tmp_path, creds, port)))
             wait_routed(b3.session, state_key(FLEET, 3), "boat 3 -> the router -> the view")
-
-            async def publish_and_watch(hold: bool):
-                task = asyncio.create_task(feed_until(view.url, 3, 12.5, hold))
-                seq = 0
-                while not task.done():     # boat 3's state on the fleet's clock (Unix time), 10 times a second
-                    seq += 1
-                    b3.publish_state(NeighbourState(boat=3, epoch=1, seq=seq, stamp=time.time(), x=12.5, y=-3.0,
-                                                    theta=0.3, vx=1.0, vy=0.0, omega=0.0, ax=0.0, ay=0.0, alpha=0.0,
-                                                    accel_valid=True))
-                    await asyncio.sleep(0.1)
-                return task.result()
-
-            shown = asyncio.run(publish_and_watch(hold=False))
-            assert (shown["x"], shown["y"]) == (12.5, -3.0)
-            assert shown["theta"] == pytest.approx(0.3, rel=2 ** -23)    # the state codec's heading is a float32
-            result = asyncio.run(publish_and_watch(hold=True))
-            assert result["ok"], result
-            got = wait_for(b3.take_hold_commands, "the view's HOLD ALL at boat 3 through the router")
-            assert got[0]["id"] == result["sent"]["id"]
+            show_then_hold(view.url, b3, 12.5, -3.0, 0.3, "through the router")
     finally:
         router.close()
 

@@ -9,12 +9,10 @@ refuses its handshake and the view says so and exits instead of serving a page o
 
 from __future__ import annotations
 
-import asyncio
 import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -23,13 +21,12 @@ import yaml
 from usvctl.adapters.zenoh_bus import Bus, open_router
 from usvctl.config.bus import BusConfig
 from usvctl.core.bus_messages import state_key
-from usvctl.core.state_codec import NeighbourState
 
 HERE = Path(__file__).resolve().parent
 FLEET = "view3"      # fleet-3.yaml's
 sys.path.insert(0, str(HERE.parent / "links"))
-from bus_helpers import _make_node, free_port, make_pki, wait_for, wait_routed  # noqa: E402
-from view_feed import feed_until  # noqa: E402
+from bus_helpers import _make_node, free_port, make_pki, wait_routed  # noqa: E402
+from view_feed import show_then_hold  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -72,25 +69,7 @@ def test_the_view_joins_a_tls_bus_and_holds_through_the_router(tmp_path, pki, vi
             assert [str(link.dst).split("/")[0] for link in b3.session.info.links()] == ["tls"]
             view = view_process("--fleet", str(_fleet_file(tmp_path, pki, port, "ground")))
             wait_routed(b3.session, state_key(FLEET, 3), "boat 3 -> the router -> the view, over TLS")
-
-            async def publish_and_watch(hold: bool):
-                task = asyncio.create_task(feed_until(view.url, 3, 7.25, hold))
-                seq = 0
-                while not task.done():     # boat 3's state on the fleet's clock (Unix time), 10 times a second
-                    seq += 1
-                    b3.publish_state(NeighbourState(boat=3, epoch=1, seq=seq, stamp=time.time(), x=7.25, y=4.5,
-                                                    theta=-0.4, vx=1.0, vy=0.0, omega=0.0, ax=0.0, ay=0.0,
-                                                    alpha=0.0, accel_valid=True))
-                    await asyncio.sleep(0.1)
-                return task.result()
-
-            shown = asyncio.run(publish_and_watch(hold=False))
-            assert (shown["x"], shown["y"]) == (7.25, 4.5)
-            assert shown["theta"] == pytest.approx(-0.4, rel=2 ** -23)   # the state codec's heading is a float32
-            result = asyncio.run(publish_and_watch(hold=True))
-            assert result["ok"], result
-            got = wait_for(b3.take_hold_commands, "the view's HOLD ALL at boat 3 through the TLS router")
-            assert got[0]["id"] == result["sent"]["id"]
+            show_then_hold(view.url, b3, 7.25, 4.5, -0.4, "through the TLS router")
     finally:
         router.close()
 
