@@ -130,8 +130,7 @@ class Autopilot:
         throttle = max(-self._thr_max, min(self._thr_max, throttle)) if self.armed else 0.0
         wanted = throttle
         if self._slew > 0:
-            step = self._slew * dt
-            throttle = max(self._throttle_prev - step, min(self._throttle_prev + step, throttle))
+            throttle = mu.slew_limit(self._throttle_prev, throttle, self._slew * dt)
         self._throttle_prev = throttle
         self._key = key if throttle == wanted else None
         self.steering, self.throttle = steering, throttle

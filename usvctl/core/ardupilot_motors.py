@@ -97,6 +97,12 @@ def skid_mix(steering: float, throttle: float, str_thr_mix: float = 0.5,
     return left, right
 
 
+def slew_limit(previous: float, wanted: float, most: float) -> float:
+    """``AP_MotorsUGV::slew_limit_throttle``: the throttle moved from ``previous`` towards ``wanted`` by at most
+    ``most`` (MOT_SLEWRATE x the loop's dt, in percent)."""
+    return max(previous - most, min(previous + most, wanted))
+
+
 def scaled_throttle(throttle: float, throttle_min: float = 0.0, expo: float = 0.0) -> float:
     """``get_scaled_throttle``: throttle in [-100, 100] through MOT_THR_MIN and MOT_THST_EXPO."""
     if throttle == 0.0:

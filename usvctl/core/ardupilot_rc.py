@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 
 from usvctl.core import ardupilot_params as ap
 from usvctl.core.ardupilot_motors import (SERVO_MAX, esc_command, pwm_from_angle, pwm_to_control, scaled_throttle,
-                                          skid_mix)
+                                          skid_mix, slew_limit)
 
 STEERING_HIGH = SERVO_MAX
 THROTTLE_HIGH = 100
@@ -393,18 +393,14 @@ class ThrottleSlew:
             self.throttle, self.wanted, self.t = wanted, wanted, t
             return wanted
         if math.isfinite(self.t) and t > self.t:
-            self.throttle = _toward(self.throttle, self.wanted, self.rate * (t - self.t))
+            self.throttle = slew_limit(self.throttle, self.wanted, self.rate * (t - self.t))
         self.t, self.wanted = t, wanted
         step, th, total = self.rate * AP_LOOP_S, self.throttle, 0.0
         loops = max(1, round(period / AP_LOOP_S))
         for _ in range(loops):
-            th = _toward(th, wanted, step)
+            th = slew_limit(th, wanted, step)
             total += th
         return total / loops
-
-
-def _toward(x: float, target: float, most: float) -> float:
-    return max(x - most, min(x + most, target))
 
 
 class OutputShaper:
