@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "(repeatable): gps-glitch:BOAT@T+D:E,N reports the position E, N metres off; "
                           "clock-step:BOAT@T+D:S reports GPS time S seconds off (sitl/injections.py)")
     rec = p.add_argument_group("recording")
-    rec.add_argument("--tlog", metavar="DIR", help="write DIR/vessel<sysid>.tlog per boat")
+    rec.add_argument("--tlog", metavar="DIR", help="write DIR/vessel<sysid>.tlog per boat: the frames it sent and those it took")
     rec.add_argument("--trace", metavar="CSV", help="write the truth trace (usvctl sim format)")
     rec.add_argument("--contacts", metavar="CSV", help="write the hull contacts (start_s, boat_a, boat_b, "
                      "min_distance_m, min_at_s, end_s) here; default with --trace: <trace>.contacts.csv")
