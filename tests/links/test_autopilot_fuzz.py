@@ -56,7 +56,7 @@ TARGET, COMP = 1, 1      # the autopilot
 SENTINEL = (250, 250)    # sysid / compid of the frame after each flush (another system: counted foreign)
 FLUSH = bytes(300)
 BOAT = m.MAV_TYPE_SURFACE_BOAT
-TELEMETRY_KINDS = ("HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME", "COMMAND_ACK")
+TELEMETRY_KINDS = ("HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME", "COMMAND_ACK", "RC_CHANNELS")
 E = m.MAVLink(None, srcSystem=TARGET, srcComponent=COMP)   # only builds message objects
 
 
@@ -110,6 +110,9 @@ class Autopilot:
             return E.system_time_encode(1_767_225_600_000_000 + self.t_ms * 1000 + r.randint(0, 999), self.t_ms)
         if kind == "COMMAND_ACK":
             return E.command_ack_encode(r.choice([400, 176, 511]), r.randrange(5), 0, 0, 255, 191)
+        if kind == "RC_CHANNELS":
+            chans = [r.choice([0, 1500, r.randint(1000, 2000), 65535]) for _ in range(18)]
+            return E.rc_channels_encode(self.t_ms, 16, *chans, 255)
         raise AssertionError(kind)
 
     def out_of_range(self):
@@ -274,6 +277,8 @@ def model(tm: Telemetry, acks: dict, msg) -> int:
         tm.unix_at_boot_s = tm.unix_s - msg.time_boot_ms * 1e-3
     elif kind == "COMMAND_ACK":
         acks[msg.command] = msg.result
+    elif kind == "RC_CHANNELS" and msg.get_srcComponent() == COMP:
+        tm.rc_reports.append((msg.time_boot_ms * 1e-3, msg.chan1_raw, msg.chan3_raw))
     return 0
 
 

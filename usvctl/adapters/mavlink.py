@@ -38,6 +38,7 @@ import math
 import os
 import socket
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -51,6 +52,8 @@ from usvctl.core.frames import core_from_nav, local_from_geodetic  # noqa: E402
 MAV = mavutil.mavlink
 ROVER_MODES = {name: number for number, name in mavutil.mode_mapping_rover.items()}   # ArduPilot Rover's
 STREAMS = (MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAV.MAVLINK_MSG_ID_ATTITUDE)  # at the control rate
+RC_STREAM_HZ = 50.0     # RC_CHANNELS at Rover's loop rate (ArduPilot's stream cap): when each override really acted
+RC_REPORTS_KEPT = 64    # RC_CHANNELS kept between two control ticks (a second of them)
 CLOCK_STREAM_HZ = 1.0   # SYSTEM_TIME only maps boot time to Unix time: once a second is plenty
 RECV_CHUNK = 65536     # bytes per socket read in poll()
 LINK_TIMEOUT_S = 2.0   # no heartbeat for this long (autopilot time or wall time): the link is lost
@@ -84,6 +87,9 @@ class Telemetry:
     unix_at_boot_s: float = math.nan # SYSTEM_TIME's boot time, to map boot time to fleet (Unix) time
     custom_mode: int = -1
     armed: bool = False
+    # RC_CHANNELS not yet taken by the daemon: (autopilot time, channel 1, channel 3) in force over the loop that
+    # ended then (the override's pulses while one is active: ``core.override_timing``), oldest first
+    rc_reports: deque = field(default_factory=lambda: deque(maxlen=RC_REPORTS_KEPT))
 
     def complete(self) -> bool:
         return all(math.isfinite(v) for v in (self.lat, self.lon, self.vn, self.ve, self.yaw, self.yawspeed))
@@ -283,6 +289,9 @@ class AutopilotLink:
             if msg.time_unix_usec:
                 tm.unix_s = msg.time_unix_usec * 1e-6
                 tm.unix_at_boot_s = tm.unix_s - msg.time_boot_ms * 1e-3
+        elif kind == "RC_CHANNELS":
+            if msg.get_srcComponent() == self.target_component:
+                tm.rc_reports.append((msg.time_boot_ms * 1e-3, msg.chan1_raw, msg.chan3_raw))
         elif kind == "COMMAND_ACK":
             self.acks[msg.command] = msg.result
         elif kind == "PARAM_VALUE":
@@ -335,12 +344,14 @@ class AutopilotLink:
                                      MAV.MAV_STATE_ACTIVE)
 
     def request_streams(self, rate_hz: float) -> None:
-        """MAV_CMD_SET_MESSAGE_INTERVAL: position and attitude at the control rate, SYSTEM_TIME at 1 Hz.
+        """MAV_CMD_SET_MESSAGE_INTERVAL: position and attitude at the control rate, RC_CHANNELS at the autopilot's
+        loop rate (RC_STREAM_HZ), SYSTEM_TIME at 1 Hz.
 
         (Every message parsed costs the daemon CPU: pymavlink decodes in Python.)"""
         interval_us = int(round(1e6 / rate_hz))
         for msg_id in STREAMS:
             self._command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+        self._command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_RC_CHANNELS, int(round(1e6 / RC_STREAM_HZ)))
         self._command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_SYSTEM_TIME,
                       int(round(1e6 / min(rate_hz, CLOCK_STREAM_HZ))))
 

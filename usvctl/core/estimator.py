@@ -81,7 +81,8 @@ class FleetEstimator:
 
     Time is the telemetry's (a measurement's stamp is the time it describes). A command sent at stamp s
     reaches the water ``latency_s`` later, at s + latency (the controller only learns at s + latency
-    what happened at s), so it acts on what will be measured from stamp s + latency on."""
+    what happened at s), so it acts on what will be measured from stamp s + latency on; one the autopilot
+    says arrived later still is moved there with ``late`` (``core.override_timing``)."""
 
     def __init__(self, vessels, mixers, lag_s, position_m: float = 0.3, heading_deg: float = 1.0,
                  velocity_mps: float = 0.1, yaw_rate_dps: float = 1.0, latency_s: float = 0.0):
@@ -91,6 +92,7 @@ class FleetEstimator:
         self._mean_only = False                     # a forecast carries the mean, not the covariance
         self._since: list[float] = []               # when each command sent starts to act (ascending)
         self._commands: list[np.ndarray] = []       # the commands (N, 2)
+        self._trimmed = False                       # older commands were dropped from the timeline
         self.model = Plant(vessels, mixers, np.zeros((n, 6)), Water())
         self.model.tau[:] = lag_s
         self.model.current = np.zeros((n, 2))
@@ -371,10 +373,27 @@ class FleetEstimator:
         """Commands (N, 2) sent at stamp: they act from stamp + latency_s."""
         self._since.append(stamp + self.latency_s)
         self._commands.append(np.array(commands, dtype=float))
-        # the filter and its forecasts only move forward from self.stamp: drop what stopped acting before it
-        keep = bisect.bisect_right(self._since, self.stamp + 1e-9) - 1 if math.isfinite(self.stamp) else 0
+        # the filter and its forecasts only move forward from self.stamp: drop what stopped acting before it, but
+        # the one before (``late`` may yet move the one acting at the stamp after it: its predecessor acts again)
+        keep = bisect.bisect_right(self._since, self.stamp + 1e-9) - 2 if math.isfinite(self.stamp) else 0
         if keep > 0:
             del self._since[:keep], self._commands[:keep]
+            self._trimmed = True
+
+    def late(self, since: float, by: float) -> int:
+        """The commands assumed to act from ``since`` on had not reached the water by ``by`` (the autopilot says
+        so: ``core.override_timing``): each one that was to act before ``by`` acts from ``by``, the one before it
+        until then (what the filter has already predicted through stays as it was). Returns how many moved."""
+        first = bisect.bisect_left(self._since, since - 1e-9)
+        if first == 0 and self._trimmed:   # the oldest kept stays: what acted before it is no longer known
+            first = 1
+        moved = 0
+        for i in range(first, len(self._since)):
+            if self._since[i] >= by:
+                break
+            self._since[i] = by
+            moved += 1
+        return moved
 
     def observe(self, stamp: float, z: np.ndarray, received: np.ndarray | None = None) -> None:
         """Predict to ``stamp`` with the commands that were acting, then correct with z (N, 6)."""

@@ -58,6 +58,7 @@ from usvctl.core.controller import BoatController, ControlOutput, Estimate
 from usvctl.core.estimator import GATE_RESET_S, FleetEstimator
 from usvctl.core.mixer import TwinThrusters
 from usvctl.core.neighbours import FRESH, LOST
+from usvctl.core.override_timing import OverrideTiming
 from usvctl.core.state_codec import NeighbourState
 from usvctl.service.signals import stop_on_signals
 
@@ -148,6 +149,8 @@ class BoatDaemon:
         self._open_failures = 0   # consecutive failures to open the autopilot link (for the log)
         self._next_beat = self._next_status = 0.0   # wall times of the next heartbeat and status off the control loop
         self._sent_at = math.nan  # fleet time of the tick whose override was sent last (how long it was in force)
+        self.timing = OverrideTiming()   # when the overrides really acted (RC_CHANNELS), for the estimator
+        self._rc_seen = -math.inf        # fleet time of the last RC_CHANNELS taken into account
         self.hold: dict | None = None   # HOLD ALL received: {"id", "origin", "since"}; latched until restart
         self._caught_up: queue.Queue = queue.Queue()   # the fleet's formation answers, from the catch-up thread
         self._hold_asked = -math.inf    # wall time the HOLD mode was last asked for
@@ -226,6 +229,7 @@ class BoatDaemon:
             self.link.arm(True)
         self.mode, self.link_lost, self.taken = "running", False, True
         self.estimator = self._new_estimator()     # a new link: the boat is estimated afresh
+        self.timing, self._rc_seen = OverrideTiming(), -math.inf
         self._fly()
 
     # ---- the autopilot's settings ---------------------------------------------------------------------
@@ -476,6 +480,8 @@ class BoatDaemon:
         est = self.estimator
         if est is not None:
             restarts, gated, reanchored = int(est.restarts[0]), int(est.gated[0]), int(est.reanchored[0])
+            if self.shaper.fine:
+                self._retime(est, now)
             est.observe(now, np.array([z]))
             if est.restarts[0] != restarts and (restarts == 0 or est.restarts[0] % 100 == 0):
                 log.warning("boat %d: the estimate diverged (telemetry that jumps: a faulty or spoofed autopilot "
@@ -495,9 +501,10 @@ class BoatDaemon:
         out = self.controller.step(at, own, self.bus.table.views(at), others)
         held = (now - self._sent_at) / self.period if math.isfinite(self._sent_at) else None
         self._sent_at = now     # the override goes out now and is in force until the next tick's
-        self._send(*out.commands, held=held)
+        ch1, ch3 = self._send(*out.commands, held=held)
         if est is not None:   # what the ESCs really get, after ArduPilot's roundings and its throttle slew
             est.sent(now, np.array([self.shaper.acting(now, self.period)]))
+            self.timing.sent(now + est.latency_s, ch1, ch3)
         p = out.published
         try:
             self.bus.publish_state(NeighbourState(self.boat.id, self.controller.epoch, 0, at, p.x, p.y, p.theta,
@@ -513,7 +520,32 @@ class BoatDaemon:
             log.warning("boat %d: safety %s", self.boat.id, self._safety_doc(out)["reason"] or "clear")
         self.last, self.ticks, self.tick_time = out, self.ticks + 1, at
 
-    def _send(self, c0: float, c1: float, neutral: bool = False, held: float | None = None) -> None:
+    def _retime(self, est: FleetEstimator, now: float) -> None:
+        """Overrides the autopilot's RC_CHANNELS shows had not acted yet (a late arrival on a starved host) act
+        from the report's stamp in the estimator (``core.override_timing``). Reports newer than the position
+        ``now`` wait for a later tick: nothing is moved past the telemetry the filter is about to take.
+
+        On a fine calibration only. On a coarse one (``OutputShaper.fine`` False) the shaper's dither is large
+        and timed by the tick stamps (``held``): a late override moves its time mean, a real force error that the
+        estimator, told the same timing, takes in as a disturbance and the laws cancel. Re-timed alone, the
+        estimator explains the motion by the late arrival instead, and that error is flown (the coarse boat of
+        tests/e2e/test_autopilot_settings_e2e.py beside two busy loops: 4 runs of 8 off by 0.2-0.5 m, none of 6
+        without). Re-timing there needs the shaper's residual corrected by the same arrivals."""
+        tm = self.link.tm
+        reports = tm.rc_reports
+        while reports:
+            t = reports[0][0] + tm.unix_at_boot_s
+            if t > now + 1e-9:
+                break
+            _, ch1, ch3 = reports.popleft()
+            if not t > self._rc_seen:   # an older report than one taken (a reordered frame), or no clock yet
+                continue
+            self._rc_seen = t
+            late = self.timing.reported(t, ch1, ch3)
+            if late is not None:
+                est.late(*late)
+
+    def _send(self, c0: float, c1: float, neutral: bool = False, held: float | None = None) -> tuple[int, int]:
         """Thruster commands to the autopilot: RC override ch1/ch3 (ArduPilot's chain inverted on the autopilot's
         settings, rounding shaped; ``held``: periods the previous override was in force) or the same pulses as
         MANUAL_CONTROL (ArduPilot maps its y, z in +-1000 linearly onto RCn_MIN..RCn_MAX, then the same dead zone
@@ -526,6 +558,7 @@ class BoatDaemon:
             self.link.send_manual_control_pwm(ch1, ch3, (st.radio_min, st.radio_max), (th.radio_min, th.radio_max))
         else:
             self.link.send_rc_override(ch1, ch3)
+        return ch1, ch3
 
     def _shutdown(self) -> None:
         """Neutral thrust, overrides released, disarm if asked; the bus closes with its context.
@@ -608,7 +641,8 @@ class BoatDaemon:
         if est is None or not est.started[0]:
             return None
         return {"current": [float(v) for v in est.x[0, 6:8]], "force": [float(v) for v in est.x[0, 8:10]],
-                "restarts": int(est.restarts[0]), "gated": int(est.gated[0]), "reanchored": int(est.reanchored[0])}
+                "restarts": int(est.restarts[0]), "gated": int(est.gated[0]), "reanchored": int(est.reanchored[0]),
+                "retimed": self.timing.retimed}
 
     def _log_line(self, now: float) -> str:
         out = self.last
