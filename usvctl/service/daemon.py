@@ -529,8 +529,8 @@ class BoatDaemon:
         and timed by the tick stamps (``held``): a late override moves its time mean, a real force error that the
         estimator, told the same timing, takes in as a disturbance and the laws cancel. Re-timed alone, the
         estimator explains the motion by the late arrival instead, and that error is flown (the coarse boat of
-        tests/e2e/test_autopilot_settings_e2e.py beside two busy loops: 4 runs of 8 off by 0.2-0.5 m, none of 6
-        without). Re-timing there needs the shaper's residual corrected by the same arrivals."""
+        tests/e2e/test_autopilot_settings_e2e.py beside two busy loops: 5 runs of 20 failed, 0.2-0.5 m off in 4;
+        none of 12 without). Re-timing there needs the shaper's residual corrected by the same arrivals."""
         tm = self.link.tm
         reports = tm.rc_reports
         while reports:
