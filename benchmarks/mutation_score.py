@@ -340,6 +340,13 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                      "combined rows have it as a vertex, and the bisection moves hi "
                                                      "only to slacks it found feasible"),
     "usvctl.core.safety.x__least_slack__mutmut_43": ("else corners[1]", "as mutant 41: the fallback is unreachable"),
+    # override_timing: the report's boundary and the search's range
+    "usvctl.core.override_timing.xǁOverrideTimingǁreported__mutmut_3": ("e[0] <= t - SAME_S", "differs only for "
+                                                                        "a stamp exactly SAME_S before the report's, "
+                                                                        "the edge of a tolerance for one instant"),
+    "usvctl.core.override_timing.xǁOverrideTimingǁreported__mutmut_23": ("range(len(assumed) - 2, -2, -1)",
+                                                                         "the extra index -1 is the newest, whose "
+                                                                         "pulses were just found to differ"),
 }
 
 KILLED, SURVIVED, NO_TESTS, TIMEOUT, SUSPICIOUS, NOT_CHECKED = (
@@ -435,13 +442,13 @@ def tool_python(venv: Path) -> str:
         print(f"installing mutmut {MUTMUT_VERSION} into {venv}", flush=True)
         subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
         subprocess.run([str(python), "-m", "pip", "install", "--quiet", f"mutmut=={MUTMUT_VERSION}"], check=True)
-        site = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                              check=True, capture_output=True, text=True).stdout.strip()
-        # appended after the tool venv's own packages: mutmut's dependencies win, the project's come from here.
-        # Not a site dir, so this venv's .pth files (the editable install of usvctl) are not run: the copy's
-        # code is the one imported
-        lend = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
-        Path(site, "zz_usvctl_project_deps.pth").write_text("\n".join(sorted(lend)) + "\n")
+    site = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          check=True, capture_output=True, text=True).stdout.strip()
+    # appended after the tool venv's own packages: mutmut's dependencies win, the project's come from here.
+    # Not a site dir, so this venv's .pth files (the editable install of usvctl) are not run: the copy's
+    # code is the one imported. Written on every run: the venv that lent them first may be gone since
+    lend = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
+    Path(site, "zz_usvctl_project_deps.pth").write_text("\n".join(sorted(lend)) + "\n")
     return str(python)
 
 

@@ -124,3 +124,21 @@ def test_repeated_pulses_are_the_same_override():
     t.sent(1.05, 1510, 1610)
     t.sent(1.10, 1500, 1600)
     assert t.reported(1.12, 1500, 1600) is None      # the newest shows those pulses: it may be the one in force
+
+
+def test_the_immediate_predecessor_is_found_and_every_retime_counted():
+    t = OverrideTiming()
+    t.sent(1.00, 1500, 1600)
+    t.sent(1.05, 1510, 1610)
+    assert t.reported(1.07, 1500, 1600) == (1.05, 1.07)   # the one just before the newest is still in force
+    t.sent(1.10, 1520, 1620)
+    assert t.reported(1.12, 1510, 1610) == (1.10, 1.12)
+    assert t.retimed == 2
+
+
+def test_only_the_last_keep_overrides_are_remembered():
+    t = OverrideTiming(keep=3)
+    for i in range(4):
+        t.sent(1.0 + 0.05 * i, 1500 + i, 1600)
+    assert t.reported(1.2, 1500, 1600) is None            # the first was forgotten: those pulses say nothing now
+    assert t.reported(1.2, 1501, 1600) == (1.10, 1.2)
