@@ -13,7 +13,10 @@ channels 1 and 3 say which override had acted up to t (over the loop that ended 
 t on, so it shows only in the next report). When that is an earlier one than the daemon assumed,
 every override sent after it that was to act before t had not acted by t, and is re-timed to t
 (``FleetEstimator.late``). A value the daemon never sent (a pilot's radio, an expired override: trim) says
-nothing and changes nothing; neither does one shared by consecutive overrides (the same pulses act the same).
+nothing and changes nothing. A report whose pulses are the newest assumed override's is taken as that one: if an
+earlier override with the same pulses is in fact still in force, the ones between it and the newest are late
+and not seen. Such a report under-corrects; no report moves an override the wrong way (one whose pulses differ
+from the report's has not acted by then).
 """
 
 from __future__ import annotations
@@ -49,6 +52,3 @@ class OverrideTiming:
                 self.retimed += 1
                 return since, t
         return None
-
-    def clear(self) -> None:
-        self._sent.clear()
