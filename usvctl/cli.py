@@ -15,6 +15,7 @@ from usvctl.config import ConfigError, load_scenario
 EPILOG = """examples:
   usvctl sim config/scenarios/seed-4.3a-rect-to-triangle.yaml --out runs/4.3a
   usvctl check config/scenarios/seed-4.3b-triangle-to-rect.yaml
+  usvctl check config/fleets/seed-6.yaml --sweep current=0:0.6,wind=0:10:3 --out runs/envelope
   usvctl identify runs/4.3a/trace.csv --boat 3 --from 10 --out boat3.yaml
   usvctl identify --drive --fleet config/fleets/seed-6.yaml --boat 2 --box 40 --out runs/ident2
   usvctl keys signing --fleet config/fleets/seed-6.yaml --out /etc/usvctl/keys
@@ -48,6 +49,16 @@ def _parser() -> argparse.ArgumentParser:
                                        "failure, naming the boat, the time and the reason.")
     check.add_argument("scenario", type=Path, help="scenario YAML")
     check.add_argument("--duration", type=_positive, help="override the scenario's duration [s]")
+    check.add_argument("--sweep", metavar="AXES",
+                       help="fly the maneuver on a grid and print its envelope: comma-separated NAME=LO:HI[:N] "
+                            "or NAME=VALUE, NAME one of current (m/s), current_to (deg, compass, where it flows), "
+                            "wind (m/s), wind_from (deg, compass), speed (m/s, the leaders' paths), offset (m, "
+                            "each follower's start from its slot); e.g. current=0:0.6,wind=0:10,speed=0.5:3. "
+                            "Every combination is one check; exit status 1 if any point predicts a failure")
+    check.add_argument("--steps", type=int, help="values per LO:HI axis without its own :N (default 4)")
+    check.add_argument("--jobs", type=int, help="processes for --sweep (default: one per core)")
+    check.add_argument("--out", type=Path, help="with --sweep: write sweep.csv and envelope.png into this folder")
+    check.set_defaults(parser=check)
 
     run = sub.add_parser("run", help="the per-boat daemon: autopilot over MAVLink, neighbours over Zenoh",
                          description="Fly one boat of a fleet: read its state from its autopilot (pymavlink), "
@@ -444,10 +455,53 @@ def _summary(doc: dict) -> None:
 def cmd_check(args) -> int:
     from usvctl.offline.check import check
 
+    if args.sweep is not None:
+        return _check_sweep(args)
+    if args.out is not None or args.jobs is not None or args.steps is not None:
+        args.parser.error("--out, --jobs and --steps apply to --sweep only")
     ok, lines = check(_load(args.scenario, args.duration))
     for line in lines:
         print(line)
     return 0 if ok else 1
+
+
+def _check_sweep(args) -> int:
+    """``check --sweep``: every point of the grid checked, a line each as it ends (stderr), the table sorted
+    by point and the envelope (stdout, and ``--out``'s files)."""
+    from usvctl.config import read_scenario_data
+    from usvctl.offline import sweep
+
+    if args.jobs is not None and args.jobs < 1:
+        args.parser.error(f"--jobs must be at least 1, got {args.jobs}")
+    try:
+        axes = sweep.parse_sweep(args.sweep, 4 if args.steps is None else args.steps)
+    except sweep.SweepError as exc:
+        args.parser.error(f"argument --sweep: {exc}")
+    base = _load(args.scenario, args.duration)   # the file itself first: its own errors, before any point
+    data = read_scenario_data(args.scenario)
+    if args.duration:
+        data["duration"] = args.duration
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+    todo = sweep.points(axes)
+    jobs = sweep.jobs_for(args.jobs, len(todo))
+    print(f"{base.name}: {len(todo)} points on {jobs} process{'es' if jobs > 1 else ''}", file=sys.stderr)
+
+    def progress(done: int, total: int, r) -> None:
+        print(f"[{done}/{total}] {sweep.describe(r.point)}: {r.verdict}", file=sys.stderr, flush=True)
+
+    timer = sweep.Timer()
+    results = sweep.sweep(data, str(args.scenario), axes, jobs, progress)
+    for line in sweep.table(results):
+        print(line)
+    print(timer.summary(results, jobs))
+    if args.out is not None:
+        from usvctl.offline import sweep_report
+        sweep_report.write_csv(results, axes, args.out / "sweep.csv")
+        why = sweep_report.write_envelope(results, axes, base.tolerance_l, args.out / "envelope.png")
+        print(f"wrote {args.out / 'sweep.csv'}" + (f" (no envelope.png: {why})" if why else
+                                                   f" and {args.out / 'envelope.png'}"))
+    return 0 if all(r.verdict == "sound" for r in results) else 1
 
 
 def _logging(level: str) -> None:

@@ -6,5 +6,6 @@ naming the file and the field.
 """
 
 from usvctl.config.scenario import (  # noqa: F401
-    DEFAULT_ORIGIN, BoatConfig, Compensation, ConfigError, Scenario, load_scenario, scenario_from_dict,
+    DEFAULT_ORIGIN, BoatConfig, Compensation, ConfigError, Scenario, load_scenario, read_scenario_data,
+    scenario_from_dict,
 )

@@ -146,6 +146,12 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read, validate and resolve a scenario file; raises ConfigError naming file and field."""
+    return scenario_from_dict(read_scenario_data(path), str(path))
+
+
+def read_scenario_data(path: str | Path) -> dict:
+    """A scenario file parsed but not yet validated (``scenario_from_dict`` does that), its key and credential
+    files made absolute; raises ConfigError for a file that cannot be read or is not YAML."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -163,7 +169,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ConfigError(str(path), where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
     signing.absolute_key_files(data, path.parent)   # key files relative to this file, wherever raw is copied to
     bus.absolute_auth_files(data, path.parent)      # the same for the bus's credential files
-    return scenario_from_dict(data, str(path))
+    return data
 
 
 def scenario_from_dict(data, source: str = "<scenario>") -> Scenario:

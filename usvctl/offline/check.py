@@ -5,12 +5,17 @@ from __future__ import annotations
 
 from usvctl.config import Scenario
 from usvctl.offline import metrics
-from usvctl.offline.sim import simulate
+from usvctl.offline.sim import SimResult, simulate
 
 
 def check(scenario: Scenario) -> tuple[bool, list[str]]:
     """(sound, one line per boat or problem, and the verdict last)."""
-    result = simulate(scenario)
+    return verdict(simulate(scenario))
+
+
+def verdict(result: SimResult) -> tuple[bool, list[str]]:
+    """``check``'s judgement of a run already flown."""
+    scenario = result.scenario
     lines, failed = [], False
     for b in scenario.boats:
         if b.law == "virtual":

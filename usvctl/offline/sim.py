@@ -93,6 +93,7 @@ class SimResult:
     T_law: np.ndarray
     boats: dict[int, BoatTrace]
     ids: list[int]
+    plant_steps: int = 0          # RK4 steps of the plant (each moves every real hull: boat-steps / hulls)
 
     def column(self, boat_id: int) -> int:
         return self.ids.index(boat_id)
@@ -343,6 +344,7 @@ def simulate(scenario: Scenario, evaluation: str | None = None, progress=None) -
         elif mode == "zoh":
             plant.actuate(fleet.commands, dt)
         if step == n_steps:
+            advanced = step
             break
         if mode == "continuous":
             plant.advance(dt, forces=lambda tau, x: fleet.forces(t + tau, x))
@@ -350,10 +352,11 @@ def simulate(scenario: Scenario, evaluation: str | None = None, progress=None) -
             plant.advance(dt)
         if not fleet.take_plant_state():  # every boat has diverged
             record(t + dt)
+            advanced = step + 1
             break
         if progress is not None and step % 500 == 0:
             progress(t)
     if progress is not None:
         progress(sc.duration)
     return SimResult(sc, np.array(rec_t), np.array(rec_x), np.array(rec_F), np.array(rec_T), np.array(rec_Fl),
-                     np.array(rec_Tl), traces, fleet.ids)
+                     np.array(rec_Tl), traces, fleet.ids, advanced)
