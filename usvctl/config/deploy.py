@@ -24,6 +24,7 @@ from pathlib import Path
 from usvctl.config import ConfigError, Scenario
 from usvctl.config import signing
 from usvctl.config.bus import BusConfig
+from usvctl.core.lag_command import LagCommand
 from usvctl.core.mixer import mixer_from_config
 from usvctl.core.safety import SafetyFilter
 
@@ -79,6 +80,16 @@ def safety_filter(sc: Scenario, boat_id: int) -> SafetyFilter | None:
     later = frozenset(order[order.index(boat_id) + 1:])
     return SafetyFilter(sc.safety, b.vessel, b.d, mixer_from_config(b.actuators), members,
                         freshness_thresholds(sc)[0], later)
+
+
+def lag_command(sc: Scenario, boat_id: int, period_s: float) -> LagCommand | None:
+    """The lag-aware command of a boat whose thrusters lag (``actuators.lag_s`` > 0, ``compensation`` on), over
+    ``compensation.lag_horizon_s`` (default half the lag); None sends the law's commands as they are."""
+    b = sc.boat(boat_id)
+    if not sc.compensation.on or b.law == "virtual" or b.lag_s <= 0.0:
+        return None
+    horizon = sc.compensation.lag_horizon_s
+    return LagCommand(b.lag_s, 0.5 * b.lag_s if horizon is None else horizon, period_s)
 
 
 def boat_raw(sc: Scenario, boat_id: int) -> dict:

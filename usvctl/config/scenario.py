@@ -65,10 +65,13 @@ class BoatConfig:
 class Compensation:
     """What the controllers do about the water (``compensation:``): ``on`` estimates the current and a
     lumped disturbance and feeds them to the laws (usvctl.core.estimator); ``off`` flies the seed's plain
-    laws. The estimator's assumptions: the telemetry's latency and the sensors' 1-sigma noise."""
+    laws. The estimator's assumptions: the telemetry's latency and the sensors' 1-sigma noise. With a thruster
+    lag (``actuators.lag_s``) the commands are sent lag-aware (``usvctl.core.lag_command``) over
+    ``lag_horizon_s`` (default: half the lag)."""
 
     on: bool = True
     latency_s: float = 0.0
+    lag_horizon_s: float | None = None
     position_m: float = 0.05      # an autopilot's EKF output, smoother than raw GNSS: say 0.3 for raw fixes
     heading_deg: float = 0.5
     velocity_mps: float = 0.05
@@ -81,7 +84,8 @@ class Compensation:
         if raw in (None, "on", True):
             return cls()
         noise = raw.get("noise", {})
-        return cls(True, float(raw.get("latency_s", 0.0)),
+        horizon = raw.get("lag_horizon_s")
+        return cls(True, float(raw.get("latency_s", 0.0)), None if horizon is None else float(horizon),
                    **{k: float(noise[k]) for k in ("position_m", "heading_deg", "velocity_mps", "yaw_rate_dps")
                       if k in noise})
 

@@ -60,7 +60,7 @@ TRUTH = _obj({"vessel": VESSEL, "actuators": ACTUATORS})
 # what the controllers do about the water: off (the seed's plain laws) or on with the estimator's assumptions
 COMPENSATION = {"oneOf": [
     {"enum": ["on", "off", True, False]},
-    _obj({"latency_s": _range(0, 10),
+    _obj({"latency_s": _range(0, 10), "lag_horizon_s": _pos,
           "noise": _obj({"position_m": _pos, "heading_deg": _pos, "velocity_mps": _pos, "yaw_rate_dps": _pos})}),
 ]}
 

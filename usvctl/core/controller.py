@@ -64,6 +64,7 @@ from usvctl.core.formation import (AUTO_OVER_FACTOR, AUTO_OVER_MIN, LAWS_ROOT, S
                                    ShapeChange, effective_speed, smoothstep5)
 from usvctl.core.frames import body_velocity, offset_point, wrap_pi
 from usvctl.core.laws import NO_DRIFT, Desired, Drift, LawResult, Neighbour, Own
+from usvctl.core.lag_command import LagCommand
 from usvctl.core.mixer import PropellerRudder, mixer_from_config
 from usvctl.core.model import world_accelerations
 from usvctl.core.neighbours import FRESH, LOST
@@ -243,12 +244,14 @@ class BoatController:
     """One boat's law, failsafes and mixing. ``boat`` is a resolved ``usvctl.config.BoatConfig`` (id, law,
     neighbours, d, lambda, vessel, actuators, trajectory); ``formation`` the fleet's formation (the
     controller applies formation commands to it, so each daemon owns its copy); ``start`` the fleet time
-    of the schedule's t = 0."""
+    of the schedule's t = 0; ``lag`` the lag-aware command of thrusters that lag (None: the mixer's commands
+    go out as they are)."""
 
     def __init__(self, boat, formation: Formation, start: float = 0.0,
                  neighbour_timeout_s: float = DEFAULT_NEIGHBOUR_TIMEOUT_S, safety: SafetyFilter | None = None,
-                 reattach: bool = False, leaders_from_file: bool = False):
+                 reattach: bool = False, leaders_from_file: bool = False, lag: LagCommand | None = None):
         self.boat = boat
+        self.lag = lag
         self._config = boat      # the file's boat; ``boat`` is it in the role flown now (``_take_role``)
         self._tree = None        # the formation of the roles flown now (``Formation.tree``)
         self.formation = formation
@@ -299,11 +302,17 @@ class BoatController:
             safe = self.safety.apply(body, F, T, others, (drift.cx, drift.cy), drift)
             F, T = safe.F, safe.T
         mix = self.mixer.to_commands(F, T, body.u) if self._rudder else self.mixer.to_commands(F, T)
+        commands = mix.commands
+        if self.lag is not None:   # neutral is neutral: the thrusters are not pushed there through reverse
+            if self.failsafe.mode == NEUTRAL:
+                self.lag.neutral()
+            else:
+                commands = self.lag.command(now, commands)
         if not math.isfinite(th + vx + vy + r):   # a diverged boat: NaN to its followers (they go neutral)
-            return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
+            return ControlOutput(mix.F, mix.T, res.F, res.T, commands, mix.saturated, res, desired,
                                  self.failsafe.mode, self.failsafe.reason, _NAN9, drift, safe)
         ax, ay, alpha = world_accelerations(b.vessel, th, body.u, body.v, r, mix.F + drift.X, mix.T + drift.N, drift.Y)
-        return ControlOutput(mix.F, mix.T, res.F, res.T, mix.commands, mix.saturated, res, desired,
+        return ControlOutput(mix.F, mix.T, res.F, res.T, commands, mix.saturated, res, desired,
                              self.failsafe.mode, self.failsafe.reason, Neighbour(x, y, vx, vy, ax, ay, th, r, alpha), drift,
                              safe)
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from usvctl.config import Scenario
 from usvctl.config.scenario import states_earlier
-from usvctl.config.deploy import daemon_policy, freshness_thresholds, safety_filter
+from usvctl.config.deploy import daemon_policy, freshness_thresholds, lag_command, safety_filter
 from usvctl.core.controller import BoatController, ControlOutput, Estimate, Measurement
 from usvctl.core.estimator import FleetEstimator
 from usvctl.core.mixer import mixer_from_config
@@ -186,7 +186,7 @@ class _Fleet:
 
     def _controller(self, b) -> BoatController:
         return BoatController(b, self.sc.formation, 0.0, self.timeout, safety_filter(self.sc, b.id), self.reattach,
-                              self.leader_from_file)
+                              self.leader_from_file, lag_command(self.sc, b.id, 1.0 / self.sc.controller_rate_hz))
 
     def _others(self, me: int, t: float) -> dict:
         """Every other hull as this boat hears it: {id: (newest state, age)} from the bus (a quiet or dead

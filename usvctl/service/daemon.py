@@ -121,7 +121,8 @@ class BoatDaemon:
         self.origin = scenario.origin
         self.controller = BoatController(self.boat, scenario.formation, self.start, self.policy.neighbour_timeout_s,
                                          deploy.safety_filter(scenario, boat_id), self.policy.reattach,
-                                         self.policy.leader_from_file)
+                                         self.policy.leader_from_file,
+                                         deploy.lag_command(scenario, boat_id, 1.0 / self.policy.rate_hz))
         # every member is heard (the safety layer keeps clear of every hull; a re-attaching boat may fly to any)
         self.members = tuple(b.id for b in scenario.boats if b.id != boat_id)
         self.hulls = tuple(b.id for b in scenario.boats if b.id != boat_id and b.law != "virtual")
