@@ -46,7 +46,7 @@ work the first 1340 took 23 min, and the rest (the mutants of BoatController.ste
 geometry and of the safety filter, each covered by a hundred tests or more) ran at about 10 s each: a full run
 of those three is several hours there; a sample of the remainder (``--sample K``) gives the estimate.
 
-Options: ``--modules laws mixer`` (a subset; default all 15), ``--max-children N`` (default 1), ``--workdir DIR``
+Options: ``--modules laws mixer`` (a subset; default all 16), ``--max-children N`` (default 1), ``--workdir DIR``
 (reuse or keep the copy; default a fresh temporary directory, removed at the end unless ``--keep``),
 ``--retest-survivors``, ``--include-slow``, ``--json FILE`` (the table and survivors as JSON),
 ``--report-only`` (print the tables of an existing ``--workdir`` without running).
@@ -70,7 +70,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MUTMUT_VERSION = "3.8.1"
 
 CORE = ["laws", "model", "mixer", "frames", "formation", "state_codec", "ardupilot_motors", "ardupilot_rc",
-        "controller", "neighbours", "bus_messages", "plant", "estimator", "safety", "override_timing"]
+        "controller", "neighbours", "bus_messages", "plant", "estimator", "safety", "override_timing", "lag_command"]
 
 # The fast tests that exercise the core (no processes, no sockets). Missing files are skipped.
 TESTS = [
@@ -81,7 +81,7 @@ TESTS = [
     "tests/links/test_links_codec.py", "tests/links/test_ardupilot_rc.py", "tests/links/test_autopilot_settings.py",
     "tests/sitl/test_sitl_motors_ugv.py",
     "tests/test_mutation_kills.py", "tests/test_safety.py", "tests/test_reattach.py", "tests/test_mirror_side.py",
-    "tests/test_throttle_slew.py", "tests/test_override_timing.py",
+    "tests/test_throttle_slew.py", "tests/test_override_timing.py", "tests/test_lag_command.py",
 ]
 # Closed-loop simulations of whole scenarios, seconds each (see the module docstring).
 SLOW = ["tests/test_closed_loop.py", "tests/test_scenarios.py", "tests/test_zero_dynamics.py"]
