@@ -890,6 +890,14 @@ def test_rounding_bound_adds_the_jump_of_a_one_percent_throttle_minimum():
     assert s1.rounding_bound("skid") == pytest.approx(0.99 * (s0.rounding_bound("skid") - 0.002) + 0.022, rel=1e-12)
 
 
+def test_rounding_bound_of_a_rudder_boat_adds_the_jump_of_a_one_percent_throttle_minimum():
+    """MOT_THR_MIN 1 on a rudder boat: the throttle's part is 0.99 dt (curve_step) + the jump 2 x 0.01 + the servo's
+    1 / 500, the larger of the two (the steering's stays ds + 1 / 500)."""
+    dt = (1 + 0.5 * 100 / 470) / 100
+    s1 = AutopilotSettings.from_params({"MOT_THR_MIN": 1}, "rudder")
+    assert s1.rounding_bound("rudder") == pytest.approx(0.99 * dt + 0.02 + 0.002, rel=1e-12)
+
+
 def test_rounding_bound_of_a_rudder_boat_on_the_defaults():
     """max(throttle: dt + servo3, steering: ds + servo1) with dt = (1 + 0.5 x 100 / 470) / 100 (control_error on
     the 470 us beyond the dead zone), ds = (1 + 0.5 x 4500 / 470) / 4500 and 1 / 500 for a servo: the throttle's."""

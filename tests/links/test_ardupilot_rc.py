@@ -8,6 +8,9 @@ within 1 % (throttle truncation) + 0.11 % (rounding the throttle PWM) + 0.33 % (
 
 from __future__ import annotations
 
+import math
+
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -77,3 +80,49 @@ def test_without_shaping_the_rounding_is_a_bias():
     left, right = 0.1305, 0.1297
     got = skid_outputs(*skid_override(left, right))
     assert abs(got[0] - left) + abs(got[1] - right) > 1e-3
+
+
+# ---- the channel's inverse and its error bound, exhaustively (the mutation run's survivors of RcChannel)
+def _scaled(ch: RcChannel, pwm: int, high: int) -> float:
+    """``pwm_to_angle_dz_trim`` before its integer division: the real value a PWM stands for."""
+    top, bottom = ch.trim + ch.dead_zone, ch.trim - ch.dead_zone
+    if pwm > top:
+        return high * (pwm - top) / (ch.radio_max - top)
+    if pwm < bottom:
+        return high * (pwm - bottom) / (bottom - ch.radio_min)
+    return 0.0
+
+
+ASYMMETRIC = RcChannel(radio_min=1100, radio_max=1900, trim=1400, dead_zone=30)   # 470 us above, 270 below
+
+
+def _controls(high: int, n: int = 400):
+    return [high * k / n for k in range(-n, n + 1)] + [0.25, 0.5, 1.0, -0.5, -1.0]
+
+
+@pytest.mark.parametrize("ch", [CH, ASYMMETRIC], ids=["defaults", "asymmetric"])
+@pytest.mark.parametrize("high", [THROTTLE_HIGH, STEERING_HIGH])
+def test_pwm_for_is_the_nearest_pwm(ch, high):
+    """``pwm_for(c)`` is a PWM whose real value is nearest to c among every PWM of the channel (ties either way):
+    small positive controls too, which must leave the dead zone's top."""
+    pwms = range(ch.radio_min, ch.radio_max + 1)
+    for c in _controls(high):
+        best = min(abs(_scaled(ch, p, high) - c) for p in pwms)
+        got = abs(_scaled(ch, ch.pwm_for(c, high), high) - c)
+        assert got <= best + 1e-9 * high, (c, ch.pwm_for(c, high), got, best)
+
+
+@pytest.mark.parametrize("ch", [CH, ASYMMETRIC, RcChannel(1000, 1531, 1500, 30)],
+                         ids=["defaults", "asymmetric", "one microsecond above"])
+@pytest.mark.parametrize("high", [THROTTLE_HIGH, STEERING_HIGH])
+def test_control_error_bounds_the_round_trip_and_is_reached_on_the_steeper_side(ch, high):
+    """|control_of(pwm_for(c)) - c| <= control_error for every c, and the bound is finite for any channel with
+    a side to drive. Its half-microsecond term is the steeper side's slope: on the asymmetric channel errors
+    beyond what the shallower side's slope allows (1 + 0.5 high / 470) do happen (measured on 8001 controls:
+    1.125 of 1.185 at high 100, 9.0 of 9.33 at 4500)."""
+    bound = ch.control_error(high)
+    assert math.isfinite(bound)
+    worst = max(abs(ch.control_of(ch.pwm_for(c, high), high) - c) for c in _controls(high, 4000))
+    assert worst <= bound + 1e-9, (worst, bound)
+    if ch is ASYMMETRIC:
+        assert worst > 1.0 + 0.5 * high / 470, worst

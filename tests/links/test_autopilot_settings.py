@@ -150,6 +150,8 @@ def _float_error(expo: float) -> float:
 
 @given(st.floats(-100.0, 100.0, allow_nan=False), st.sampled_from([0, 1, 5, 20]), expos)
 @example(10.0, 20, 0.0)    # the midpoint of MOT_THR_MIN 20's jump, where hypothesis once found the tie
+@example(50.0, 0, -1.0)    # the ends of MOT_THST_EXPO's range: the curve still applies there
+@example(-30.0, 5, 1.0)
 def test_unscaled_throttle_round_trips_scaled_throttle(y, thr_min, expo):
     """scaled_throttle(unscaled_throttle(y)) = y wherever ArduPilot can make y, to floating point; in the jump
     (0, y0) of MOT_THR_MIN, the nearer of 0 and y0 (the inverse gives 0 or a throttle 1e-6 % above it)."""
@@ -368,3 +370,9 @@ def test_timed_thrust_shaping_gives_the_exact_time_mean_of_thrust(name, kind):
             want = np.array([curve.thrust(left), curve.thrust(right)])
             err = np.abs(total / n - want) / curve.max_forward
             assert np.all(err <= bound / n + 1e-12), (name, kind, left, right, err, bound / n)
+
+
+def test_non_finite_parameters_are_named_each():
+    with pytest.raises(ValueError) as exc:
+        AutopilotSettings.from_params({"RC1_MIN": math.nan, "MOT_THR_MIN": math.inf}, "skid")
+    assert str(exc.value) == "not finite: MOT_THR_MIN = inf, RC1_MIN = nan"

@@ -386,21 +386,29 @@ class ThrottleSlew:
         """Disarmed, or neutral sent: the throttle at 0, nothing asked."""
         self.throttle, self.wanted, self.t = 0.0, 0.0, math.nan
 
-    def mean_over(self, t: float, wanted: float, period: float) -> float:
-        """The mean throttle [%] over the autopilot loops of [t, t + period) once ``wanted`` is asked at t (fleet
-        time; the throttle the previous one left is carried to t first, at the rate)."""
+    def throttles_over(self, t: float, wanted: float, period: float) -> list[float]:
+        """The throttle [%] at each autopilot loop of [t, t + period) once ``wanted`` is asked at t (fleet time;
+        the throttle the previous one left is carried to t first, one slew step per loop, as the autopilot
+        moves it: not one step of rate x (t - t_last), a float that is not whole loops)."""
+        loops = max(1, round(period / AP_LOOP_S))
         if self.rate <= 0.0:
             self.throttle, self.wanted, self.t = wanted, wanted, t
-            return wanted
-        if math.isfinite(self.t) and t > self.t:
-            self.throttle = slew_limit(self.throttle, self.wanted, self.rate * (t - self.t))
+            return [wanted] * loops
+        step = self.rate * AP_LOOP_S
+        if math.isfinite(self.t):   # (a t at or before the last: no whole loop, nothing carried)
+            for _ in range(round((t - self.t) / AP_LOOP_S)):
+                self.throttle = slew_limit(self.throttle, self.wanted, step)
         self.t, self.wanted = t, wanted
-        step, th, total = self.rate * AP_LOOP_S, self.throttle, 0.0
-        loops = max(1, round(period / AP_LOOP_S))
+        th, out = self.throttle, []
         for _ in range(loops):
             th = slew_limit(th, wanted, step)
-            total += th
-        return total / loops
+            out.append(th)
+        return out
+
+    def mean_over(self, t: float, wanted: float, period: float) -> float:
+        """The mean throttle [%] over the autopilot loops of [t, t + period) (``throttles_over``)."""
+        throttles = self.throttles_over(t, wanted, period)
+        return wanted if self.rate <= 0.0 else sum(throttles) / len(throttles)
 
 
 class OutputShaper:
@@ -490,17 +498,20 @@ class OutputShaper:
 
     def acting(self, t: float, period: float) -> tuple[float, float]:
         """What the ESCs get on average over the control period from fleet time t, when the last override
-        went out at t: ``output`` with the throttle through the autopilot's slew (``ThrottleSlew``). That is what
+        went out at t: ``output``, or with the throttle through the autopilot's slew (``ThrottleSlew``) the mean of
+        the ESC commands of its loops. That is what
         the estimator is told acts on the water; equal to ``output`` once the throttle has reached what was
         asked."""
         if self._sent is None:
             return self.output
         steering, throttle = controls_of(*self._sent, self.settings)
-        mean = self.slew.mean_over(t, throttle, period)
-        if mean == throttle:
+        throttles = self.slew.throttles_over(t, throttle, period)
+        if all(th == throttle for th in throttles):
             return self.output
         escs = skid_escs if self.frame == "skid" else rudder_escs
-        return escs(steering, mean, self.settings)
+        each = [escs(steering, th, self.settings) for th in throttles]   # the mean of what the ESCs get, loop by
+        return (sum(e[0] for e in each) / len(each), sum(e[1] for e in each) / len(each))   # loop (a rudder
+        # boat's steering turns round with the throttle's sign, mid-period when the throttle crosses 0)
 
     def reset(self) -> None:
         self.residual = self._miss = self._carried = (0.0, 0.0)
