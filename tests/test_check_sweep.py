@@ -33,7 +33,7 @@ ONE = {"name": "one follower", "duration": 40.0, "compensation": "off", "toleran
 def test_axes_and_their_values():
     axes = parse_sweep("current=0:0.6,wind=0:10:3,speed=1.5", steps=4)
     assert [a.name for a in axes] == ["current", "wind", "speed"]
-    assert axes[0].values == pytest.approx((0.0, 0.2, 0.4, 0.6), abs=1e-15)
+    assert axes[0].values == (0.0, 0.2, 0.4, 0.6)          # as written, not 0.19999999999999998
     assert axes[1].values == (0.0, 5.0, 10.0)
     assert axes[2].values == (1.5,)
     grid = points(axes)

@@ -111,7 +111,8 @@ def parse_sweep(spec: str, steps: int = 4) -> list[Axis]:
             n = steps
         if hi == lo:
             raise SweepError(f"{item!r}: lo and hi are equal; give one value ({name}={lo:g})")
-        axes.append(Axis(name, tuple(lo + (hi - lo) * i / (n - 1) for i in range(n))))
+        axes.append(Axis(name, tuple(float(f"{lo + (hi - lo) * i / (n - 1):.12g}") for i in range(n))))  # 0.2,
+        # not 0.19999999999999998, in the table and the csv
     total = math.prod(len(a.values) for a in axes)
     if total > MAX_POINTS:
         raise SweepError(f"{total} points (the product of the axes' counts) is more than {MAX_POINTS}")
