@@ -340,6 +340,28 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                      "combined rows have it as a vertex, and the bisection moves hi "
                                                      "only to slacks it found feasible"),
     "usvctl.core.safety.x__least_slack__mutmut_43": ("else corners[1]", "as mutant 41: the fallback is unreachable"),
+    "usvctl.core.ardupilot_rc.xǁAutopilotSettingsǁrounding_bound__mutmut_18": ("if self.throttle_min >= 0 else",
+                                                                           "at MOT_THR_MIN 0 the jump 2 f(0) is 0 "
+                                                                           "for every expo: f(0) = ((e - 1) + "
+                                                                           "sqrt((1 - e)^2)) / 2e and sqrt(x^2) = "
+                                                                           "|x| exactly in IEEE arithmetic"),
+    "usvctl.core.ardupilot_rc.xǁAutopilotSettingsǁrounding_bound__mutmut_9": ("(self.throttle_min > 0) or True",
+                                                                          "as mutant 18: the jump of MOT_THR_MIN 0 "
+                                                                          "is 0 (MOT_THR_MIN is clamped to >= 0)"),
+    "usvctl.core.ardupilot_rc.xǁThrottleSlewǁreset__mutmut_3": ("0.0, 1.0, math.nan", "wanted is written before "
+                                                               "it is read: after a reset t is NaN, so the next "
+                                                               "throttles_over carries nothing and sets wanted"),
+    "usvctl.core.ardupilot_rc.xǁOutputShaperǁoverride__mutmut_66": ("max(_u(curve, -2.0)", "ThrustCurve.thrust "
+                                                                    "clips its command to [-1, 1]: u(-2) = u(-1) "
+                                                                    "for a thruster; a rudder (no curve) at full "
+                                                                    "deflection reaches its servo's end exactly, "
+                                                                    "so its residual there stays 0"),
+    # lag_command: the first command's state and the gap's boundary
+    "usvctl.core.lag_command.xǁLagCommandǁ__init____mutmut_23": ('None = ""', "_sent is written before it is read: "
+                                                                "the first command restarts (its gap from NaN is "
+                                                                "NaN) and sets it"),
+    "usvctl.core.lag_command.xǁLagCommandǁcommand__mutmut_13": ("0.0 <= gap < self.max_gap", "differs only for a "
+                                                                "gap of exactly MAX_GAP_TICKS periods"),
     # override_timing: the report's boundary and the search's range
     "usvctl.core.override_timing.xǁOverrideTimingǁreported__mutmut_3": ("e[0] <= t - SAME_S", "differs only for "
                                                                         "a stamp exactly SAME_S before the report's, "

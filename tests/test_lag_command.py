@@ -77,6 +77,17 @@ def test_a_command_beyond_the_range_is_clipped_and_the_lag_carries_the_clipped_o
     assert all(-1.0 <= s <= 1.0 for s in sent2)
 
 
+def test_before_the_first_command_nothing_is_carried_and_a_second_one_at_the_same_instant_replaces_it():
+    lag = LagCommand(0.3, 0.15, H_TICK)
+    assert lag.acting is None
+    lag.command(0.0, (0.0, 0.0))
+    lag.command(H_TICK, (0.2, 0.2))
+    acting = lag.acting
+    again = lag.command(H_TICK, (0.1, 0.1))     # the thrusters have not moved since: the same c_a, boosted
+    assert lag.acting == acting and again == pytest.approx(tuple(a + lag.gain * (0.1 - a) for a in acting),
+                                                           abs=1e-15)
+
+
 @pytest.mark.parametrize("second_at", [-H_TICK, (MAX_GAP_TICKS + 1) * H_TICK])
 def test_after_a_gap_or_a_clock_back_it_starts_again_from_the_law(second_at):
     lag = LagCommand(0.3, 0.15, H_TICK)

@@ -57,7 +57,7 @@ def _fly(slew: float, loops: int, asks: list[tuple[float, float]], frame: str = 
             thr.append(ap.throttle)
             escs.append(ap.actuator_command())
         wanted = controls_of(ch1, ch3, settings)[1]
-        rows.append((np.mean(thr), mine.mean_over(t, wanted, period), np.mean(escs, axis=0),
+        rows.append((np.mean(thr), np.mean(mine.throttles_over(t, wanted, period)), np.mean(escs, axis=0),
                      shaper.acting(t, period), shaper.output, thr[-1] == wanted))
         t += period
     return rows
@@ -89,8 +89,8 @@ def test_a_tick_stamped_before_the_last_carries_nothing():
     """A fleet clock stepped back (a tick stamped before the one before it) carries the throttle nowhere: the
     period starts from the throttle the last carry left, as a fresh slew's first period does."""
     s, fresh = ThrottleSlew(100.0), ThrottleSlew(100.0)
-    s.mean_over(1.0, 50.0, AP_LOOP_S)
-    assert s.mean_over(0.9, 50.0, AP_LOOP_S) == fresh.mean_over(0.9, 50.0, AP_LOOP_S) == 100.0 * AP_LOOP_S
+    s.throttles_over(1.0, 50.0, AP_LOOP_S)
+    assert s.throttles_over(0.9, 50.0, AP_LOOP_S) == fresh.throttles_over(0.9, 50.0, AP_LOOP_S) == [100.0 * AP_LOOP_S]
 
 
 def test_before_any_override_the_escs_get_neutral():

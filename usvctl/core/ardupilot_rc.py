@@ -405,11 +405,6 @@ class ThrottleSlew:
             out.append(th)
         return out
 
-    def mean_over(self, t: float, wanted: float, period: float) -> float:
-        """The mean throttle [%] over the autopilot loops of [t, t + period) (``throttles_over``)."""
-        throttles = self.throttles_over(t, wanted, period)
-        return wanted if self.rate <= 0.0 else sum(throttles) / len(throttles)
-
 
 class OutputShaper:
     """First-order noise shaping of ArduPilot's integer stages (controls, then servo microseconds).

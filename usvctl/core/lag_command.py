@@ -52,7 +52,7 @@ class LagCommand:
             self.neutral()
             return tuple(law)
         gap = now - self._at
-        if self._sent is None or not 0.0 <= gap <= self.max_gap:
+        if not 0.0 <= gap <= self.max_gap:   # (the first command: _at is NaN, and so is the gap)
             self.acting = tuple(law)
             self._sent, self._at = tuple(law), now
             return self._sent
