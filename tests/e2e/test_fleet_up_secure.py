@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import re
+import socket
 import stat
 import subprocess
 import sys
@@ -62,6 +63,19 @@ def sitl_counters(out: Path) -> dict[str, int]:
     return {k: int(v) for k, v in re.findall(r"\b(\w+)=(\d+)\b", lines[-1])} if lines else {}
 
 
+def _closed_by_peer(sock: socket.socket) -> bool:
+    """Drain what the peer sent; True once it has closed its end (or reset it)."""
+    while True:
+        try:
+            data = sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            return True
+        if not data:
+            return True
+
+
 @pytest.mark.timeout(600)
 def test_fleet_up_secure_signs_every_link_and_enforces_the_bus_identities(tmp_path):
     path = tmp_path / "fleet.yaml"
@@ -103,6 +117,12 @@ def test_fleet_up_secure_signs_every_link_and_enforces_the_bus_identities(tmp_pa
                 for _ in range(10):
                     gcs.mav.rc_channels_override_send(gcs.target_system or 1, 1, 2000, 65535, 2000, 65535, 65535,
                                                       65535, 65535, 65535)
+                # Closing at once, with the SITL's telemetry unread, resets the connection, and a reset can take
+                # the frames above with it before the SITL reads them (CI: 0 of 10 refused once). Half-close
+                # instead and wait for the SITL's end: it reads a connection in order and closes it at our end,
+                # so its close says it has taken every frame.
+                gcs.port.shutdown(socket.SHUT_WR)
+                wait_for(lambda: _closed_by_peer(gcs.port), "the SITL done with the unsigned frames", 0.02)
             finally:
                 gcs.close()
 
