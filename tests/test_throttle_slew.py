@@ -85,6 +85,28 @@ def test_the_slewed_mean_is_the_autopilots(slew, loops, frame):
         assert any(not r[5] for r in rows)          # the slew did act on these steps (so the test can fail)
 
 
+def test_a_20_hz_daemon_carries_the_throttle_the_autopilot_has():
+    """A 20 Hz daemon's tick is 2.5 loops of a 50 Hz autopilot (2, 3, 2, 3, ...): the throttle carried to each
+    tick is the autopilot's at that instant, through hard steps up and down (carried as whole loops of 2 a
+    tick, it fell behind the ramp by a fifth: what the estimator was told at a start)."""
+    ap, settings = _autopilot(100.0), AutopilotSettings.default("skid")
+    shaper, mine = OutputShaper("skid", settings), ThrottleSlew(100.0)
+    now_us, done, ramping = 0, 0, 0
+    for k, ask in enumerate([0.6] * 12 + [-0.6] * 12 + [0.2] * 6):
+        t = 0.05 * k
+        while done < math.floor(2.5 * k + 1e-9):      # the autopilot's loops up to t, with the last override
+            now_us += int(AP_LOOP_S * 1e6)
+            ap.update(now_us, AP_LOOP_S)
+            done += 1
+        ch1, ch3 = shaper.override(ask, ask)
+        mine.throttles_over(t, controls_of(ch1, ch3, settings)[1], 0.05)
+        assert mine.throttle == pytest.approx(ap.throttle, abs=1e-9), (k, mine.throttle, ap.throttle)
+        ramping += ap.throttle not in (0.0, mine.wanted)
+        ap.set_override(1, ch1, now_us)
+        ap.set_override(3, ch3, now_us)
+    assert ramping >= 10     # the ticks mid-ramp, where a wrong carry shows
+
+
 def test_a_tick_stamped_before_the_last_carries_nothing():
     """A fleet clock stepped back (a tick stamped before the one before it) carries the throttle nowhere: the
     period starts from the throttle the last carry left, as a fresh slew's first period does."""

@@ -384,19 +384,25 @@ class ThrottleSlew:
 
     def reset(self) -> None:
         """Disarmed, or neutral sent: the throttle at 0, nothing asked."""
-        self.throttle, self.wanted, self.t = 0.0, 0.0, math.nan
+        self.throttle, self.wanted, self.t, self._loops_due = 0.0, 0.0, math.nan, 0.0
 
     def throttles_over(self, t: float, wanted: float, period: float) -> list[float]:
         """The throttle [%] at each autopilot loop of [t, t + period) once ``wanted`` is asked at t (fleet time;
-        the throttle the previous one left is carried to t first, one slew step per loop, as the autopilot
-        moves it: not one step of rate x (t - t_last), a float that is not whole loops)."""
+        the throttle the previous one left is carried to t first, one slew step per autopilot loop, as the
+        autopilot moves it, with the fraction of a loop kept for the next tick: a 20 Hz daemon's tick is 2.5
+        loops, carried as 2, 3, 2, ... A single step of rate x (t - t_last) is not whole loops: it left the
+        throttle at -9e-16 where the autopilot's is exactly 0, and a rudder boat's steering turns round with the
+        throttle's sign.)"""
         loops = max(1, round(period / AP_LOOP_S))
         if self.rate <= 0.0:
             self.throttle, self.wanted, self.t = wanted, wanted, t
             return [wanted] * loops
         step = self.rate * AP_LOOP_S
-        if math.isfinite(self.t):   # (a t at or before the last: no whole loop, nothing carried)
-            for _ in range(round((t - self.t) / AP_LOOP_S)):
+        if math.isfinite(self.t) and t > self.t:
+            self._loops_due += (t - self.t) / AP_LOOP_S
+            whole = math.floor(self._loops_due + 1e-6)   # (a tick of k loops in floats is k - 1e-16 loops)
+            self._loops_due -= whole
+            for _ in range(whole):
                 self.throttle = slew_limit(self.throttle, self.wanted, step)
         self.t, self.wanted = t, wanted
         th, out = self.throttle, []
