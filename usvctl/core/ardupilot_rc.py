@@ -384,32 +384,23 @@ class ThrottleSlew:
 
     def reset(self) -> None:
         """Disarmed, or neutral sent: the throttle at 0, nothing asked."""
-        self.throttle, self.wanted, self.t, self._loops_due = 0.0, 0.0, math.nan, 0.0
+        self.throttle, self.wanted, self.t = 0.0, 0.0, math.nan
 
-    def throttles_over(self, t: float, wanted: float, period: float) -> list[float]:
-        """The throttle [%] at each autopilot loop of [t, t + period) once ``wanted`` is asked at t (fleet time;
-        the throttle the previous one left is carried to t first, one slew step per autopilot loop, as the
-        autopilot moves it, with the fraction of a loop kept for the next tick: a 20 Hz daemon's tick is 2.5
-        loops, carried as 2, 3, 2, ... A single step of rate x (t - t_last) is not whole loops: it left the
-        throttle at -9e-16 where the autopilot's is exactly 0, and a rudder boat's steering turns round with the
-        throttle's sign.)"""
-        loops = max(1, round(period / AP_LOOP_S))
+    def mean_over(self, t: float, wanted: float, period: float) -> float:
+        """The mean throttle [%] over the autopilot loops of [t, t + period) once ``wanted`` is asked at t (fleet
+        time; the throttle the previous one left is carried to t first, at the rate)."""
         if self.rate <= 0.0:
             self.throttle, self.wanted, self.t = wanted, wanted, t
-            return [wanted] * loops
-        step = self.rate * AP_LOOP_S
+            return wanted
         if math.isfinite(self.t) and t > self.t:
-            self._loops_due += (t - self.t) / AP_LOOP_S
-            whole = math.floor(self._loops_due + 1e-6)   # (a tick of k loops in floats is k - 1e-16 loops)
-            self._loops_due -= whole
-            for _ in range(whole):
-                self.throttle = slew_limit(self.throttle, self.wanted, step)
+            self.throttle = slew_limit(self.throttle, self.wanted, self.rate * (t - self.t))
         self.t, self.wanted = t, wanted
-        th, out = self.throttle, []
+        step, th, total = self.rate * AP_LOOP_S, self.throttle, 0.0
+        loops = max(1, round(period / AP_LOOP_S))
         for _ in range(loops):
             th = slew_limit(th, wanted, step)
-            out.append(th)
-        return out
+            total += th
+        return total / loops
 
 
 class OutputShaper:
@@ -499,20 +490,17 @@ class OutputShaper:
 
     def acting(self, t: float, period: float) -> tuple[float, float]:
         """What the ESCs get on average over the control period from fleet time t, when the last override
-        went out at t: ``output``, or with the throttle through the autopilot's slew (``ThrottleSlew``) the mean of
-        the ESC commands of its loops. That is what
+        went out at t: ``output`` with the throttle through the autopilot's slew (``ThrottleSlew``). That is what
         the estimator is told acts on the water; equal to ``output`` once the throttle has reached what was
         asked."""
         if self._sent is None:
             return self.output
         steering, throttle = controls_of(*self._sent, self.settings)
-        throttles = self.slew.throttles_over(t, throttle, period)
-        if all(th == throttle for th in throttles):
+        mean = self.slew.mean_over(t, throttle, period)
+        if mean == throttle:
             return self.output
         escs = skid_escs if self.frame == "skid" else rudder_escs
-        each = [escs(steering, th, self.settings) for th in throttles]   # the mean of what the ESCs get, loop by
-        return (sum(e[0] for e in each) / len(each), sum(e[1] for e in each) / len(each))   # loop (a rudder
-        # boat's steering turns round with the throttle's sign, mid-period when the throttle crosses 0)
+        return escs(steering, mean, self.settings)
 
     def reset(self) -> None:
         self.residual = self._miss = self._carried = (0.0, 0.0)
