@@ -350,7 +350,7 @@ EQUIVALENT: dict[str, tuple[str, str]] = {
                                                                           "is 0 (MOT_THR_MIN is clamped to >= 0)"),
     "usvctl.core.ardupilot_rc.xǁThrottleSlewǁreset__mutmut_3": ("0.0, 1.0, math.nan", "wanted is written before "
                                                                "it is read: after a reset t is NaN, so the next "
-                                                               "throttles_over carries nothing and sets wanted"),
+                                                               "mean_over carries nothing and sets wanted"),
     "usvctl.core.ardupilot_rc.xǁOutputShaperǁoverride__mutmut_66": ("max(_u(curve, -2.0)", "ThrustCurve.thrust "
                                                                     "clips its command to [-1, 1]: u(-2) = u(-1) "
                                                                     "for a thruster; a rudder (no curve) at full "
