@@ -10,6 +10,7 @@ from pathlib import Path
 from usvctl.offline.sweep import AXES, Axis, PointResult
 
 MAX_PANELS = 16
+FLOOR_M = 1e-6   # the log axis's floor for an error of exactly 0
 _LOOK = {"sound": ("o", "tab:green"), "fail": ("X", "tab:red"), "invalid": ("s", "tab:gray")}
 
 
@@ -43,7 +44,8 @@ def write_envelope(results: list[PointResult], axes: list[Axis], tolerance_l: fl
         fig, ax = plt.subplots(figsize=(7, 4))
         for verdict, (marker, colour) in _LOOK.items():
             pts = [(r.point[a.name], r.worst_error_m) for r in results if r.verdict == verdict]
-            pts = [(x, y if math.isfinite(y) and y > 0 else tolerance_l) for x, y in pts]
+            # on the log axis: an exact 0 at the floor, an invalid point (no error) on the tolerance line
+            pts = [(x, max(y, FLOOR_M) if math.isfinite(y) else tolerance_l) for x, y in pts]
             if pts:
                 ax.scatter(*zip(*pts), marker=marker, color=colour, label=verdict, s=50, zorder=3)
         ax.axhline(tolerance_l, color="k", ls="--", lw=1, label=f"tolerance {tolerance_l:g} m")
