@@ -60,7 +60,8 @@ def test_a_boat_waits_for_its_neighbours_before_its_daemon_takes_it(tmp_path):
                                                         if d["failsafe"] == "none" and d["ticks"] > 0), None),
                       "boat 3 on its own law behind the waiting boat 2", 0.1)
         assert d3["neighbours"]["2"]["status"] == "fresh", d3
-        d2 = f.status.latest(2)
+        # boat 2's status comes once a wall second while it waits; the watch may not have had one yet
+        d2 = wait_for(lambda: f.assert_alive() or f.status.latest(2), "a status of the waiting boat 2", 0.1)
         assert d2["mode"] == "waiting" and d2["reason"] == "waiting for neighbour(s) 1" and d2["ticks"] == 0, d2
         assert f.monitor.armed(f.sysid(2)) is False, "boat 2 was armed before its neighbour was heard"
         # boat 3 armed: its daemon says so at once, the autopilot's heartbeat up to a heartbeat period later
