@@ -9,6 +9,7 @@ only from its own host) and that nothing is left behind. Skipped without root or
 
 from __future__ import annotations
 
+import os
 import subprocess
 
 import pytest
@@ -18,7 +19,16 @@ import netns
 from netns_fleet import HostsFleet
 
 WHY = netns.unavailable()
-pytestmark = pytest.mark.skipif(WHY is not None, reason=f"the hosts harness {WHY}")
+# without root, ip, nsenter or iptables these tests skip, naming why, unless USVCTL_REQUIRE_HOSTS=1 (CI sets it in
+# .ci/run, which installs iptables when it is missing): then they fail, so that CI never skips them silently
+REQUIRED = os.environ.get("USVCTL_REQUIRE_HOSTS") == "1"
+pytestmark = pytest.mark.skipif(WHY is not None and not REQUIRED, reason=f"the hosts harness {WHY}")
+
+
+@pytest.fixture(autouse=True)
+def _hosts_harness_available():
+    if WHY is not None:
+        pytest.fail(f"USVCTL_REQUIRE_HOSTS=1 but the hosts harness {WHY}")
 CASES = fm.cases()
 SPEEDUP = 2.0
 
