@@ -52,6 +52,20 @@ def test_a_neighbour_is_fresh_then_stale_then_lost_as_now_advances():
     assert t.last_state(2).stamp == 100.0                         # kept, even when lost
 
 
+def test_status_is_the_freshness_and_the_age_of_the_newest_state_without_extrapolating():
+    t = table()
+    assert t.status(2, 100.0) == (LOST, None)                           # never heard
+    assert t.on_state(state(stamp=100.0, vx=3.0, ax=2.0))
+    for now, want in ((100.0, FRESH), (100.0 + STALE_S, FRESH), (101.0, STALE), (100.0 + LOST_S + 0.01, LOST)):
+        assert t.status(2, now) == (want, now - 100.0)
+        assert t.status(2, now)[0] == t.neighbour(2, now)[1]
+    t.on_alive(2, False)
+    assert t.status(2, 100.0) == (LOST, 0.0)                            # heard, token gone
+    assert t.last_state(2).stamp == 100.0 and t.last_state(2).x == 0.0  # the newest state left as it came
+    with pytest.raises(KeyError):
+        t.status(9, 100.0)
+
+
 def test_a_state_without_its_token_is_lost():
     t = table()
     assert t.on_state(state(stamp=100.0))

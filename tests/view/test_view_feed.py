@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import json
 import time
+from dataclasses import replace
 
 import aiohttp
 from aiohttp import WSMsgType
@@ -121,3 +122,63 @@ def test_snapshot_text_writes_what_jsonable_and_json_dumps_write():
     assert "NaN" not in text and "Infinity" not in text
     assert json.loads(text) == json.loads(json.dumps(jsonable(snap), allow_nan=False))
     assert json.loads(text)["boats"][0]["ghost"] == [1.0, 2.5, None]
+
+
+class _Channel:
+    """A ring channel's ``try_recv`` over a list the test fills (the samples of one poll)."""
+
+    def __init__(self):
+        self.samples: list = []
+
+    def try_recv(self):
+        return self.samples.pop(0) if self.samples else None
+
+
+class _Sample:
+    def __init__(self, key: str, payload: bytes = b"", kind=None):
+        self.key_expr, self.kind = key, kind
+        self.payload = type("Payload", (), {"to_bytes": lambda _self: payload})()
+
+
+class _NoStatuses:
+    def statuses(self) -> list:
+        return []
+
+
+def test_states_are_taken_in_before_the_token_event_that_follows_them(fleet_file):  # noqa: F811
+    """States are decoded at the snapshot, tokens at once; a token's event must still come after the states
+    drained before it. A daemon restarted between two polls (its clock too) is taken afresh: its old state first,
+    then the token going and coming, then the new life's state with an earlier stamp. Taken in the wrong order,
+    the old state would be the fresh start and the new life's states dropped as older (LiveFeed's ordering,
+    with the ring channels replaced by lists: the order of the samples is the test's)."""
+    import zenoh
+
+    from usvctl.core.bus_messages import alive_key, state_key
+    from usvctl.core.state_codec import encode, fleet_tag
+    from usvctl.service.view.live import LiveFeed
+    from usvctl.service.view.picture import FleetPicture
+
+    sc = load_scenario(fleet_file)
+    fleet = deploy.bus_config(sc, None).fleet
+    feed = LiveFeed.__new__(LiveFeed)
+    feed.sc, feed.picture = sc, FleetPicture(sc, 0.0)
+    feed._pending, feed._boat_of = [], {}
+    feed._states, feed._alive, feed.link = _Channel(), _Channel(), _NoStatuses()
+    tag = fleet_tag(fleet)
+    old, new = _state(500, 1000.0), replace(_state(0, 10.0), x=-42.0)
+    feed._alive.samples = [_Sample(alive_key(fleet, 2), kind=zenoh.SampleKind.PUT)]
+    feed._states.samples = [_Sample(state_key(fleet, 2), encode(old, tag))]
+    assert feed.poll() == 2
+    feed._alive.samples = [_Sample(alive_key(fleet, 2), kind=zenoh.SampleKind.DELETE),
+                           _Sample(alive_key(fleet, 2), kind=zenoh.SampleKind.PUT)]
+    feed._states.samples = [_Sample(state_key(fleet, 2), encode(new, tag))]
+    assert feed.poll() == 3
+    snap = feed.snapshot(time.monotonic())
+    (b2,) = [b for b in snap["boats"] if b["id"] == 2]
+    assert (b2["x"], b2["stamp"]) == (-42.0, 10.0), b2
+    assert feed.picture.table.counters["dropped_old"] == 0
+    # a key that names no boat is dropped, and only a bounded number of keys is remembered
+    feed._states.samples = [_Sample(f"usv/{fleet}/x{k}/state", encode(new, tag)) for k in range(600)]
+    assert feed.poll() == 600
+    feed.snapshot(time.monotonic())
+    assert len(feed._boat_of) <= 512 and feed.picture.table.counters["received"] == 2

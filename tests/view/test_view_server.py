@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import socket
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from usvctl.service.view.live import LiveFeed
 from usvctl.service.view.picture import FleetPicture, fleet_info
 from usvctl.service.view.server import MAX_MESSAGE_BYTES, ViewServer
 from loopback_fleet import loopback_fleet
-from waiting import wait_for
+from waiting import remaining, wait_for
 
 FLEET = Path(__file__).resolve().parent / "fleet-3.yaml"
 TOKEN = "a-token-of-enough-characters-0123"
@@ -266,3 +267,40 @@ def test_hold_all_documents_on_the_bus_are_checked_and_counted(fleet_file):
     finally:
         feed.close()
         boat.close()
+
+
+def _thread_names(pid: int) -> list[str]:
+    return sorted((Path(f"/proc/{pid}/task") / t / "comm").read_text().strip() for t in os.listdir(f"/proc/{pid}/task"))
+
+
+@pytest.mark.parametrize("given", [None, "(rx: (worker_threads: 2))"])
+def test_the_view_reads_its_links_on_zenohs_network_thread_unless_told_otherwise(fleet_file, view_process,
+                                                                                  monkeypatch, given):
+    """``usvctl view`` hears the whole fleet: its Zenoh links are read on the network runtime's thread (net-0),
+    not on receive threads besides it (zenoh_bus.GROUND_RUNTIME); a ZENOH_RUNTIME the user sets is kept. Looked
+    at once the view hears boat 2 (a Bus in this process): Zenoh starts its receive threads with the first link."""
+    import time
+
+    from usvctl.adapters.zenoh_bus import Bus
+    from usvctl.core.state_codec import NeighbourState
+
+    if given is None:
+        monkeypatch.delenv("ZENOH_RUNTIME", raising=False)
+    else:
+        monkeypatch.setenv("ZENOH_RUNTIME", given)
+    sc = load_scenario(fleet_file)
+    view = view_process("--fleet", str(fleet_file))
+    with Bus(deploy.bus_config(sc, 2), 2, [1]) as boat:
+        async def heard() -> None:
+            async with aiohttp.ClientSession() as http:
+                ws = await http.ws_connect(view.url.rstrip("/") + "/ws")
+                while True:
+                    boat.publish_state(NeighbourState(2, 0, 0, time.time(), 1.0, 2.0, 0.0, 0.5, 0.0, 0.0))
+                    doc = await _next(ws, "snapshot", limit=10_000)
+                    if any(b["id"] == 2 and b["seen"] == "fresh" for b in doc["boats"]):
+                        return
+        asyncio.run(asyncio.wait_for(heard(), remaining()))
+        names = _thread_names(view.proc.pid)
+    assert "net-0" in names, names
+    rx = [n for n in names if n.startswith("rx-")]
+    assert rx == ([] if given is None else ["rx-0", "rx-1"]), names

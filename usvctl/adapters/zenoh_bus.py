@@ -40,6 +40,7 @@ i.e. 28 kbit/s per boat at 50 Hz and 11 kbit/s at 20 Hz before IP/TCP headers.
 from __future__ import annotations
 
 import json
+import os
 import threading
 from collections import deque
 from dataclasses import replace
@@ -62,6 +63,13 @@ STATE_QUEUE = 256       # newest states kept per neighbour between two polls (ol
 EVENT_QUEUE = 256       # tokens, commands, statuses and queries kept between two polls
 LINK_COUNTERS = ("formation_received", "formation_dropped", "status_received", "status_dropped",
                  "queries_served", "query_errors", "published_states", "hold_received", "hold_dropped")
+# Zenoh's runtimes (zenoh-runtime reads ZENOH_RUNTIME, in RON, once, when a process opens its first session): for a
+# ground member that hears the whole fleet (``usvctl view``: a hundred boats at 10 Hz are a thousand states a
+# second), its links read on the network runtime's one thread instead of a pool of two receive threads besides
+# it, which costs a third less CPU per state (a bare subscriber of those states: 8.6 -> 6.2 % of a core). Nothing
+# here runs on Zenoh's threads (handlers, no callbacks), so nothing waits on them. A daemon, which hears a few
+# neighbours, measured the same either way (benchmarks/bench_daemon.py) and keeps Zenoh's default.
+GROUND_RUNTIME = "(rx: (handover: net))"
 _log_once = threading.Lock()
 _log_ready = False
 
@@ -96,6 +104,12 @@ def open_router(config: BusConfig, access_control: Mapping | None = None) -> zen
     if not config.listen:
         raise ValueError("listen: a router needs at least one listen endpoint")
     return _open(config, mode="router", access_control=access_control)
+
+
+def use_ground_runtime() -> None:
+    """Zenoh's runtimes as GROUND_RUNTIME, unless ZENOH_RUNTIME is set: call it before the process's first
+    session (later it changes nothing)."""
+    os.environ.setdefault("ZENOH_RUNTIME", GROUND_RUNTIME)
 
 
 def parse_hold_command(doc) -> dict:

@@ -194,6 +194,11 @@ class NeighbourTable:
             return None, LOST
         return track.state.extrapolate(now), status
 
+    def status(self, boat: int, now: float) -> tuple[str, float | None]:
+        """``boat``'s freshness at ``now`` and the age of its newest state (None: never heard), without the
+        extrapolation of ``neighbour``; ``KeyError`` if not tracked."""
+        return self._classify(self._tracks[boat], now)
+
     def views(self, now: float) -> dict[int, tuple[NeighbourState | None, str]]:
         """``neighbour(n, now)`` for every tracked boat: what the per-boat controller takes."""
         return {n: self.neighbour(n, now) for n in self.ids}

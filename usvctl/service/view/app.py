@@ -47,7 +47,9 @@ def run_view(listen: str, token_file: Path | None, sc: Scenario | None = None, r
         from usvctl.service.view.replay import load_run
         hello = load_run(run_dir)
     else:
+        from usvctl.adapters.zenoh_bus import use_ground_runtime
         from usvctl.service.view.live import LiveFeed
+        use_ground_runtime()      # this process's own sessions (the view is a process of its own)
         hello = fleet_info(sc, "live")
         hello["start"] = deploy.start_time(sc, start)
         feed = LiveFeed(sc, FleetPicture(sc, hello["start"]))

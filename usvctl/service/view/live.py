@@ -4,6 +4,11 @@ It hears every boat's state (``usv/<fleet>/*/state``), liveliness token and stat
 their formation, and sends the two commands of the page: a shape change (the command of ``usvctl formation
 set``) and HOLD ALL. ``poll()`` never blocks (Zenoh ring channels drained); ``query_formation`` does (up to
 its timeout): call it off the event loop.
+
+States are drained as they come but decoded into the picture in one pass when a snapshot is taken
+(``snapshot``), every one in arrival order, as a liveliness event is (the states before it first): a hundred
+boats at 10 Hz are a thousand states a second, and decoded one at a time between the loop's other work each
+costs more than in a pass (benchmarks/bench_view.py).
 """
 
 from __future__ import annotations
@@ -21,9 +26,14 @@ from usvctl.service.formation_cmd import LEAD_S, ground_config
 from usvctl.service.view.picture import FleetPicture
 
 
+KEYS_KEPT = 512   # state keys whose boat id is remembered (a key is parsed once, not per state)
+
+
 class LiveFeed:
     def __init__(self, sc: Scenario, picture: FleetPicture):
         self.sc, self.picture = sc, picture
+        self._pending: list[tuple[str, bytes]] = []    # (key, payload) of the states drained, not yet taken in
+        self._boat_of: dict[str, int | None] = {}      # state key -> boat id (None: not a boat's key)
         self.link = FleetLink(ground_config(sc))
         try:
             self.link.watch_statuses()
@@ -36,23 +46,45 @@ class LiveFeed:
             raise
 
     def poll(self) -> int:
-        """Everything that arrived into the picture; returns how many samples."""
+        """Drain what arrived: tokens and statuses into the picture, states kept for ``snapshot``; returns how
+        many samples."""
         n = 0
         while (sample := self._alive.try_recv()) is not None:
+            self._take_states()       # the states that came before the token's event first
             boat = boat_of_key(str(sample.key_expr))
             if boat is not None:
                 self.picture.on_alive(boat, sample.kind == zenoh.SampleKind.PUT)
             n += 1
+        pending = self._pending
         while (sample := self._states.try_recv()) is not None:
-            boat = boat_of_key(str(sample.key_expr))
-            if boat is not None:
-                self.picture.on_payload(boat, sample.payload.to_bytes())
+            pending.append((str(sample.key_expr), sample.payload.to_bytes()))
             n += 1
         wall = time.monotonic()
         for boat, doc in self.link.statuses():
             self.picture.on_status(boat, doc, wall)
             n += 1
         return n
+
+    def _take_states(self) -> None:
+        """The states drained since the last call into the picture, in arrival order."""
+        if not self._pending:
+            return
+        pending, self._pending = self._pending, []
+        boat_of, picture = self._boat_of, self.picture
+        for key, payload in pending:
+            try:
+                boat = boat_of[key]
+            except KeyError:
+                boat = boat_of_key(key)
+                if len(boat_of) < KEYS_KEPT:
+                    boat_of[key] = boat
+            if boat is not None:
+                picture.on_payload(boat, payload)
+
+    def snapshot(self, wall: float) -> dict:
+        """The picture's snapshot (``FleetPicture.snapshot``) with every state drained so far taken in."""
+        self._take_states()
+        return self.picture.snapshot(wall)
 
     def query_formation(self, timeout: float = 1.5) -> dict[int, dict]:
         """The daemons' formations (blocking up to ``timeout``: call it off the loop, then hand the answers to

@@ -21,6 +21,7 @@ from usvctl.core.state_codec import NeighbourState, fleet_tag
 STATUS_RECENT_S = 3.0      # a status older than this (wall) no longer tells how its boat sees its links
 ALERTS_KEPT = 100
 RANK = {FRESH: 0, STALE: 1, LOST: 2}
+_UNSEEN = object()        # no value seen yet (``FleetPicture._seen``)
 
 
 def limits(boat) -> dict | None:
@@ -56,7 +57,7 @@ class FleetPicture:
     sc: Scenario
     start: float
     status_recent_s: float = STATUS_RECENT_S
-    statuses: dict[int, tuple[float, dict]] = field(default_factory=dict)   # boat -> (wall, doc)
+    statuses: dict[int, tuple[float, dict, dict]] = field(default_factory=dict)   # boat -> (wall, doc, its view)
     alerts: deque = field(default_factory=lambda: deque(maxlen=ALERTS_KEPT))
     epoch: int = 0
 
@@ -85,7 +86,7 @@ class FleetPicture:
     def on_status(self, boat: int, doc: dict, wall: float) -> None:
         if boat not in self.boats:
             return
-        self.statuses[boat] = (wall, doc)
+        self.statuses[boat] = (wall, doc, _status_view(doc))
         fs = doc.get("failsafe")
         self._change(wall, boat, "failsafe", fs, lambda: None if fs in (None, "none") else
                      f"boat {boat}: failsafe {fs}" + (f": {doc.get('reason')}" if doc.get("reason") else ""))
@@ -126,39 +127,46 @@ class FleetPicture:
         s = self.table.last_state(boat)
         if not math.isfinite(self.now):
             return s, LOST, None
-        _, status = self.table.neighbour(boat, self.now)
-        return s, status, (self.now - s.stamp) if s is not None else None
+        status, age = self.table.status(boat, self.now)
+        return s, status, age
 
     def snapshot(self, wall: float) -> dict:
         t = self.now - self.start if math.isfinite(self.now) else math.nan
+        timed = math.isfinite(t)
         seen = {b: self.freshness(b) for b in self.ids}
         poses = {b: (s.x, s.y, s.theta) for b, (s, st, _) in seen.items() if s is not None and st != LOST}
+        members = self.formation.tree(t).members if timed else self.formation.members   # the roles now
         boats, links = [], []
         for b in self.ids:
             s, st, age = seen[b]
-            if s is not None:   # alerts on what the ground hears (a boat never heard is no news)
+            if s is not None and self._seen.get((b, "seen"), _UNSEEN) != st:
+                # alerts on what the ground hears (a boat never heard is no news)
                 self._change(wall, b, "seen", st, lambda: f"boat {b}: lost on the bus (no state for "
                              f"{age:.1f} s or its token gone)" if st == LOST and age is not None else
                              (f"boat {b}: lost on the bus" if st == LOST else None))
-            m = self.formation.member(b, t) if math.isfinite(t) else self.formation.members[b]   # its role now
+            m = members[b]
             wall_doc = self.statuses.get(b)
             doc = wall_doc[1] if wall_doc else None
             recent = wall_doc is not None and wall - wall_doc[0] <= self.status_recent_s
-            c = desired_centre(m, self.formation, t, s.theta, poses) if s is not None and math.isfinite(t) else None
-            g = (*c, s.theta) if c is not None else None     # the ghost: the slot, heading like the boat
-            boats.append({
-                "id": b, "law": m.law, "seen": st, "age": age,
-                "x": s.x if s else None, "y": s.y if s else None, "theta": s.theta if s else None,
-                "vx": s.vx if s else None, "vy": s.vy if s else None, "stamp": s.stamp if s else None,
-                "epoch": s.epoch if s else None,
-                "ghost": list(g) if g else None,
-                "status": _status_view(doc) if doc else None,
-                "status_age": (wall - wall_doc[0]) if wall_doc else None, "status_recent": recent})
+            c = desired_centre(m, self.formation, t, s.theta, poses) if s is not None and timed else None
+            if s is None:
+                boat = {"id": b, "law": m.law, "seen": st, "age": age, "x": None, "y": None, "theta": None,
+                        "vx": None, "vy": None, "stamp": None, "epoch": None}
+            else:
+                boat = {"id": b, "law": m.law, "seen": st, "age": age, "x": s.x, "y": s.y, "theta": s.theta,
+                        "vx": s.vx, "vy": s.vy, "stamp": s.stamp, "epoch": s.epoch}
+            boat["ghost"] = [c[0], c[1], s.theta] if c is not None else None    # the slot, heading like the boat
+            boat["status"] = wall_doc[2] if wall_doc else None
+            boat["status_age"] = (wall - wall_doc[0]) if wall_doc else None
+            boat["status_recent"] = recent
+            boats.append(boat)
+            reports = ((doc or {}).get("neighbours") or {}) if recent else {}
+            rank = RANK[st]
             for j in m.neighbours:
-                worst = max(st, seen[j][1], key=RANK.__getitem__)
-                reported = ((doc or {}).get("neighbours") or {}).get(str(j)) if recent else None
-                if isinstance(reported, dict) and reported.get("status") in RANK:
-                    worst = max(worst, reported["status"], key=RANK.__getitem__)
+                worst, worst_rank = (st, rank) if rank >= RANK[seen[j][1]] else (seen[j][1], RANK[seen[j][1]])
+                reported = reports.get(str(j)) if reports else None
+                if isinstance(reported, dict) and reported.get("status") in RANK and RANK[reported["status"]] > worst_rank:
+                    worst = reported["status"]
                 links.append({"from": b, "to": j, "status": worst,
                               "age": reported.get("age") if isinstance(reported, dict) else None})
         return {"type": "snapshot", "time": self.now, "t": t, "epoch": self.epoch,

@@ -223,7 +223,7 @@ class ViewServer:
                     fresh, steady = 0, False
                     tokens = max(0.0, tokens - 1.0)
                     last = time.monotonic()
-                    snap = self.feed.picture.snapshot(last)
+                    snap = self.feed.snapshot(last)
                     snap["hold"] = self._hold_view(snap)
                     text = snapshot_text(snap)
                     self.snapshots += 1
