@@ -12,6 +12,7 @@ import time
 from dataclasses import replace
 
 import aiohttp
+import pytest
 from aiohttp import WSMsgType
 
 from usvctl.adapters.zenoh_bus import Bus
@@ -182,3 +183,36 @@ def test_states_are_taken_in_before_the_token_event_that_follows_them(fleet_file
     assert feed.poll() == 600
     feed.snapshot(time.monotonic())
     assert len(feed._boat_of) <= 512 and feed.picture.table.counters["received"] == 2
+
+
+def _picture_of(path):
+    from usvctl.core.state_codec import fleet_tag
+    from usvctl.service.view.picture import FleetPicture
+    sc = load_scenario(path)
+    return FleetPicture(sc, 0.0), fleet_tag(deploy.bus_config(sc, None).fleet)
+
+
+@pytest.mark.parametrize("neighbours", [[1, 2], "1", 7, {"1": "lost", "2": [1]}, {"1": None}])
+def test_a_status_with_malformed_neighbour_reports_never_stops_the_snapshots(fleet_file, neighbours):  # noqa: F811
+    """A status is only checked to be an object on the bus; its ``neighbours`` may be anything a buggy or old
+    daemon sends. Its reports that are not objects are left out (the page gets ``{}`` or the good ones), no
+    alert is made of them, and the snapshot is built (it raised before, on every snapshot, until that boat sent
+    a good status); a good status afterwards is shown again."""
+    from usvctl.core.state_codec import encode
+
+    pic, tag = _picture_of(fleet_file)
+    for b in (1, 2, 3):
+        pic.on_alive(b, True)
+        pic.on_payload(b, encode(replace(_state(1, 100.0), boat=b, x=5.0 * b), tag))
+    pic.on_status(3, {"mode": "running", "failsafe": "none", "neighbours": neighbours}, 10.0)
+    snap = pic.snapshot(10.5)
+    (b3,) = [b for b in snap["boats"] if b["id"] == 3]
+    assert b3["status"]["mode"] == "running" and b3["status"]["neighbours"] == {}, b3["status"]
+    assert {(lk["from"], lk["to"]): lk["status"] for lk in snap["links"] if lk["from"] == 3} == {(3, 1): "fresh",
+                                                                                             (3, 2): "fresh"}
+    assert not [a for a in snap["alerts"] if a["boat"] == 3], snap["alerts"]
+    pic.on_status(3, {"mode": "running", "neighbours": {"1": {"status": "lost", "age": 4.0}}}, 11.0)
+    snap = pic.snapshot(11.5)
+    links = {(lk["from"], lk["to"]): (lk["status"], lk["age"]) for lk in snap["links"] if lk["from"] == 3}
+    assert links == {(3, 1): ("lost", 4.0), (3, 2): ("fresh", None)}, links
+    assert [a["text"] for a in snap["alerts"] if a["boat"] == 3] == ["boat 3: neighbour 1 lost"]

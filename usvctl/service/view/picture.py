@@ -57,7 +57,8 @@ class FleetPicture:
     sc: Scenario
     start: float
     status_recent_s: float = STATUS_RECENT_S
-    statuses: dict[int, tuple[float, dict, dict]] = field(default_factory=dict)   # boat -> (wall, doc, its view)
+    # boat -> (wall, doc, its view for the page, its neighbours' reports)
+    statuses: dict[int, tuple[float, dict, dict, dict]] = field(default_factory=dict)
     alerts: deque = field(default_factory=lambda: deque(maxlen=ALERTS_KEPT))
     epoch: int = 0
 
@@ -86,14 +87,15 @@ class FleetPicture:
     def on_status(self, boat: int, doc: dict, wall: float) -> None:
         if boat not in self.boats:
             return
-        self.statuses[boat] = (wall, doc, _status_view(doc))
+        reports = _neighbour_reports(doc)
+        self.statuses[boat] = (wall, doc, _status_view(doc, reports), reports)
         fs = doc.get("failsafe")
         self._change(wall, boat, "failsafe", fs, lambda: None if fs in (None, "none") else
                      f"boat {boat}: failsafe {fs}" + (f": {doc.get('reason')}" if doc.get("reason") else ""))
         sat = bool(doc.get("saturated"))
         self._change(wall, boat, "saturated", sat, lambda: f"boat {boat}: actuators saturated" if sat else None)
-        for j, rep in (doc.get("neighbours") or {}).items():
-            st = rep.get("status") if isinstance(rep, dict) else None
+        for j, rep in reports.items():
+            st = rep.get("status")
             self._change(wall, boat, f"nb{j}", st, lambda: f"boat {boat}: neighbour {j} {st}" if st == LOST else None)
 
     def on_formation(self, answers: dict[int, dict]) -> None:
@@ -146,7 +148,6 @@ class FleetPicture:
                              (f"boat {b}: lost on the bus" if st == LOST else None))
             m = members[b]
             wall_doc = self.statuses.get(b)
-            doc = wall_doc[1] if wall_doc else None
             recent = wall_doc is not None and wall - wall_doc[0] <= self.status_recent_s
             c = desired_centre(m, self.formation, t, s.theta, poses) if s is not None and timed else None
             if s is None:
@@ -160,15 +161,15 @@ class FleetPicture:
             boat["status_age"] = (wall - wall_doc[0]) if wall_doc else None
             boat["status_recent"] = recent
             boats.append(boat)
-            reports = ((doc or {}).get("neighbours") or {}) if recent else {}
+            reports = wall_doc[3] if recent else {}
             rank = RANK[st]
             for j in m.neighbours:
                 worst, worst_rank = (st, rank) if rank >= RANK[seen[j][1]] else (seen[j][1], RANK[seen[j][1]])
                 reported = reports.get(str(j)) if reports else None
-                if isinstance(reported, dict) and reported.get("status") in RANK and RANK[reported["status"]] > worst_rank:
+                if reported is not None and reported.get("status") in RANK and RANK[reported["status"]] > worst_rank:
                     worst = reported["status"]
                 links.append({"from": b, "to": j, "status": worst,
-                              "age": reported.get("age") if isinstance(reported, dict) else None})
+                              "age": reported.get("age") if reported is not None else None})
         return {"type": "snapshot", "time": self.now, "t": t, "epoch": self.epoch,
                 "schedule": [{"at": c.at, "shape": c.shape, "over": c.over, "profile": c.profile, "assign": c.assign}
                              for c in self.formation.schedule],
@@ -176,8 +177,17 @@ class FleetPicture:
                 "alerts": [{"id": a.id, "boat": a.boat, "kind": a.kind, "text": a.text} for a in self.alerts]}
 
 
-def _status_view(doc: dict) -> dict:
-    """The fields of a daemon's status that the page shows."""
+def _neighbour_reports(doc: dict) -> dict[str, dict]:
+    """A status's reports of its neighbours (``{"j": {"status", "age", ...}}``), those that are objects: {} when
+    it has none or sends something else, so that a malformed status never stops the feed or the page."""
+    reports = doc.get("neighbours")
+    if not isinstance(reports, dict):
+        return {}
+    return {str(j): r for j, r in reports.items() if isinstance(r, dict)}
+
+
+def _status_view(doc: dict, reports: dict[str, dict]) -> dict:
+    """The fields of a daemon's status that the page shows (its neighbours' reports as ``_neighbour_reports``)."""
     keys = ("mode", "law", "failsafe", "reason", "warning", "errors", "guard", "saturated", "F", "T", "ticks",
-            "time", "failsafe_since", "neighbours", "hold", "safety")
-    return {k: doc.get(k) for k in keys}
+            "time", "failsafe_since", "hold", "safety")
+    return {**{k: doc.get(k) for k in keys}, "neighbours": reports}
