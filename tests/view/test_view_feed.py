@@ -197,22 +197,28 @@ def test_a_status_with_malformed_neighbour_reports_never_stops_the_snapshots(fle
     """A status is only checked to be an object on the bus; its ``neighbours`` may be anything a buggy or old
     daemon sends. Its reports that are not objects are left out (the page gets ``{}`` or the good ones), no
     alert is made of them, and the snapshot is built (it raised before, on every snapshot, until that boat sent
-    a good status); a good status afterwards is shown again."""
+    a good status); ``errors`` and ``hold`` of another type go to the page as absent (it iterates the one and
+    reads the other's fields); a good status afterwards is shown again."""
     from usvctl.core.state_codec import encode
 
     pic, tag = _picture_of(fleet_file)
     for b in (1, 2, 3):
         pic.on_alive(b, True)
         pic.on_payload(b, encode(replace(_state(1, 100.0), boat=b, x=5.0 * b), tag))
-    pic.on_status(3, {"mode": "running", "failsafe": "none", "neighbours": neighbours}, 10.0)
+    pic.on_status(3, {"mode": "running", "failsafe": "none", "neighbours": neighbours, "errors": "x", "hold": 5},
+                  10.0)
     snap = pic.snapshot(10.5)
     (b3,) = [b for b in snap["boats"] if b["id"] == 3]
     assert b3["status"]["mode"] == "running" and b3["status"]["neighbours"] == {}, b3["status"]
+    assert b3["status"]["errors"] is None and b3["status"]["hold"] is None   # the page iterates and reads them
     assert {(lk["from"], lk["to"]): lk["status"] for lk in snap["links"] if lk["from"] == 3} == {(3, 1): "fresh",
                                                                                              (3, 2): "fresh"}
     assert not [a for a in snap["alerts"] if a["boat"] == 3], snap["alerts"]
-    pic.on_status(3, {"mode": "running", "neighbours": {"1": {"status": "lost", "age": 4.0}}}, 11.0)
+    pic.on_status(3, {"mode": "running", "neighbours": {"1": {"status": "lost", "age": 4.0}}, "errors": [0.1, 0.2],
+                      "hold": {"id": 7}}, 11.0)
     snap = pic.snapshot(11.5)
+    (b3,) = [b for b in snap["boats"] if b["id"] == 3]
+    assert (b3["status"]["errors"], b3["status"]["hold"]) == ([0.1, 0.2], {"id": 7})
     links = {(lk["from"], lk["to"]): (lk["status"], lk["age"]) for lk in snap["links"] if lk["from"] == 3}
     assert links == {(3, 1): ("lost", 4.0), (3, 2): ("fresh", None)}, links
     assert [a["text"] for a in snap["alerts"] if a["boat"] == 3] == ["boat 3: neighbour 1 lost"]

@@ -187,7 +187,10 @@ def _neighbour_reports(doc: dict) -> dict[str, dict]:
 
 
 def _status_view(doc: dict, reports: dict[str, dict]) -> dict:
-    """The fields of a daemon's status that the page shows (its neighbours' reports as ``_neighbour_reports``)."""
-    keys = ("mode", "law", "failsafe", "reason", "warning", "errors", "guard", "saturated", "F", "T", "ticks",
-            "time", "failsafe_since", "hold", "safety")
-    return {**{k: doc.get(k) for k in keys}, "neighbours": reports}
+    """The fields of a daemon's status that the page shows (its neighbours' reports as ``_neighbour_reports``; the
+    page iterates ``errors`` and reads ``hold``'s fields: either of another type is shown as absent)."""
+    keys = ("mode", "law", "failsafe", "reason", "warning", "guard", "saturated", "F", "T", "ticks",
+            "time", "failsafe_since", "safety")
+    errors, hold = doc.get("errors"), doc.get("hold")
+    return {**{k: doc.get(k) for k in keys}, "neighbours": reports,
+            "errors": errors if isinstance(errors, list) else None, "hold": hold if isinstance(hold, dict) else None}
