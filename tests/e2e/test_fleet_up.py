@@ -170,8 +170,14 @@ def test_seed_6_fleet_up_converges_and_stays_near_the_offline_sim(tmp_path):
 
 @contextlib.contextmanager
 def hold_rectangle(tmp_path: Path, duration: float):
-    """seed-6 told to hold the rectangle for ``duration`` s, flown with `fleet up` at x3: yields (runner, out);
-    a run still going when the block ends is interrupted (SIGINT, as Ctrl-C) and waited for."""
+    """seed-6 told to hold the rectangle for ``duration`` s, flown with `fleet up` at x2: yields (runner, out);
+    a run still going when the block ends is interrupted (SIGINT, as Ctrl-C) and waited for.
+
+    At x3 on a 2-core host the six daemons' starts are starved, and one boat's estimator now and then takes in
+    a current of 1.5-3 m/s within seconds of its start in still water (the start transient of issue 7, still
+    open: CI, 2026-12-21, boat 5 at 1.6 m/s never settled, 1 of 3 quiet runs). These tests are about formation
+    commands during a run, so they fly at x2, as the seed-6 test above does; the transient is left to be fixed
+    in the estimator, where it is."""
     data = yaml.safe_load(FLEET.read_text())
     data["schedule"] = [{"at": 0, "shape": "rectangle"}]
     data["duration"] = duration
@@ -179,7 +185,7 @@ def hold_rectangle(tmp_path: Path, duration: float):
     fleet.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"
     runner = subprocess.Popen([sys.executable, "-m", "usvctl", "fleet", "up", str(fleet), "--out", str(out),
-                               "--speedup", "3", "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
+                               "--speedup", "2", "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
     try:
         yield runner, out
