@@ -192,8 +192,12 @@ def _picture_of(path):
     return FleetPicture(sc, 0.0), fleet_tag(deploy.bus_config(sc, None).fleet)
 
 
-@pytest.mark.parametrize("neighbours", [[1, 2], "1", 7, {"1": "lost", "2": [1]}, {"1": None}])
-def test_a_status_with_malformed_neighbour_reports_never_stops_the_snapshots(fleet_file, neighbours):  # noqa: F811
+@pytest.mark.parametrize("neighbours, shown", [([1, 2], {}), ("1", {}), (7, {}), ({"1": "lost", "2": [1]}, {}),
+                                               ({"1": None}, {}),
+                                               ({"1": {"status": [1]}, "2": {"status": {"x": 1}}},
+                                                {"1": {"status": None}, "2": {"status": None}})])
+def test_a_status_with_malformed_neighbour_reports_never_stops_the_snapshots(fleet_file, neighbours,  # noqa: F811
+                                                                              shown):
     """A status is only checked to be an object on the bus; its ``neighbours`` may be anything a buggy or old
     daemon sends. Its reports that are not objects are left out (the page gets ``{}`` or the good ones), no
     alert is made of them, and the snapshot is built (it raised before, on every snapshot, until that boat sent
@@ -209,7 +213,7 @@ def test_a_status_with_malformed_neighbour_reports_never_stops_the_snapshots(fle
                   10.0)
     snap = pic.snapshot(10.5)
     (b3,) = [b for b in snap["boats"] if b["id"] == 3]
-    assert b3["status"]["mode"] == "running" and b3["status"]["neighbours"] == {}, b3["status"]
+    assert b3["status"]["mode"] == "running" and b3["status"]["neighbours"] == shown, b3["status"]
     assert b3["status"]["errors"] is None and b3["status"]["hold"] is None   # the page iterates and reads them
     assert {(lk["from"], lk["to"]): lk["status"] for lk in snap["links"] if lk["from"] == 3} == {(3, 1): "fresh",
                                                                                              (3, 2): "fresh"}

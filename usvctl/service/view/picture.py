@@ -57,8 +57,7 @@ class FleetPicture:
     sc: Scenario
     start: float
     status_recent_s: float = STATUS_RECENT_S
-    # boat -> (wall, doc, its view for the page, its neighbours' reports)
-    statuses: dict[int, tuple[float, dict, dict, dict]] = field(default_factory=dict)
+    statuses: dict[int, tuple[float, dict]] = field(default_factory=dict)   # boat -> (wall, its view for the page)
     alerts: deque = field(default_factory=lambda: deque(maxlen=ALERTS_KEPT))
     epoch: int = 0
 
@@ -87,8 +86,9 @@ class FleetPicture:
     def on_status(self, boat: int, doc: dict, wall: float) -> None:
         if boat not in self.boats:
             return
-        reports = _neighbour_reports(doc)
-        self.statuses[boat] = (wall, doc, _status_view(doc, reports), reports)
+        view = _status_view(doc)
+        reports = view["neighbours"]
+        self.statuses[boat] = (wall, view)
         fs = doc.get("failsafe")
         self._change(wall, boat, "failsafe", fs, lambda: None if fs in (None, "none") else
                      f"boat {boat}: failsafe {fs}" + (f": {doc.get('reason')}" if doc.get("reason") else ""))
@@ -157,17 +157,18 @@ class FleetPicture:
                 boat = {"id": b, "law": m.law, "seen": st, "age": age, "x": s.x, "y": s.y, "theta": s.theta,
                         "vx": s.vx, "vy": s.vy, "stamp": s.stamp, "epoch": s.epoch}
             boat["ghost"] = [c[0], c[1], s.theta] if c is not None else None    # the slot, heading like the boat
-            boat["status"] = wall_doc[2] if wall_doc else None
+            boat["status"] = wall_doc[1] if wall_doc else None
             boat["status_age"] = (wall - wall_doc[0]) if wall_doc else None
             boat["status_recent"] = recent
             boats.append(boat)
-            reports = wall_doc[3] if recent else {}
+            reports = wall_doc[1]["neighbours"] if recent else {}
             rank = RANK[st]
             for j in m.neighbours:
                 worst, worst_rank = (st, rank) if rank >= RANK[seen[j][1]] else (seen[j][1], RANK[seen[j][1]])
                 reported = reports.get(str(j)) if reports else None
-                if reported is not None and reported.get("status") in RANK and RANK[reported["status"]] > worst_rank:
-                    worst = reported["status"]
+                said = reported.get("status") if reported is not None else None
+                if said in RANK and RANK[said] > worst_rank:
+                    worst = said
                 links.append({"from": b, "to": j, "status": worst,
                               "age": reported.get("age") if reported is not None else None})
         return {"type": "snapshot", "time": self.now, "t": t, "epoch": self.epoch,
@@ -178,19 +179,21 @@ class FleetPicture:
 
 
 def _neighbour_reports(doc: dict) -> dict[str, dict]:
-    """A status's reports of its neighbours (``{"j": {"status", "age", ...}}``), those that are objects: {} when
-    it has none or sends something else, so that a malformed status never stops the feed or the page."""
+    """A status's reports of its neighbours (``{"j": {"status", "age", ...}}``), those that are objects, each
+    report's ``status`` kept only when it is text: {} when it has none or sends something else, so that a
+    malformed status never stops the feed or the page."""
     reports = doc.get("neighbours")
     if not isinstance(reports, dict):
         return {}
-    return {str(j): r for j, r in reports.items() if isinstance(r, dict)}
+    return {str(j): r if isinstance(r.get("status"), (str, type(None))) else {**r, "status": None}
+            for j, r in reports.items() if isinstance(r, dict)}
 
 
-def _status_view(doc: dict, reports: dict[str, dict]) -> dict:
+def _status_view(doc: dict) -> dict:
     """The fields of a daemon's status that the page shows (its neighbours' reports as ``_neighbour_reports``; the
     page iterates ``errors`` and reads ``hold``'s fields: either of another type is shown as absent)."""
     keys = ("mode", "law", "failsafe", "reason", "warning", "guard", "saturated", "F", "T", "ticks",
             "time", "failsafe_since", "safety")
     errors, hold = doc.get("errors"), doc.get("hold")
-    return {**{k: doc.get(k) for k in keys}, "neighbours": reports,
+    return {**{k: doc.get(k) for k in keys}, "neighbours": _neighbour_reports(doc),
             "errors": errors if isinstance(errors, list) else None, "hold": hold if isinstance(hold, dict) else None}
